@@ -1,0 +1,165 @@
+//! Closed-loop simulation of the true nonlinear plant under the Koopman LQR, u = −K·ψ(z)
+//! (SPEC §10), open-loop runs, and trial batches by seed.
+
+use crate::metrics::{trial_metrics, TrialMetrics};
+use crate::model::Model;
+use crate::observables::Observables;
+use crate::plant::{step, Integrator, Params, State};
+use crate::rng::IcGenerator;
+
+/// The controller u = −K·ψ(z): no saturation, no observer, no offset correction.
+#[derive(Clone, Debug)]
+pub struct Controller {
+    pub observables: Observables,
+    pub k: Vec<f64>,
+}
+
+impl Controller {
+    pub fn from_model(model: &Model) -> Controller {
+        Controller {
+            observables: model.observables(),
+            k: model.k.clone(),
+        }
+    }
+
+    /// u = −K·ψ, with ψ written into `psi` (length 5 + M) for the caller's cost.
+    #[inline]
+    pub fn command(&self, z: &State, psi: &mut [f64]) -> f64 {
+        self.observables.lift_into(z, psi);
+        // Sequential fused multiply-adds: the summation of the authors' Octave runs (it
+        // reproduces their stored u bit for bit in 180 of 186 reference states).
+        let mut s = 0.0f64;
+        for (k, p) in self.k.iter().zip(psi.iter()) {
+            s = k.mul_add(*p, s);
+        }
+        -s
+    }
+}
+
+/// Plant, integrator and horizon of a simulation.
+#[derive(Clone, Copy, Debug)]
+pub struct SimConfig {
+    pub params: Params,
+    pub integrator: Integrator,
+    pub dt: f64,
+    /// Number of samples N (t = 0, Δt, …, (N−1)·Δt).
+    pub steps: usize,
+}
+
+/// A simulated run: N states, N commands (the last 0 in closed loop, as the authors stored it).
+#[derive(Clone, Debug, Default)]
+pub struct Trajectory {
+    pub z: Vec<State>,
+    pub u: Vec<f64>,
+    /// First sample that is not finite, if the run diverged; later samples are NaN.
+    pub diverged_at: Option<usize>,
+}
+
+impl Trajectory {
+    pub fn finite(&self) -> bool {
+        self.diverged_at.is_none()
+    }
+
+    /// Pads a diverged run with NaN from sample `k` on.
+    fn diverge(&mut self, k: usize, steps: usize) {
+        self.diverged_at = Some(k);
+        self.z.truncate(k);
+        self.u.truncate(k);
+        self.z.resize(steps, [f64::NAN; 5]);
+        self.u.resize(steps, f64::NAN);
+    }
+}
+
+fn is_finite(z: &State) -> bool {
+    z.iter().all(|v| v.is_finite())
+}
+
+/// Closed loop per SPEC §10: for k = 0 … N−2, ψ_k = ψ(z_k), u_k = −K·ψ_k, one plant step;
+/// u_{N−1} = 0 (never computed). A non-finite state ends the run (counted as failed).
+pub fn closed_loop(cfg: &SimConfig, ctrl: &Controller, z0: State) -> Trajectory {
+    let n = cfg.steps;
+    let mut t = Trajectory {
+        z: Vec::with_capacity(n),
+        u: Vec::with_capacity(n),
+        diverged_at: None,
+    };
+    if n == 0 {
+        return t;
+    }
+    let mut psi = vec![0.0; ctrl.observables.lifted_dim()];
+    let mut z = z0;
+    for k in 0..n {
+        if !is_finite(&z) {
+            t.diverge(k, n);
+            return t;
+        }
+        t.z.push(z);
+        if k + 1 == n {
+            t.u.push(0.0);
+            break;
+        }
+        let u = ctrl.command(&z, &mut psi);
+        t.u.push(u);
+        z = step(&cfg.params, &z, u, cfg.dt, cfg.integrator);
+    }
+    t
+}
+
+/// Open loop with a given command sequence u_k = input(k, t_k), applied at every sample.
+pub fn open_loop(
+    cfg: &SimConfig,
+    z0: State,
+    mut input: impl FnMut(usize, f64) -> f64,
+) -> Trajectory {
+    let n = cfg.steps;
+    let mut t = Trajectory {
+        z: Vec::with_capacity(n),
+        u: Vec::with_capacity(n),
+        diverged_at: None,
+    };
+    let mut z = z0;
+    for k in 0..n {
+        if !is_finite(&z) {
+            t.diverge(k, n);
+            return t;
+        }
+        let u = input(k, k as f64 * cfg.dt);
+        t.z.push(z);
+        t.u.push(u);
+        z = step(&cfg.params, &z, u, cfg.dt, cfg.integrator);
+    }
+    t
+}
+
+/// One trial of a batch: its seed, metrics and (optionally) its trajectory.
+#[derive(Clone, Debug)]
+pub struct Trial {
+    pub seed: u32,
+    pub z0: State,
+    pub metrics: TrialMetrics,
+    pub trajectory: Option<Trajectory>,
+}
+
+/// Runs trials for seeds `seeds` with ICs from `ics`, on all cores natively. `keep` keeps the
+/// trajectories (for mean curves and figures).
+pub fn run_batch(
+    cfg: &SimConfig,
+    model: &Model,
+    ics: IcGenerator,
+    seeds: &[u32],
+    keep: bool,
+) -> Vec<Trial> {
+    let ctrl = Controller::from_model(model);
+    let one = |&seed: &u32| {
+        let z0 = ics.generate(seed);
+        let traj = closed_loop(cfg, &ctrl, z0);
+        let metrics = trial_metrics(&traj, &model.q_diag, model.r, &ctrl.observables);
+        Trial {
+            seed,
+            z0,
+            metrics,
+            trajectory: keep.then_some(traj),
+        }
+    };
+    crate::par::map(seeds, one)
+}

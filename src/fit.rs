@@ -1,0 +1,368 @@
+//! Model identification (SPEC §8): CCK — A by least squares on passive data, B analytic
+//! (Δt/T in the filter row, paper eq. 45) — and DMDc, [A B] from actuated data.
+//!
+//! The regression `A = Y1·pinv(Y0)` (w = ψ(z_t), plus u for DMDc; y = ψ(z_{t+1})) is solved
+//! from the streamed triangular factor of the Gram matrix Y0·Y0ᵀ ([`StreamQr`]), so the lifted
+//! data set is never held. Samples are taken in fixed chunks merged in order, so the result
+//! does not depend on the number of threads (and native and wasm agree).
+
+use crate::data::Pairs;
+use crate::observables::Observables;
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+/// Which identification: the paper's CCK (analytic B) or the DMDc comparison (B from data).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FitMethod {
+    #[default]
+    Cck,
+    Dmdc,
+}
+
+impl std::str::FromStr for FitMethod {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "cck" => Ok(FitMethod::Cck),
+            "dmdc" => Ok(FitMethod::Dmdc),
+            _ => Err(format!("unknown fit method '{s}'; allowed: cck, dmdc")),
+        }
+    }
+}
+
+impl std::fmt::Display for FitMethod {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            FitMethod::Cck => "cck",
+            FitMethod::Dmdc => "dmdc",
+        })
+    }
+}
+
+/// Block length of the streamed QR update (rows of the block, stored column-major).
+const BLOCK: usize = 64;
+
+/// Streamed least squares `min ‖D·Xᵀ − E‖` with D = [w_sᵀ] (N × p) and E = [y_sᵀ] (N × q),
+/// by a Householder QR updated block by block: it keeps R (p × p, upper triangular, with
+/// RᵀR = Y0·Y0ᵀ, the Gram matrix) and W = Qᵀ·E (p × q), never the lifted data. Unlike the
+/// normal equations it does not square the condition number, so on the authors' data
+/// (cond(Y0·Y0ᵀ) ≈ 10⁴–10⁵) the fit agrees with MATLAB's `Y1·pinv(Y0)` to ~1e-14.
+#[derive(Clone, Debug)]
+pub struct StreamQr {
+    pub p: usize,
+    pub q: usize,
+    /// R, row-major p × p.
+    r: Vec<f64>,
+    /// W = Qᵀ·E, row-major p × q.
+    w: Vec<f64>,
+    /// Pending rows, column-major BLOCK × (p + q).
+    block: Vec<f64>,
+    filled: usize,
+    pub samples: usize,
+}
+
+impl StreamQr {
+    pub fn new(p: usize, q: usize) -> StreamQr {
+        StreamQr {
+            p,
+            q,
+            r: vec![0.0; p * p],
+            w: vec![0.0; p * q],
+            block: vec![0.0; BLOCK * (p + q)],
+            filled: 0,
+            samples: 0,
+        }
+    }
+
+    /// Adds one sample: regressor w (length p) and target y (length q).
+    #[inline]
+    pub fn push(&mut self, w: &[f64], y: &[f64]) {
+        let b = self.filled;
+        for (j, &v) in w.iter().enumerate() {
+            self.block[j * BLOCK + b] = v;
+        }
+        for (j, &v) in y.iter().enumerate() {
+            self.block[(self.p + j) * BLOCK + b] = v;
+        }
+        self.filled += 1;
+        self.samples += 1;
+        if self.filled == BLOCK {
+            self.flush();
+        }
+    }
+
+    /// Folds the pending rows into R and W: Householder reflections on [R W; block], each
+    /// touching row j of R and the block rows only (R is already triangular).
+    fn flush(&mut self) {
+        let (p, q, nb) = (self.p, self.q, self.filled);
+        if nb == 0 {
+            return;
+        }
+        let mut v = [0.0f64; BLOCK];
+        for j in 0..p {
+            let col = &self.block[j * BLOCK..j * BLOCK + nb];
+            let sigma: f64 = col.iter().map(|x| x * x).sum();
+            if sigma == 0.0 {
+                continue;
+            }
+            let alpha = self.r[j * p + j];
+            let norm = (alpha * alpha + sigma).sqrt();
+            let beta = if alpha > 0.0 { -norm } else { norm };
+            let v0 = alpha - beta;
+            let tau = (beta - alpha) / beta;
+            for (vb, x) in v[..nb].iter_mut().zip(col) {
+                *vb = x / v0;
+            }
+            self.r[j * p + j] = beta;
+            for c in j + 1..p + q {
+                let top = if c < p {
+                    &mut self.r[j * p + c]
+                } else {
+                    &mut self.w[j * q + (c - p)]
+                };
+                let colc = &mut self.block[c * BLOCK..c * BLOCK + nb];
+                let mut dot = *top;
+                for (vb, x) in v[..nb].iter().zip(colc.iter()) {
+                    dot += vb * x;
+                }
+                let t = tau * dot;
+                *top -= t;
+                for (vb, x) in v[..nb].iter().zip(colc.iter_mut()) {
+                    *x -= t * vb;
+                }
+            }
+        }
+        self.filled = 0;
+    }
+
+    /// Appends another stream's rows (TSQR: the rows of [R_b W_b] stand for its samples).
+    pub fn merge(&mut self, mut other: StreamQr) {
+        other.flush();
+        let samples = self.samples + other.samples;
+        for i in 0..other.p {
+            let (ri, wi) = (
+                &other.r[i * other.p..(i + 1) * other.p],
+                &other.w[i * other.q..(i + 1) * other.q],
+            );
+            if ri.iter().any(|&x| x != 0.0) || wi.iter().any(|&x| x != 0.0) {
+                self.push(ri, wi);
+            }
+        }
+        self.samples = samples;
+    }
+
+    /// The triangular factor R (RᵀR = Σ w wᵀ) and W = Qᵀ·E.
+    pub fn factors(&mut self) -> (DMatrix<f64>, DMatrix<f64>) {
+        self.flush();
+        (
+            DMatrix::from_row_slice(self.p, self.p, &self.r),
+            DMatrix::from_row_slice(self.p, self.q, &self.w),
+        )
+    }
+
+    /// Solves for X (q × p): back substitution when R has full numerical rank, otherwise the
+    /// minimum-norm solution with MATLAB's `pinv` truncation, tolerance max(N, p)·σ_max·eps on
+    /// the singular values of Y0 (= those of R). `ridge` adds Tikhonov regularisation λ·I to
+    /// the Gram matrix (0 = the paper's plain least squares).
+    pub fn solve(&mut self, ridge: f64) -> Result<Solve, String> {
+        if ridge > 0.0 {
+            let s = ridge.sqrt();
+            let zeros = vec![0.0; self.q];
+            let mut e = vec![0.0; self.p];
+            let n = self.samples;
+            for i in 0..self.p {
+                e.iter_mut().for_each(|x| *x = 0.0);
+                e[i] = s;
+                self.push(&e, &zeros);
+            }
+            self.samples = n;
+        }
+        let (r, w) = self.factors();
+        if r.iter().chain(w.iter()).any(|v| !v.is_finite()) {
+            return Err(
+                "the regression is not finite (the data or the observables overflow)".into(),
+            );
+        }
+        let p = self.p;
+        let svd = r.clone().svd(true, true);
+        let smax = svd.singular_values.iter().copied().fold(0.0, f64::max);
+        let smin = svd
+            .singular_values
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        if smax <= 0.0 {
+            return Err("the regression matrix is zero: every observable vanishes on the data (ε is too small for the \
+                        data, or there are no samples)"
+                .into());
+        }
+        let tol = self.samples.max(p) as f64 * smax * f64::EPSILON;
+        let condition = if smin > 0.0 {
+            (smax / smin).powi(2)
+        } else {
+            f64::INFINITY
+        };
+        if smin > tol {
+            if let Some(xt) = r.solve_upper_triangular(&w) {
+                return Ok(Solve {
+                    x: xt.transpose(),
+                    condition,
+                    used_pinv: false,
+                    rank: p,
+                });
+            }
+        }
+        let (u, vt) = (svd.u.as_ref().unwrap(), svd.v_t.as_ref().unwrap());
+        let mut xt = DMatrix::zeros(p, self.q);
+        let mut rank = 0;
+        for (k, &s) in svd.singular_values.iter().enumerate() {
+            if s > tol {
+                rank += 1;
+                // R⁺ = Σ_k v_k u_kᵀ / σ_k, so Xᵀ = R⁺·W.
+                let coef = u.column(k).transpose() * &w / s;
+                xt += vt.row(k).transpose() * coef;
+            }
+        }
+        Ok(Solve {
+            x: xt.transpose(),
+            condition,
+            used_pinv: true,
+            rank,
+        })
+    }
+}
+
+/// How the least-squares problem was solved.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Solve {
+    /// X = Y1·pinv(Y0) (q × p).
+    pub x: DMatrix<f64>,
+    /// cond(Y0·Y0ᵀ) = (σ_max/σ_min)² (∞ when singular).
+    pub condition: f64,
+    pub used_pinv: bool,
+    pub rank: usize,
+}
+
+/// Result of an identification: the lifted model and how its regression went.
+#[derive(Clone, Debug)]
+pub struct Fit {
+    pub a: DMatrix<f64>,
+    /// Input column (5 + M) × 1.
+    pub b: DMatrix<f64>,
+    pub solve: Solve,
+}
+
+/// Options outside the paper (all off by default).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FitOptions {
+    /// Tikhonov regularisation of the Gram matrix.
+    pub ridge: f64,
+}
+
+/// Chunk size of the streamed accumulation (fixed, so results do not depend on threads).
+const CHUNK: usize = 4096;
+
+/// Streams the regression over `pairs` (chunks in parallel natively, merged in order). With
+/// `nox` the x row and column are dropped (SPEC §8.1); with `with_u` the command is appended to
+/// the regressor (DMDc).
+pub fn accumulate(obs: &Observables, pairs: &Pairs, with_u: bool) -> StreamQr {
+    let n = obs.lifted_dim();
+    let off = usize::from(obs.nox);
+    let p = n - off + usize::from(with_u);
+    let q = n - off;
+    let idx: Vec<usize> = (0..pairs.len().div_ceil(CHUNK)).collect();
+    let partial = crate::par::map(&idx, |&ci| {
+        let lo = ci * CHUNK;
+        let hi = (lo + CHUNK).min(pairs.len());
+        let mut st = StreamQr::new(p, q);
+        let mut psi0 = vec![0.0; n + 1];
+        let mut psi1 = vec![0.0; n];
+        for s in lo..hi {
+            obs.lift_into(&pairs.x_t[s], &mut psi0[..n]);
+            obs.lift_into(&pairs.x_tp1[s], &mut psi1);
+            psi0[n] = pairs.u[s];
+            st.push(&psi0[off..off + p], &psi1[off..]);
+        }
+        st
+    });
+    let mut total = StreamQr::new(p, q);
+    for st in partial {
+        total.merge(st);
+    }
+    total
+}
+
+/// CCK (SPEC §8.1–8.3): A by least squares from passive pairs; B = Δt/T in the filter row.
+/// With `nox` the x row is inserted: x⁺ = x + Δt·ẋ.
+pub fn fit_cck(
+    obs: &Observables,
+    pairs: &Pairs,
+    tau: f64,
+    dt: f64,
+    opts: &FitOptions,
+) -> Result<Fit, String> {
+    check_pairs(obs, pairs)?;
+    let solve = accumulate(obs, pairs, false).solve(opts.ridge)?;
+    let n = obs.lifted_dim();
+    let a = embed(obs.nox, n, &solve.x, dt);
+    let mut b = DMatrix::zeros(n, 1);
+    b[(4, 0)] = dt / tau;
+    Ok(Fit { a, b, solve })
+}
+
+/// DMDc (SPEC §8.5): [A B] = Y1·pinv([Y0; U]) from passive plus actuated pairs. With `nox`
+/// (not in the authors' code) the x row is inserted as in CCK and B's x entry is 0.
+pub fn fit_dmdc(
+    obs: &Observables,
+    pairs: &Pairs,
+    dt: f64,
+    opts: &FitOptions,
+) -> Result<Fit, String> {
+    check_pairs(obs, pairs)?;
+    if pairs.u.iter().all(|&u| u == 0.0) {
+        return Err(
+            "DMDc needs actuated data: every command u in the data is 0, so B cannot be identified"
+                .into(),
+        );
+    }
+    let solve = accumulate(obs, pairs, true).solve(opts.ridge)?;
+    let n = obs.lifted_dim();
+    let q = solve.x.nrows();
+    let ax = solve.x.columns(0, q).into_owned();
+    let a = embed(obs.nox, n, &ax, dt);
+    let mut b = DMatrix::zeros(n, 1);
+    let off = usize::from(obs.nox);
+    for i in 0..q {
+        b[(i + off, 0)] = solve.x[(i, q)];
+    }
+    Ok(Fit { a, b, solve })
+}
+
+fn check_pairs(obs: &Observables, pairs: &Pairs) -> Result<(), String> {
+    if pairs.is_empty() {
+        return Err("no training pairs: at least one sample is needed".into());
+    }
+    if pairs.len() < obs.lifted_dim() {
+        return Err(format!(
+            "{} samples cannot determine a {}-dimensional model: use at least 5 + M = {} samples (many more in practice)",
+            pairs.len(),
+            obs.lifted_dim(),
+            obs.lifted_dim()
+        ));
+    }
+    Ok(())
+}
+
+/// Places the regressed block into the full A; with `nox`, row 1 is x⁺ = x + Δt·ẋ and column 1
+/// is zero below it (SPEC §8.1).
+fn embed(nox: bool, n: usize, x: &DMatrix<f64>, dt: f64) -> DMatrix<f64> {
+    if !nox {
+        return x.clone();
+    }
+    let mut a = DMatrix::zeros(n, n);
+    a[(0, 0)] = 1.0;
+    a[(0, 2)] = dt;
+    a.view_mut((1, 1), (n - 1, n - 1)).copy_from(x);
+    a
+}

@@ -1,0 +1,24 @@
+//! # cck-lab core
+//!
+//! Actuator pre-filtering for Control-Coherent Koopman (CCK) LQR (Terrones et al., ICRA 2026),
+//! as the authors implemented it (`shared/reference/SPEC.md`; § numbers below refer to it).
+//! Platform-free: pure Rust, f64, nalgebra, serde. The same code runs natively and in wasm.
+//!
+//! One stage a module, in the order data flows:
+//! [`plant`] (dynamics, contact, pre-filter) → [`data`] (one-step pairs) → [`observables`] and
+//! [`kmeans`] (RBF lift and centres) → [`fit`] (CCK, DMDc) → [`lqr`] (DARE) →
+//! [`closed_loop`] and [`metrics`]. [`pipeline`] chains them; [`model`] reads and writes
+//! model files; [`rng`] reproduces MATLAB's `rng(seed)` initial conditions.
+
+pub mod closed_loop;
+pub mod data;
+pub mod fit;
+pub mod kmeans;
+pub mod lqr;
+pub mod metrics;
+pub mod model;
+pub mod observables;
+pub mod par;
+pub mod pipeline;
+pub mod plant;
+pub mod rng;

@@ -1,0 +1,187 @@
+//! Radial basis observables and the lifted state ψ(z) (SPEC §6, paper eqs. 18/24).
+//!
+//! `ψ(z) = (x, θ, ẋ, θ̇, F, g_1(v), …, g_M(v))`: the raw state first in its natural order
+//! (F is 5th, not first as in the paper), then M RBFs. With `nox` the RBFs see
+//! v = (θ, ẋ, θ̇, F); otherwise v is the whole state.
+
+use crate::plant::State;
+use serde::{Deserialize, Serialize};
+
+/// Number of raw plant-plus-filter states at the head of the lifted vector.
+pub const N_STATE: usize = 5;
+
+/// The radial function of the observables.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Kernel {
+    /// The authors' kernel `g(v) = exp(−‖v − c‖₂ / ε²)`: plain (not squared) distance over ε²,
+    /// an exponential kernel of length scale ε² (SPEC §6.1, §14.1). All saved models use it.
+    #[default]
+    Authors,
+    /// A true Gaussian `g(v) = exp(−‖v − c‖₂² / ε²)`. Not the paper's; an option.
+    Gaussian,
+}
+
+impl std::str::FromStr for Kernel {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "authors" | "exponential" => Ok(Kernel::Authors),
+            "gaussian" => Ok(Kernel::Gaussian),
+            _ => Err(format!("unknown kernel '{s}'; allowed: authors, gaussian")),
+        }
+    }
+}
+
+/// The observables of one model: kernel, dilation ε, `nox` flag and the M centres.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Observables {
+    pub kernel: Kernel,
+    /// RBF dilation / shape parameter ε (the `eps_*` of the authors' file names).
+    pub epsilon: f64,
+    /// `nox_bool`: the RBFs do not see x (models trained without walls, SPEC §6.2).
+    pub nox: bool,
+    /// Centres, row-major, `m × dim` with dim = 4 (nox) or 5.
+    centers: Vec<f64>,
+    m: usize,
+    /// 1/ε² is not precomputed: the authors divide by ε², and dividing keeps ψ bit-identical.
+    eps2: f64,
+}
+
+impl Observables {
+    /// Builds the observables; `centers` are M rows of `input_dim(nox)` values.
+    pub fn new(
+        kernel: Kernel,
+        epsilon: f64,
+        nox: bool,
+        centers: &[Vec<f64>],
+    ) -> Result<Self, String> {
+        if !(epsilon.is_finite() && epsilon > 0.0) {
+            return Err(format!(
+                "epsilon = {epsilon} is not allowed: the RBF dilation must be a finite number > 0"
+            ));
+        }
+        let dim = Self::input_dim(nox);
+        let mut flat = Vec::with_capacity(centers.len() * dim);
+        for (i, c) in centers.iter().enumerate() {
+            if c.len() != dim {
+                return Err(format!(
+                    "centre {} has {} values; with nox = {} each centre must have {dim} ({})",
+                    i + 1,
+                    c.len(),
+                    nox,
+                    if nox {
+                        "θ, ẋ, θ̇, F"
+                    } else {
+                        "x, θ, ẋ, θ̇, F"
+                    }
+                ));
+            }
+            if c.iter().any(|v| !v.is_finite()) {
+                return Err(format!("centre {} has a non-finite value", i + 1));
+            }
+            flat.extend_from_slice(c);
+        }
+        Ok(Observables {
+            kernel,
+            epsilon,
+            nox,
+            centers: flat,
+            m: centers.len(),
+            eps2: epsilon * epsilon,
+        })
+    }
+
+    /// Dimension of the RBF input v: 4 with `nox`, 5 otherwise.
+    pub fn input_dim(nox: bool) -> usize {
+        if nox {
+            4
+        } else {
+            5
+        }
+    }
+
+    /// Number of observables M.
+    pub fn m(&self) -> usize {
+        self.m
+    }
+
+    /// Lifted dimension 5 + M.
+    pub fn lifted_dim(&self) -> usize {
+        N_STATE + self.m
+    }
+
+    pub fn dim(&self) -> usize {
+        Self::input_dim(self.nox)
+    }
+
+    /// Centre i as a slice.
+    pub fn center(&self, i: usize) -> &[f64] {
+        let d = self.dim();
+        &self.centers[i * d..(i + 1) * d]
+    }
+
+    pub fn centers(&self) -> Vec<Vec<f64>> {
+        (0..self.m).map(|i| self.center(i).to_vec()).collect()
+    }
+
+    /// The RBF input v of a state.
+    #[inline]
+    pub fn rbf_input<'a>(&self, z: &'a State) -> &'a [f64] {
+        if self.nox {
+            &z[1..]
+        } else {
+            &z[..]
+        }
+    }
+
+    /// Writes ψ(z) into `out` (length 5 + M).
+    #[inline]
+    pub fn lift_into(&self, z: &State, out: &mut [f64]) {
+        debug_assert_eq!(out.len(), self.lifted_dim());
+        out[..N_STATE].copy_from_slice(z);
+        let v = self.rbf_input(z);
+        let d = v.len();
+        for (i, c) in self.centers.chunks_exact(d).enumerate() {
+            let mut r2 = 0.0;
+            for j in 0..d {
+                let e = v[j] - c[j];
+                r2 += e * e;
+            }
+            out[N_STATE + i] = match self.kernel {
+                Kernel::Authors => libm::exp(-libm::sqrt(r2) / self.eps2),
+                Kernel::Gaussian => libm::exp(-r2 / self.eps2),
+            };
+        }
+    }
+
+    /// ψ(z) as a new vector.
+    pub fn lift(&self, z: &State) -> Vec<f64> {
+        let mut out = vec![0.0; self.lifted_dim()];
+        self.lift_into(z, &mut out);
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn authors_kernel_uses_plain_distance_over_eps_squared() {
+        let obs =
+            Observables::new(Kernel::Authors, 2.0, true, &[vec![0.0, 0.0, 3.0, 4.0]]).unwrap();
+        let psi = obs.lift(&[9.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(&psi[..5], &[9.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(psi[5], (-5.0f64 / 4.0).exp());
+        let g = Observables::new(Kernel::Gaussian, 2.0, true, &[vec![0.0, 0.0, 3.0, 4.0]]).unwrap();
+        assert!((g.lift(&[0.0; 5])[5] - (-25.0f64 / 4.0).exp()).abs() < 1e-18);
+    }
+
+    #[test]
+    fn rejects_bad_centres() {
+        assert!(Observables::new(Kernel::Authors, 1.0, true, &[vec![0.0; 5]]).is_err());
+        assert!(Observables::new(Kernel::Authors, 0.0, false, &[vec![0.0; 5]]).is_err());
+        assert!(Observables::new(Kernel::Authors, 1.0, false, &[vec![f64::NAN; 5]]).is_err());
+    }
+}

@@ -1,0 +1,324 @@
+//! The whole method from data to gain: training data (§5) → k-means++ centres (§6.3) →
+//! lift and fit (§8) → DARE / LQR (§9), with per-stage timings.
+
+use crate::data::{actuated_pairs, passive_pairs, DataRanges, Pairs};
+use crate::fit::{fit_cck, fit_dmdc, Fit, FitMethod, FitOptions};
+use crate::kmeans::{kmeans, Assignment, KMeansConfig, KMeansResult};
+use crate::lqr::{dlqr, paper_q_diag, LqrError, LqrSolution, PAPER_R};
+use crate::model::{rows_of, Diagnostics, Model, TrainingSettings, FORMAT};
+use crate::observables::{Kernel, Observables};
+use crate::plant::{Integrator, Params, Scenario, DT};
+use crate::rng::MatlabRng;
+use serde::{Deserialize, Serialize};
+
+/// Which samples the centres are clustered on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CentersFrom {
+    /// The next states X_tp1, as the authors (SPEC §14.14).
+    #[default]
+    NextStates,
+    /// The sampled states X_t (an option).
+    States,
+}
+
+/// Every setting of a retrain. `TrainConfig::paper` gives the authors' choices.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    pub scenario: Scenario,
+    pub params: Params,
+    pub integrator: Integrator,
+    /// Number of observables M.
+    pub observables: usize,
+    /// RBF dilation ε.
+    pub dilation: f64,
+    pub kernel: Kernel,
+    /// `nox_bool`: RBFs without x (the authors: exactly when the walls are off).
+    pub nox: bool,
+    /// Number of sampled states N (DMDc uses each twice: passive and actuated).
+    pub samples: usize,
+    pub seed: u32,
+    pub method: FitMethod,
+    pub ranges: DataRanges,
+    /// Command range of the DMDc actuated pairs (the committed tors code: ±5 N, SPEC §5.2).
+    pub u_range: (f64, f64),
+    pub kmeans_max_iter: usize,
+    pub centers_from: CentersFrom,
+    pub fit: FitOptions,
+}
+
+impl TrainConfig {
+    /// The paper's pipeline for a scenario, T, M, ε, N and seed.
+    pub fn paper(
+        scenario: Scenario,
+        tau: f64,
+        observables: usize,
+        dilation: f64,
+        samples: usize,
+        seed: u32,
+    ) -> TrainConfig {
+        let params = Params::scenario(scenario, tau);
+        TrainConfig {
+            scenario,
+            params,
+            integrator: Integrator::Euler,
+            observables,
+            dilation,
+            kernel: Kernel::Authors,
+            nox: scenario.nox(),
+            samples,
+            seed,
+            method: FitMethod::Cck,
+            ranges: DataRanges::paper(&params),
+            u_range: (-5.0, 5.0),
+            kmeans_max_iter: 100,
+            centers_from: CentersFrom::NextStates,
+            fit: FitOptions::default(),
+        }
+    }
+
+    /// Checks the settings; the message says what is wrong and what is allowed.
+    pub fn validate(&self) -> Result<(), String> {
+        self.params.validate()?;
+        if self.params.tau <= DT {
+            return Err(format!(
+                "T = {} s is not allowed: the pre-filter time constant must be larger than Δt = {DT} s \
+                 (at T ≤ Δt the Euler-discretised filter F⁺ = (1 − Δt/T)·F is not a stable low-pass)",
+                self.params.tau
+            ));
+        }
+        if self.observables == 0 {
+            return Err("M = 0 observables is not allowed: use at least 1".into());
+        }
+        if !(self.dilation.is_finite() && self.dilation > 0.0) {
+            return Err(format!(
+                "ε = {} is not allowed: the RBF dilation must be a finite number > 0",
+                self.dilation
+            ));
+        }
+        let min_samples = 5 + self.observables;
+        if self.samples < min_samples {
+            return Err(format!(
+                "N = {} samples is not allowed with M = {}: use at least 5 + M = {min_samples} (the paper uses 50 000)",
+                self.samples, self.observables
+            ));
+        }
+        self.ranges.validate()?;
+        if !(self.u_range.0.is_finite()
+            && self.u_range.1.is_finite()
+            && self.u_range.0 <= self.u_range.1)
+        {
+            return Err("the DMDc command range must be finite with lo <= hi".into());
+        }
+        if !(self.fit.ridge.is_finite() && self.fit.ridge >= 0.0) {
+            return Err("the ridge (Tikhonov) weight must be a finite number >= 0".into());
+        }
+        if self.kmeans_max_iter == 0 {
+            return Err("k-means needs at least 1 iteration".into());
+        }
+        Ok(())
+    }
+}
+
+/// The pipeline's stages, for progress reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Stage {
+    Data,
+    Centers,
+    Fit,
+    Lqr,
+}
+
+/// Milliseconds per stage.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StageTimes {
+    pub data_ms: f64,
+    pub centers_ms: f64,
+    pub fit_ms: f64,
+    pub lqr_ms: f64,
+    pub total_ms: f64,
+}
+
+/// A finished retrain.
+#[derive(Clone, Debug)]
+pub struct Trained {
+    pub model: Model,
+    pub lqr: LqrSolution,
+    pub kmeans: KMeansResult,
+    pub times: StageTimes,
+}
+
+/// A retrain that stopped, with the stage that stopped it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TrainError {
+    Config(String),
+    Centers(String),
+    Fit(String),
+    /// The model was identified but has no stabilizing LQR gain.
+    Lqr(LqrError),
+}
+
+impl std::fmt::Display for TrainError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TrainError::Config(s) => write!(f, "invalid setting: {s}"),
+            TrainError::Centers(s) => write!(f, "centres: {s}"),
+            TrainError::Fit(s) => write!(f, "fit: {s}"),
+            TrainError::Lqr(e) => write!(f, "{e}"),
+        }
+    }
+}
+impl std::error::Error for TrainError {}
+
+/// Training data of a configuration (stage 1).
+pub fn training_data(cfg: &TrainConfig, rng: &mut MatlabRng) -> Pairs {
+    match cfg.method {
+        FitMethod::Cck => passive_pairs(
+            &cfg.params,
+            cfg.integrator,
+            DT,
+            &cfg.ranges,
+            cfg.samples,
+            rng,
+        ),
+        FitMethod::Dmdc => actuated_pairs(
+            &cfg.params,
+            cfg.integrator,
+            DT,
+            &cfg.ranges,
+            cfg.u_range,
+            cfg.samples,
+            rng,
+        ),
+    }
+}
+
+/// Centres by k-means++ on the clustering samples, restricted to the RBF input (stage 2).
+pub fn centers(
+    cfg: &TrainConfig,
+    pairs: &Pairs,
+    rng: &mut MatlabRng,
+    assignment: Assignment,
+) -> Result<KMeansResult, String> {
+    let src = match cfg.centers_from {
+        CentersFrom::NextStates => &pairs.x_tp1,
+        CentersFrom::States => &pairs.x_t,
+    };
+    let skip = usize::from(cfg.nox);
+    let d = 5 - skip;
+    let mut flat = Vec::with_capacity(src.len() * d);
+    for z in src {
+        flat.extend_from_slice(&z[skip..]);
+    }
+    kmeans(
+        &flat,
+        d,
+        &KMeansConfig {
+            k: cfg.observables,
+            max_iter: cfg.kmeans_max_iter,
+            assignment,
+        },
+        rng,
+    )
+}
+
+/// Fits the model for given observables (stage 3).
+pub fn identify(cfg: &TrainConfig, obs: &Observables, pairs: &Pairs) -> Result<Fit, String> {
+    match cfg.method {
+        FitMethod::Cck => fit_cck(obs, pairs, cfg.params.tau, DT, &cfg.fit),
+        FitMethod::Dmdc => fit_dmdc(obs, pairs, DT, &cfg.fit),
+    }
+}
+
+/// Runs the whole pipeline. `clock` returns milliseconds (any origin) for the stage timings;
+/// `progress` is told when each stage starts.
+pub fn train(
+    cfg: &TrainConfig,
+    clock: &dyn Fn() -> f64,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<Trained, TrainError> {
+    cfg.validate().map_err(TrainError::Config)?;
+    let t0 = clock();
+    let mut rng = MatlabRng::new(cfg.seed);
+    progress(Stage::Data);
+    let pairs = training_data(cfg, &mut rng);
+    let t1 = clock();
+    progress(Stage::Centers);
+    let km = centers(cfg, &pairs, &mut rng, Assignment::Hamerly).map_err(TrainError::Centers)?;
+    let obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows())
+        .map_err(TrainError::Centers)?;
+    let t2 = clock();
+    progress(Stage::Fit);
+    let fit = identify(cfg, &obs, &pairs).map_err(TrainError::Fit)?;
+    if !fit.a.iter().all(|v| v.is_finite()) {
+        return Err(TrainError::Fit("the fitted A is not finite".into()));
+    }
+    let t3 = clock();
+    progress(Stage::Lqr);
+    let n = obs.lifted_dim();
+    let q_diag = paper_q_diag(n);
+    let q = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&q_diag));
+    let r = nalgebra::DMatrix::from_element(1, 1, PAPER_R);
+    let lqr = dlqr(&fit.a, &fit.b, &q, &r).map_err(TrainError::Lqr)?;
+    let t4 = clock();
+    let model = Model {
+        format: FORMAT.into(),
+        method: cfg.method,
+        scenario: Some(cfg.scenario),
+        tau: cfg.params.tau,
+        dt: DT,
+        kernel: cfg.kernel,
+        epsilon: cfg.dilation,
+        nox: cfg.nox,
+        centers: km.rows(),
+        a: rows_of(&fit.a),
+        b: fit.b.iter().copied().collect(),
+        k: lqr.k.iter().copied().collect(),
+        q_diag,
+        r: PAPER_R,
+        training: Some(TrainingSettings {
+            samples: cfg.samples,
+            seed: cfg.seed as u64,
+            ranges: cfg.ranges.0,
+            u_range: (cfg.method == FitMethod::Dmdc).then_some(cfg.u_range),
+            kmeans_max_iter: cfg.kmeans_max_iter,
+            kmeans_iterations: km.iterations,
+            centers_from: match cfg.centers_from {
+                CentersFrom::NextStates => "next-states".into(),
+                CentersFrom::States => "states".into(),
+            },
+        }),
+        diagnostics: Some(Diagnostics {
+            gram_condition: fit
+                .solve
+                .condition
+                .is_finite()
+                .then_some(fit.solve.condition),
+            used_pinv: fit.solve.used_pinv,
+            rank: fit.solve.rank,
+            dare_residual: lqr.residual,
+            closed_loop_radius: lqr.closed_loop_radius,
+        }),
+        source: None,
+    };
+    Ok(Trained {
+        model,
+        lqr,
+        kmeans: km,
+        times: StageTimes {
+            data_ms: t1 - t0,
+            centers_ms: t2 - t1,
+            fit_ms: t3 - t2,
+            lqr_ms: t4 - t3,
+            total_ms: t4 - t0,
+        },
+    })
+}
+
+/// A millisecond clock for native callers (wasm callers pass `performance.now`).
+#[cfg(not(target_arch = "wasm32"))]
+pub fn native_clock() -> impl Fn() -> f64 {
+    let start = std::time::Instant::now();
+    move || start.elapsed().as_secs_f64() * 1e3
+}
