@@ -123,7 +123,7 @@ pub fn open_loop(
             t.diverge(k, n);
             return t;
         }
-        let u = input(k, k as f64 * cfg.dt);
+        let u = input(k, crate::plant::time(k, cfg.dt));
         t.z.push(z);
         t.u.push(u);
         z = step(&cfg.params, &z, u, cfg.dt, cfg.integrator);
@@ -142,24 +142,26 @@ pub struct Trial {
 
 /// Runs trials for seeds `seeds` with ICs from `ics`, on all cores natively. `keep` keeps the
 /// trajectories (for mean curves and figures).
-pub fn run_batch(
+pub fn run_batch(cfg: &SimConfig, model: &Model, ics: IcGenerator, seeds: &[u32], keep: bool) -> Vec<Trial> {
+    run_batch_with_progress(cfg, model, ics, seeds, keep, &|| {})
+}
+
+/// As [`run_batch`], calling `on_trial` after each finished trial (from any thread).
+pub fn run_batch_with_progress(
     cfg: &SimConfig,
     model: &Model,
     ics: IcGenerator,
     seeds: &[u32],
     keep: bool,
+    on_trial: &(dyn Fn() + Sync),
 ) -> Vec<Trial> {
     let ctrl = Controller::from_model(model);
     let one = |&seed: &u32| {
         let z0 = ics.generate(seed);
         let traj = closed_loop(cfg, &ctrl, z0);
         let metrics = trial_metrics(&traj, &model.q_diag, model.r, &ctrl.observables);
-        Trial {
-            seed,
-            z0,
-            metrics,
-            trajectory: keep.then_some(traj),
-        }
+        on_trial();
+        Trial { seed, z0, metrics, trajectory: keep.then_some(traj) }
     };
     crate::par::map(seeds, one)
 }

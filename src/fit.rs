@@ -102,7 +102,7 @@ impl StreamQr {
         let mut v = [0.0f64; BLOCK];
         for j in 0..p {
             let col = &self.block[j * BLOCK..j * BLOCK + nb];
-            let sigma: f64 = col.iter().map(|x| x * x).sum();
+            let sigma = dot(col, col);
             if sigma == 0.0 {
                 continue;
             }
@@ -122,11 +122,7 @@ impl StreamQr {
                     &mut self.w[j * q + (c - p)]
                 };
                 let colc = &mut self.block[c * BLOCK..c * BLOCK + nb];
-                let mut dot = *top;
-                for (vb, x) in v[..nb].iter().zip(colc.iter()) {
-                    dot += vb * x;
-                }
-                let t = tau * dot;
+                let t = tau * (*top + dot(&v[..nb], colc));
                 *top -= t;
                 for (vb, x) in v[..nb].iter().zip(colc.iter_mut()) {
                     *x -= t * vb;
@@ -231,6 +227,25 @@ impl StreamQr {
             rank,
         })
     }
+}
+
+/// Dot product with eight partial sums: breaks the add-latency chain so the loop runs at
+/// vector throughput (the summation order is fixed, so results stay deterministic).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for i in 0..8 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
 /// How the least-squares problem was solved.

@@ -107,179 +107,183 @@ fn seed_pp(data: &[f64], d: usize, k: usize, rng: &mut MatlabRng) -> Vec<f64> {
     centers
 }
 
-/// Recomputes the centroids from the assignment; re-seeds empty clusters with the point
-/// farthest from its centroid (MATLAB's 'singleton'). Returns how many were re-seeded.
-fn update_centers(data: &[f64], d: usize, assign: &mut [usize], centers: &mut [f64]) -> usize {
-    let k = centers.len() / d;
-    let mut sums = vec![0.0; k * d];
-    let mut counts = vec![0usize; k];
-    for (x, &a) in data.chunks_exact(d).zip(assign.iter()) {
-        counts[a] += 1;
+/// Per-point state of the Lloyd iterations: assigned centre and Hamerly's bounds (distances,
+/// not squared) to the assigned and to the second-nearest centre.
+#[derive(Clone, Copy)]
+struct Point {
+    a: u32,
+    upper: f64,
+    lower: f64,
+}
+
+const UNASSIGNED: u32 = u32::MAX;
+
+/// Points per parallel chunk; sums are kept per chunk and combined in chunk order, so the
+/// result does not depend on the number of threads.
+const CHUNK: usize = 2048;
+
+/// Per-chunk cluster sums, updated incrementally when a point changes cluster.
+#[derive(Clone)]
+struct ChunkSums {
+    sums: Vec<f64>,
+    counts: Vec<usize>,
+}
+
+impl ChunkSums {
+    fn add(&mut self, c: usize, x: &[f64], sign: f64) {
+        let d = x.len();
         for j in 0..d {
-            sums[a * d + j] += x[j];
+            self.sums[c * d + j] += sign * x[j];
+        }
+        if sign > 0.0 {
+            self.counts[c] += 1;
+        } else {
+            self.counts[c] -= 1;
         }
     }
-    let mut reseeds = 0;
-    for c in 0..k {
-        if counts[c] > 0 {
-            for j in 0..d {
-                centers[c * d + j] = sums[c * d + j] / counts[c] as f64;
-            }
-        }
-    }
-    for c in 0..k {
-        if counts[c] == 0 {
-            // Farthest point from its own centroid, among clusters that can spare one.
-            let mut far = None;
-            let mut best = -1.0;
-            for (i, x) in data.chunks_exact(d).enumerate() {
-                let a = assign[i];
-                if counts[a] < 2 {
-                    continue;
-                }
-                let s = sqdist(x, &centers[a * d..(a + 1) * d]);
-                if s > best {
-                    best = s;
-                    far = Some(i);
-                }
-            }
-            let Some(i) = far else { continue };
-            counts[assign[i]] -= 1;
-            assign[i] = c;
-            counts[c] = 1;
-            centers[c * d..(c + 1) * d].copy_from_slice(&data[i * d..(i + 1) * d]);
-            reseeds += 1;
-        }
-    }
-    reseeds
 }
 
 /// Clusters `data` (row-major, n × d) into `cfg.k` centres.
-pub fn kmeans(
-    data: &[f64],
-    d: usize,
-    cfg: &KMeansConfig,
-    rng: &mut MatlabRng,
-) -> Result<KMeansResult, String> {
+pub fn kmeans(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng) -> Result<KMeansResult, String> {
     if d == 0 || data.len() % d != 0 {
         return Err("k-means: data must have a positive number of columns".into());
     }
     let n = data.len() / d;
-    if cfg.k == 0 {
+    let k = cfg.k;
+    if k == 0 {
         return Err("the number of observables M must be at least 1".into());
     }
-    if cfg.k > n {
-        return Err(format!(
-            "M = {} observables need at least {} samples to cluster; there are {n}",
-            cfg.k, cfg.k
-        ));
+    if k > n {
+        return Err(format!("M = {k} observables need at least {k} samples to cluster; there are {n}"));
     }
-    let mut centers = seed_pp(data, d, cfg.k, rng);
-    let mut assign = vec![usize::MAX; n];
-    let mut reseeds = 0;
-    let mut iterations = 0;
-    let mut converged = false;
-    match cfg.assignment {
-        Assignment::Naive => {
-            while iterations < cfg.max_iter {
-                iterations += 1;
-                let mut changed = false;
-                for (i, x) in data.chunks_exact(d).enumerate() {
-                    let (a, _, _) = nearest_two(x, &centers, d);
-                    if assign[i] != a {
-                        assign[i] = a;
-                        changed = true;
+    if data.iter().any(|v| !v.is_finite()) {
+        return Err("k-means: the data contain NaN or infinite values".into());
+    }
+    let hamerly = cfg.assignment == Assignment::Hamerly;
+    let mut centers = seed_pp(data, d, k, rng);
+    let mut pts = vec![Point { a: UNASSIGNED, upper: 0.0, lower: 0.0 }; n];
+    let mut acc = vec![ChunkSums { sums: vec![0.0; k * d], counts: vec![0; k] }; n.div_ceil(CHUNK)];
+    let mut moved = vec![0.0; k];
+    let (mut m1, mut m1_at, mut m2) = (0.0, usize::MAX, 0.0);
+    let mut half_sep = vec![0.0; k];
+    let mut full_search = true;
+    let (mut iterations, mut reseeds, mut converged) = (0, 0, false);
+    // Relative slack so that rounding in the bounds never skips a point whose nearest centre
+    // is in doubt; such points get the exact search of the naive path.
+    const SLACK: f64 = 1e-9;
+    while iterations < cfg.max_iter {
+        iterations += 1;
+        if hamerly {
+            for (a, c) in centers.chunks_exact(d).enumerate() {
+                let mut m = f64::INFINITY;
+                for (b, c2) in centers.chunks_exact(d).enumerate() {
+                    if a != b {
+                        m = m.min(sqdist(c, c2));
                     }
                 }
-                if !changed {
-                    converged = true;
-                    break;
-                }
-                reseeds += update_centers(data, d, &mut assign, &mut centers);
+                half_sep[a] = 0.5 * m.sqrt();
             }
         }
-        Assignment::Hamerly => {
-            let k = cfg.k;
-            let mut upper = vec![0.0; n];
-            let mut lower = vec![0.0; n];
-            let mut half_sep = vec![0.0; k];
-            // Relative slack so that rounding in the bounds never skips a point whose nearest
-            // centre is in doubt; such points get the exact search of the naive path.
-            const SLACK: f64 = 1e-9;
-            let mut first = true;
-            while iterations < cfg.max_iter {
-                iterations += 1;
-                let mut changed = false;
-                for (a, c) in centers.chunks_exact(d).enumerate() {
-                    let mut m = f64::INFINITY;
-                    for (b, c2) in centers.chunks_exact(d).enumerate() {
-                        if a != b {
-                            m = m.min(sqdist(c, c2));
-                        }
+        let (centers_ref, moved_ref, half_ref) = (&centers, &moved, &half_sep);
+        let changed: usize = crate::par::zip_chunks_mut(&mut pts, CHUNK, &mut acc, |ci, chunk, sums| {
+            let mut changed = 0;
+            for (j, st) in chunk.iter_mut().enumerate() {
+                let i = ci * CHUNK + j;
+                let x = &data[i * d..(i + 1) * d];
+                if hamerly && !full_search {
+                    let a = st.a as usize;
+                    st.upper += moved_ref[a];
+                    st.lower -= if a == m1_at { m2 } else { m1 };
+                    let m = half_ref[a].max(st.lower);
+                    if st.upper * (1.0 + SLACK) < m {
+                        continue;
                     }
-                    half_sep[a] = 0.5 * m.sqrt();
-                }
-                for (i, x) in data.chunks_exact(d).enumerate() {
-                    if !first {
-                        let a = assign[i];
-                        let m = half_sep[a].max(lower[i]);
-                        if upper[i] * (1.0 + SLACK) < m {
-                            continue;
-                        }
-                        upper[i] = sqdist(x, &centers[a * d..(a + 1) * d]).sqrt();
-                        if upper[i] * (1.0 + SLACK) < m {
-                            continue;
-                        }
-                    }
-                    let (a, b1, b2) = nearest_two(x, &centers, d);
-                    if assign[i] != a {
-                        assign[i] = a;
-                        changed = true;
-                    }
-                    upper[i] = b1.sqrt();
-                    lower[i] = b2.sqrt();
-                }
-                first = false;
-                if !changed {
-                    converged = true;
-                    break;
-                }
-                let old = centers.clone();
-                let r = update_centers(data, d, &mut assign, &mut centers);
-                reseeds += r;
-                if r > 0 {
-                    // A re-seeded cluster invalidates the bounds; search every point next time.
-                    first = true;
-                    continue;
-                }
-                let moved: Vec<f64> = old
-                    .chunks_exact(d)
-                    .zip(centers.chunks_exact(d))
-                    .map(|(o, c)| sqdist(o, c).sqrt())
-                    .collect();
-                let (mut m1, mut m1_at, mut m2) = (0.0, usize::MAX, 0.0);
-                for (j, &p) in moved.iter().enumerate() {
-                    if p > m1 {
-                        m2 = m1;
-                        m1 = p;
-                        m1_at = j;
-                    } else if p > m2 {
-                        m2 = p;
+                    st.upper = sqdist(x, &centers_ref[a * d..(a + 1) * d]).sqrt();
+                    if st.upper * (1.0 + SLACK) < m {
+                        continue;
                     }
                 }
-                for i in 0..n {
-                    let a = assign[i];
-                    upper[i] += moved[a];
-                    lower[i] -= if a == m1_at { m2 } else { m1 };
+                let (a, b1, b2) = nearest_two(x, centers_ref, d);
+                st.upper = b1.sqrt();
+                st.lower = b2.sqrt();
+                if st.a != a as u32 {
+                    if st.a != UNASSIGNED {
+                        sums.add(st.a as usize, x, -1.0);
+                    }
+                    sums.add(a, x, 1.0);
+                    st.a = a as u32;
+                    changed += 1;
+                }
+            }
+            changed
+        })
+        .into_iter()
+        .sum();
+        if changed == 0 {
+            converged = true;
+            break;
+        }
+        let old = centers.clone();
+        let mut counts = vec![0usize; k];
+        let mut sums = vec![0.0; k * d];
+        for a in &acc {
+            for c in 0..k {
+                counts[c] += a.counts[c];
+            }
+            for (s, v) in sums.iter_mut().zip(&a.sums) {
+                *s += v;
+            }
+        }
+        for c in 0..k {
+            if counts[c] > 0 {
+                for j in 0..d {
+                    centers[c * d + j] = sums[c * d + j] / counts[c] as f64;
                 }
             }
         }
+        full_search = false;
+        for c in 0..k {
+            if counts[c] == 0 {
+                // MATLAB's 'singleton': the point farthest from its centroid starts the cluster.
+                let mut far = None;
+                let mut best = -1.0;
+                for (i, x) in data.chunks_exact(d).enumerate() {
+                    let a = pts[i].a as usize;
+                    if counts[a] < 2 {
+                        continue;
+                    }
+                    let s = sqdist(x, &centers[a * d..(a + 1) * d]);
+                    if s > best {
+                        best = s;
+                        far = Some(i);
+                    }
+                }
+                let Some(i) = far else { continue };
+                let x = &data[i * d..(i + 1) * d];
+                let a = pts[i].a as usize;
+                acc[i / CHUNK].add(a, x, -1.0);
+                acc[i / CHUNK].add(c, x, 1.0);
+                counts[a] -= 1;
+                counts[c] = 1;
+                pts[i].a = c as u32;
+                centers[c * d..(c + 1) * d].copy_from_slice(x);
+                reseeds += 1;
+                full_search = true; // the bounds no longer hold
+            }
+        }
+        for (j, (o, c)) in old.chunks_exact(d).zip(centers.chunks_exact(d)).enumerate() {
+            moved[j] = sqdist(o, c).sqrt();
+        }
+        (m1, m1_at, m2) = (0.0, usize::MAX, 0.0);
+        for (j, &p) in moved.iter().enumerate() {
+            if p > m1 {
+                m2 = m1;
+                m1 = p;
+                m1_at = j;
+            } else if p > m2 {
+                m2 = p;
+            }
+        }
     }
-    Ok(KMeansResult {
-        centers,
-        d,
-        iterations,
-        converged,
-        reseeds,
-    })
+    Ok(KMeansResult { centers, d, iterations, converged, reseeds })
 }

@@ -15,6 +15,7 @@ pub mod data;
 pub mod fit;
 pub mod kmeans;
 pub mod lqr;
+pub mod math;
 pub mod metrics;
 pub mod model;
 pub mod observables;

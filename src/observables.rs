@@ -142,17 +142,21 @@ impl Observables {
         out[..N_STATE].copy_from_slice(z);
         let v = self.rbf_input(z);
         let d = v.len();
-        for (i, c) in self.centers.chunks_exact(d).enumerate() {
+        let g = &mut out[N_STATE..];
+        // Distances first, then one vectorisable pass each for the radial map and the exp.
+        for (gi, c) in g.iter_mut().zip(self.centers.chunks_exact(d)) {
             let mut r2 = 0.0;
             for j in 0..d {
                 let e = v[j] - c[j];
                 r2 += e * e;
             }
-            out[N_STATE + i] = match self.kernel {
-                Kernel::Authors => libm::exp(-libm::sqrt(r2) / self.eps2),
-                Kernel::Gaussian => libm::exp(-r2 / self.eps2),
-            };
+            *gi = r2;
         }
+        match self.kernel {
+            Kernel::Authors => g.iter_mut().for_each(|x| *x = -x.sqrt() / self.eps2),
+            Kernel::Gaussian => g.iter_mut().for_each(|x| *x = -*x / self.eps2),
+        }
+        crate::math::exp_in_place(g);
     }
 
     /// ψ(z) as a new vector.

@@ -198,8 +198,7 @@ pub fn contact(p: &Params, z: &State) -> Contact {
 #[inline]
 pub fn vector_field(p: &Params, z: &State, u: f64) -> State {
     let [_, th, xd, thd, f] = *z;
-    let s = libm::sin(th);
-    let c = libm::cos(th);
+    let (s, c) = libm::sincos(th);
     let fw = contact_with_sin(p, z[0], s).net();
     // Mass matrix H (paper eqs. 33–34).
     let h11 = p.m_c + p.m_p;
@@ -276,6 +275,18 @@ pub fn step(p: &Params, z: &State, u: f64, dt: f64, integrator: Integrator) -> S
             let k4 = vector_field(p, &z4, u);
             std::array::from_fn(|i| z[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
         }
+    }
+}
+
+/// Time of sample k: k/(1/Δt) when 1/Δt is an integer (so t prints as 0.03, not
+/// 0.030000000000000002), else k·Δt.
+#[inline]
+pub fn time(k: usize, dt: f64) -> f64 {
+    let inv = 1.0 / dt;
+    if (inv - inv.round()).abs() < 1e-9 {
+        k as f64 / inv.round()
+    } else {
+        k as f64 * dt
     }
 }
 

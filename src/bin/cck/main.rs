@@ -1,0 +1,537 @@
+//! `cck`: the command-line face of the core — simulate, evaluate, fit, train, reproduce.
+//! Output contract: see README.md ("The `cck` CLI"). Data go to stdout, messages to stderr;
+//! a bad flag exits with status 2 and a message that names it and what is allowed.
+
+mod plot;
+mod reproduce;
+
+use cck_lab::closed_loop::{closed_loop, open_loop, run_batch_with_progress, Controller, SimConfig, Trajectory};
+use cck_lab::data::{read_pairs_csv, DataRanges};
+use cck_lab::fit::{fit_cck, fit_dmdc, FitMethod, FitOptions};
+use cck_lab::lqr::{dlqr, paper_q_diag, PAPER_R};
+use cck_lab::metrics::summarize;
+use cck_lab::model::{rows_of, Diagnostics, Model, FORMAT};
+use cck_lab::observables::Kernel;
+use cck_lab::pipeline::{native_clock, train, CentersFrom, Stage, TrainConfig};
+use cck_lab::plant::{time, Integrator, Params, Scenario, State, DT};
+use cck_lab::rng::IcGenerator;
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "cck", version, about = "Actuator pre-filtering for Control-Coherent Koopman (CCK) LQR: \
+simulate the cart-pole with compliant walls, train and evaluate Koopman LQR controllers, reproduce the paper")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate the true plant; prints CSV `k,t,x,theta,xdot,thetadot,F,u` (N rows).
+    Simulate(SimulateArgs),
+    /// Closed-loop trial batch by seed; prints the paper's metrics as JSON.
+    Evaluate(EvaluateArgs),
+    /// Fit A (and B for DMDc) on a pairs CSV with the centres of a model; prints the model JSON.
+    Fit(FitArgs),
+    /// The whole pipeline: data, k-means++ centres, fit, DARE; writes a model file.
+    Train(TrainArgs),
+    /// Regenerate the paper's figures (4–9) and the §IV.B table from the authors' models.
+    Reproduce(ReproduceArgs),
+}
+
+/// Plant parameters; defaults are the paper's for the chosen scenario.
+#[derive(Args, Clone)]
+struct PlantArgs {
+    /// Scenario: canonical, walls, walls-spring.
+    #[arg(long, value_parser = parse_scenario)]
+    scenario: Scenario,
+    /// Pre-filter time constant T in seconds (> Δt = 0.01).
+    #[arg(long, value_parser = parse_tau)]
+    tau: f64,
+    /// Integrator of the true plant: euler (the authors') or rk4.
+    #[arg(long, default_value = "euler", value_parser = parse_integrator)]
+    integrator: Integrator,
+    /// Wall positions LEFT,RIGHT in m (0,0 disables the walls).
+    #[arg(long, value_name = "LEFT,RIGHT", allow_hyphen_values = true, value_parser = parse_pair)]
+    walls: Option<(f64, f64)>,
+    /// Wall stiffness k_w in N/m.
+    #[arg(long, value_parser = parse_nonneg)]
+    k_wall: Option<f64>,
+    /// Torsional spring k_t in N·m/rad.
+    #[arg(long, value_parser = parse_nonneg)]
+    k_t: Option<f64>,
+    /// Torsional damper b_t in N·m·s/rad.
+    #[arg(long, value_parser = parse_nonneg)]
+    b_t: Option<f64>,
+    /// Tip mass m_p in kg.
+    #[arg(long, value_parser = parse_pos)]
+    m_pole: Option<f64>,
+    /// Cart mass m_c in kg.
+    #[arg(long, value_parser = parse_pos)]
+    m_cart: Option<f64>,
+    /// Pole length l in m.
+    #[arg(long, value_parser = parse_pos)]
+    length: Option<f64>,
+    /// Gravity g in m/s².
+    #[arg(long, value_parser = parse_nonneg)]
+    gravity: Option<f64>,
+}
+
+impl PlantArgs {
+    fn params(&self) -> Result<Params, String> {
+        let mut p = Params::scenario(self.scenario, self.tau);
+        if let Some((l, r)) = self.walls {
+            p.x_left = l;
+            p.x_right = r;
+        }
+        macro_rules! set {
+            ($f:ident, $v:expr) => {
+                if let Some(v) = $v {
+                    p.$f = v;
+                }
+            };
+        }
+        set!(k_w, self.k_wall);
+        set!(k_t, self.k_t);
+        set!(b_t, self.b_t);
+        set!(m_p, self.m_pole);
+        set!(m_c, self.m_cart);
+        set!(l, self.length);
+        set!(g, self.gravity);
+        p.validate()?;
+        Ok(p)
+    }
+}
+
+#[derive(Args)]
+struct SimulateArgs {
+    #[command(flatten)]
+    plant: PlantArgs,
+    /// Initial state x,theta,xdot,thetadot,F (negative values as typed: --x0 -0.1,0.2,0,0,0).
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_state)]
+    x0: State,
+    /// Number of samples N (rows printed).
+    #[arg(long, value_parser = parse_steps)]
+    steps: usize,
+    /// Open-loop command: zero, or sine:AMP:FREQ_HZ (u_k = AMP·sin(2π·FREQ·t_k)). Ignored with --model.
+    #[arg(long, default_value = "zero", allow_hyphen_values = true, value_parser = parse_input)]
+    input: Input,
+    /// Close the loop with this model's gain (K, or K_stored in the authors' files).
+    #[arg(long)]
+    model: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy)]
+enum Input {
+    Zero,
+    Sine { amp: f64, freq: f64 },
+}
+
+#[derive(Args)]
+struct EvaluateArgs {
+    /// Model file (the project's or the authors' JSON).
+    #[arg(long)]
+    model: PathBuf,
+    #[command(flatten)]
+    plant: PlantArgs,
+    /// Initial-condition generator: canonical, walls, walls-spring (F0 = r5), fig6 (F0 = r5 − ½).
+    #[arg(long, value_parser = parse_ics)]
+    ics: IcGenerator,
+    /// First seed; trial i uses MATLAB rng(seed_from + i).
+    #[arg(long, default_value_t = 0)]
+    seed_from: u32,
+    /// Number of trials.
+    #[arg(long, value_parser = parse_count)]
+    trials: usize,
+    /// Samples per trial (1200 = 12 s, 600 = 6 s).
+    #[arg(long, value_parser = parse_steps)]
+    steps: usize,
+    /// Also write one row per trial: seed,finite,lqr_cost,mse_full,mse_pos.
+    #[arg(long)]
+    per_trial: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct FitArgs {
+    /// Pairs CSV with header x,theta,xdot,thetadot,F,u,x_next,theta_next,xdot_next,thetadot_next,F_next.
+    #[arg(long)]
+    data: PathBuf,
+    /// Model whose centres, ε, kernel and nox are used.
+    #[arg(long)]
+    centers_from: PathBuf,
+    /// Pre-filter time constant T (s): B = Δt/T in the filter row (CCK).
+    #[arg(long, value_parser = parse_tau)]
+    tau: f64,
+    /// cck (analytic B) or dmdc (B from the data's u column).
+    #[arg(long, default_value = "cck", value_parser = parse_method)]
+    method: FitMethod,
+    /// Tikhonov regularisation of the fit (0 = the paper's least squares).
+    #[arg(long, default_value_t = 0.0, value_parser = parse_nonneg)]
+    ridge: f64,
+    /// Write the model here as well as to stdout.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    #[command(flatten)]
+    plant: PlantArgs,
+    /// Number of RBF observables M (≥ 1).
+    #[arg(long, value_parser = parse_count)]
+    observables: usize,
+    /// RBF dilation ε (> 0).
+    #[arg(long, value_parser = parse_pos)]
+    dilation: f64,
+    /// Number of sampled states N.
+    #[arg(long, default_value_t = 50_000, value_parser = parse_count)]
+    samples: usize,
+    /// Seed of the data and k-means++ (MATLAB rng).
+    #[arg(long, default_value_t = 1)]
+    seed: u32,
+    /// cck (analytic B, passive data) or dmdc (B from passive + actuated data).
+    #[arg(long, default_value = "cck", value_parser = parse_method)]
+    method: FitMethod,
+    /// Observable kernel: authors (exp(−‖v−c‖/ε²), the paper's) or gaussian (exp(−‖v−c‖²/ε²)).
+    #[arg(long, default_value = "authors", value_parser = parse_kernel)]
+    kernel: Kernel,
+    /// Cluster the centres on next-states (the authors') or states.
+    #[arg(long, default_value = "next-states", value_parser = parse_centers_from)]
+    centers_on: CentersFrom,
+    /// Tikhonov regularisation of the fit (0 = the paper's least squares).
+    #[arg(long, default_value_t = 0.0, value_parser = parse_nonneg)]
+    ridge: f64,
+    /// Widen the data ranges about their centres by this factor (1 = the paper's).
+    #[arg(long, default_value_t = 1.0, value_parser = parse_pos)]
+    widen: f64,
+    /// Maximum Lloyd iterations of k-means.
+    #[arg(long, default_value_t = 100, value_parser = parse_count)]
+    kmeans_max_iter: usize,
+    /// Output model file (JSON).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct ReproduceArgs {
+    /// Output folder (created): figures as SVG + CSV, the §IV.B table, summary.md.
+    #[arg(long)]
+    out: PathBuf,
+    /// Folder of the authors' models.
+    #[arg(long, default_value = "../shared/reference/models")]
+    models: PathBuf,
+}
+
+fn parse_scenario(s: &str) -> Result<Scenario, String> {
+    s.parse()
+}
+fn parse_integrator(s: &str) -> Result<Integrator, String> {
+    s.parse()
+}
+fn parse_ics(s: &str) -> Result<IcGenerator, String> {
+    s.parse()
+}
+fn parse_method(s: &str) -> Result<FitMethod, String> {
+    s.parse()
+}
+fn parse_kernel(s: &str) -> Result<Kernel, String> {
+    s.parse()
+}
+fn parse_centers_from(s: &str) -> Result<CentersFrom, String> {
+    match s {
+        "next-states" => Ok(CentersFrom::NextStates),
+        "states" => Ok(CentersFrom::States),
+        _ => Err(format!("'{s}' is not allowed; use next-states or states")),
+    }
+}
+fn parse_num(s: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|_| format!("'{s}' is not a number"))?;
+    if !v.is_finite() {
+        return Err(format!("'{s}' is not finite; a finite number is required"));
+    }
+    Ok(v)
+}
+fn parse_pos(s: &str) -> Result<f64, String> {
+    let v = parse_num(s)?;
+    if v <= 0.0 {
+        return Err(format!("{v} is not allowed: it must be > 0"));
+    }
+    Ok(v)
+}
+fn parse_nonneg(s: &str) -> Result<f64, String> {
+    let v = parse_num(s)?;
+    if v < 0.0 {
+        return Err(format!("{v} is not allowed: it must be >= 0"));
+    }
+    Ok(v)
+}
+fn parse_tau(s: &str) -> Result<f64, String> {
+    let v = parse_num(s)?;
+    if v <= DT {
+        return Err(format!(
+            "T = {v} s is not allowed: the pre-filter time constant must be > Δt = {DT} s (at T ≤ Δt the Euler filter is unstable)"
+        ));
+    }
+    Ok(v)
+}
+fn parse_count(s: &str) -> Result<usize, String> {
+    let v: usize = s.trim().parse().map_err(|_| format!("'{s}' is not a whole number"))?;
+    if v == 0 {
+        return Err("0 is not allowed: it must be at least 1".into());
+    }
+    Ok(v)
+}
+fn parse_steps(s: &str) -> Result<usize, String> {
+    let v = parse_count(s)?;
+    if v > 100_000_000 {
+        return Err(format!("{v} samples is not allowed: at most 100000000"));
+    }
+    Ok(v)
+}
+fn parse_pair(s: &str) -> Result<(f64, f64), String> {
+    let v: Vec<&str> = s.split(',').collect();
+    if v.len() != 2 {
+        return Err(format!("'{s}' must be two numbers LEFT,RIGHT"));
+    }
+    Ok((parse_num(v[0])?, parse_num(v[1])?))
+}
+fn parse_state(s: &str) -> Result<State, String> {
+    let v: Vec<&str> = s.split(',').collect();
+    if v.len() != 5 {
+        return Err(format!("'{s}' has {} values; the state needs 5: x,theta,xdot,thetadot,F", v.len()));
+    }
+    let mut z = [0.0; 5];
+    for (i, t) in v.iter().enumerate() {
+        z[i] = parse_num(t)?;
+    }
+    Ok(z)
+}
+fn parse_input(s: &str) -> Result<Input, String> {
+    if s == "zero" {
+        return Ok(Input::Zero);
+    }
+    let parts: Vec<&str> = s.split(':').collect();
+    if parts.len() == 3 && parts[0] == "sine" {
+        return Ok(Input::Sine { amp: parse_num(parts[1])?, freq: parse_num(parts[2])? });
+    }
+    Err(format!("'{s}' is not allowed; use zero or sine:AMP:FREQ_HZ (e.g. sine:5:0.5)"))
+}
+
+fn read_model(path: &Path) -> Result<Model, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read model '{}': {e}", path.display()))?;
+    Model::from_json(&text).map_err(|e| format!("model '{}': {e}", path.display()))
+}
+
+fn check_model_tau(model: &Model, tau: f64) {
+    if (model.tau - tau).abs() > 1e-9 * tau {
+        eprintln!(
+            "note: the model was built for T = {} s; the plant runs with --tau {} s",
+            model.tau, tau
+        );
+    }
+}
+
+fn print_trajectory(t: &Trajectory, dt: f64) -> std::io::Result<()> {
+    let stdout = std::io::stdout();
+    let mut w = std::io::BufWriter::new(stdout.lock());
+    writeln!(w, "k,t,x,theta,xdot,thetadot,F,u")?;
+    for (k, (z, u)) in t.z.iter().zip(&t.u).enumerate() {
+        // Rust's f64 Display is the shortest string that parses back to the same double.
+        writeln!(w, "{k},{},{},{},{},{},{},{}", time(k, dt), z[0], z[1], z[2], z[3], z[4], u)?;
+    }
+    w.flush()
+}
+
+fn simulate(a: SimulateArgs) -> Result<(), String> {
+    let params = a.plant.params()?;
+    let cfg = SimConfig { params, integrator: a.plant.integrator, dt: DT, steps: a.steps };
+    let traj = match &a.model {
+        Some(path) => {
+            let model = read_model(path)?;
+            check_model_tau(&model, a.plant.tau);
+            closed_loop(&cfg, &Controller::from_model(&model), a.x0)
+        }
+        None => match a.input {
+            Input::Zero => open_loop(&cfg, a.x0, |_, _| 0.0),
+            Input::Sine { amp, freq } => {
+                open_loop(&cfg, a.x0, |_, t| amp * (2.0 * std::f64::consts::PI * freq * t).sin())
+            }
+        },
+    };
+    print_trajectory(&traj, DT).map_err(|e| format!("writing output: {e}"))?;
+    if let Some(k) = traj.diverged_at {
+        eprintln!("warning: the state became non-finite at sample {k} (t = {} s); later rows are NaN", time(k, DT));
+    }
+    Ok(())
+}
+
+fn bar(len: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    pb.set_style(
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} ({eta})").unwrap().progress_chars("=> "),
+    );
+    pb.set_message(what.to_owned());
+    pb
+}
+
+fn evaluate(a: EvaluateArgs) -> Result<(), String> {
+    let model = read_model(&a.model)?;
+    let params = a.plant.params()?;
+    check_model_tau(&model, a.plant.tau);
+    let last = a.seed_from as u64 + a.trials as u64 - 1;
+    if last > u32::MAX as u64 {
+        return Err(format!("--seed-from {} with --trials {} exceeds the largest seed {}", a.seed_from, a.trials, u32::MAX));
+    }
+    let seeds: Vec<u32> = (0..a.trials as u32).map(|i| a.seed_from + i).collect();
+    let cfg = SimConfig { params, integrator: a.plant.integrator, dt: DT, steps: a.steps };
+    let pb = bar(a.trials as u64, "trials");
+    let trials = run_batch_with_progress(&cfg, &model, a.ics, &seeds, false, &|| pb.inc(1));
+    pb.finish_and_clear();
+    let s = summarize(&trials);
+    if let Some(path) = &a.per_trial {
+        let mut out = String::from("seed,finite,lqr_cost,mse_full,mse_pos\n");
+        for t in &trials {
+            let m = &t.metrics;
+            out.push_str(&format!("{},{},{},{},{}\n", t.seed, u8::from(m.finite), m.lqr_cost, m.mse_full, m.mse_pos));
+        }
+        std::fs::write(path, out).map_err(|e| format!("cannot write --per-trial '{}': {e}", path.display()))?;
+    }
+    let mut v = serde_json::to_value(&s).unwrap();
+    let o = v.as_object_mut().unwrap();
+    o.insert("scenario".into(), a.plant.scenario.name().into());
+    o.insert("tau".into(), a.plant.tau.into());
+    o.insert("ics".into(), a.ics.name().into());
+    o.insert("seed_from".into(), a.seed_from.into());
+    o.insert("steps".into(), a.steps.into());
+    o.insert("model".into(), a.model.display().to_string().into());
+    println!("{}", serde_json::to_string_pretty(&v).unwrap());
+    Ok(())
+}
+
+fn fit(a: FitArgs) -> Result<(), String> {
+    let text = std::fs::read_to_string(&a.data).map_err(|e| format!("cannot read --data '{}': {e}", a.data.display()))?;
+    let pairs = read_pairs_csv(&text).map_err(|e| format!("--data '{}': {e}", a.data.display()))?;
+    let base = read_model(&a.centers_from)?;
+    let obs = base.observables();
+    let opts = FitOptions { ridge: a.ridge };
+    let fit = match a.method {
+        FitMethod::Cck => fit_cck(&obs, &pairs, a.tau, DT, &opts),
+        FitMethod::Dmdc => fit_dmdc(&obs, &pairs, DT, &opts),
+    }
+    .map_err(|e| format!("fit: {e}"))?;
+    let n = obs.lifted_dim();
+    let q_diag = paper_q_diag(n);
+    let q = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&q_diag));
+    let lqr = dlqr(&fit.a, &fit.b, &q, &nalgebra::DMatrix::from_element(1, 1, PAPER_R));
+    let model = Model {
+        format: FORMAT.into(),
+        method: a.method,
+        scenario: base.scenario,
+        tau: a.tau,
+        dt: DT,
+        kernel: base.kernel,
+        epsilon: base.epsilon,
+        nox: base.nox,
+        centers: base.centers.clone(),
+        a: rows_of(&fit.a),
+        b: fit.b.iter().copied().collect(),
+        k: lqr.as_ref().map(|s| s.k.iter().copied().collect()).unwrap_or_default(),
+        q_diag,
+        r: PAPER_R,
+        training: None,
+        diagnostics: Some(Diagnostics {
+            gram_condition: fit.solve.condition.is_finite().then_some(fit.solve.condition),
+            used_pinv: fit.solve.used_pinv,
+            rank: fit.solve.rank,
+            dare_residual: lqr.as_ref().map(|s| s.residual).unwrap_or(f64::NAN),
+            closed_loop_radius: lqr.as_ref().map(|s| s.closed_loop_radius).unwrap_or(f64::NAN),
+        }),
+        source: Some(format!("cck fit --data {}", a.data.display())),
+    };
+    let mut v = serde_json::to_value(&model).unwrap();
+    if let Err(e) = &lqr {
+        v["K"] = serde_json::Value::Null;
+        v["lqr_error"] = e.to_string().into();
+    }
+    let text = serde_json::to_string_pretty(&v).unwrap();
+    println!("{text}");
+    if let Some(out) = &a.out {
+        std::fs::write(out, &text).map_err(|e| format!("cannot write --out '{}': {e}", out.display()))?;
+    }
+    match lqr {
+        Ok(_) => Ok(()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+fn train_cmd(a: TrainArgs) -> Result<(), String> {
+    let params = a.plant.params()?;
+    let mut cfg = TrainConfig::paper(a.plant.scenario, a.plant.tau, a.observables, a.dilation, a.samples, a.seed);
+    cfg.params = params;
+    cfg.ranges = DataRanges::paper(&params).widened(a.widen);
+    cfg.nox = !params.walls_enabled();
+    cfg.integrator = a.plant.integrator;
+    cfg.method = a.method;
+    cfg.kernel = a.kernel;
+    cfg.centers_from = a.centers_on;
+    cfg.fit.ridge = a.ridge;
+    cfg.kmeans_max_iter = a.kmeans_max_iter;
+    let pb = bar(4, "training");
+    let clock = native_clock();
+    let result = train(&cfg, &clock, &mut |stage| {
+        pb.set_message(match stage {
+            Stage::Data => "data",
+            Stage::Centers => "k-means++",
+            Stage::Fit => "fit",
+            Stage::Lqr => "DARE",
+        });
+        pb.inc(1);
+    });
+    pb.finish_and_clear();
+    let trained = result.map_err(|e| e.to_string())?;
+    std::fs::write(&a.out, trained.model.to_json()).map_err(|e| format!("cannot write --out '{}': {e}", a.out.display()))?;
+    let t = trained.times;
+    eprintln!(
+        "trained {} model: T = {} s, M = {}, ε = {}, N = {}, seed {} → {}\n  data {:.1} ms · k-means++ {:.1} ms ({} iterations) · fit {:.1} ms · DARE {:.1} ms · total {:.1} ms\n  cond(Y0·Y0ᵀ) = {:.3e}{}, DARE residual {:.1e}, spectral radius of A − BK {:.6}",
+        cfg.method,
+        cfg.params.tau,
+        cfg.observables,
+        cfg.dilation,
+        cfg.samples,
+        cfg.seed,
+        a.out.display(),
+        t.data_ms,
+        t.centers_ms,
+        trained.kmeans.iterations,
+        t.fit_ms,
+        t.lqr_ms,
+        t.total_ms,
+        trained.model.diagnostics.as_ref().and_then(|d| d.gram_condition).unwrap_or(f64::INFINITY),
+        if trained.model.diagnostics.as_ref().is_some_and(|d| d.used_pinv) { " (pseudo-inverse)" } else { "" },
+        trained.lqr.residual,
+        trained.lqr.closed_loop_radius
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.command {
+        Command::Simulate(a) => simulate(a),
+        Command::Evaluate(a) => evaluate(a),
+        Command::Fit(a) => fit(a),
+        Command::Train(a) => train_cmd(a),
+        Command::Reproduce(a) => reproduce::run(&a.out, &a.models),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

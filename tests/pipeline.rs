@@ -1,0 +1,98 @@
+//! The fresh pipeline end to end, without any stored model: data → k-means++ → fit → DARE →
+//! closed loop on the true plant; model files round-trip; bad settings are named.
+
+use cck_lab::closed_loop::{run_batch, SimConfig};
+use cck_lab::fit::FitMethod;
+use cck_lab::metrics::summarize;
+use cck_lab::model::Model;
+use cck_lab::pipeline::{train, TrainConfig, TrainError};
+use cck_lab::plant::{Integrator, Params, Scenario, DT};
+use cck_lab::rng::IcGenerator;
+
+fn success(model: &Model, scenario: Scenario) -> f64 {
+    let cfg = SimConfig { params: Params::scenario(scenario, model.tau), integrator: Integrator::Euler, dt: DT, steps: 1200 };
+    let seeds: Vec<u32> = (0..100).collect();
+    summarize(&run_batch(&cfg, model, IcGenerator::for_scenario(scenario), &seeds, false)).frac_mse_below_1
+}
+
+fn trained(cfg: &TrainConfig) -> Model {
+    train(cfg, &|| 0.0, &mut |_| {}).unwrap_or_else(|e| panic!("{e}")).model
+}
+
+#[test]
+fn walls_spring_paper_settings_stabilise_the_true_plant() {
+    let m = trained(&TrainConfig::paper(Scenario::WallsSpring, 2.0, 9, 1.1, 50_000, 1));
+    assert!(!m.nox && m.m() == 9 && m.lifted_dim() == 14);
+    // B is analytic: Δt/T in the filter row only (SPEC §8.3).
+    assert_eq!(m.b.iter().filter(|&&b| b != 0.0).count(), 1);
+    assert_eq!(m.b[4], DT / 2.0);
+    // The regressed filter row is the exact Euler filter (passive data).
+    assert!((m.a[4][4] - (1.0 - DT / 2.0)).abs() < 1e-12);
+    let s = success(&m, Scenario::WallsSpring);
+    assert!(s >= 0.9, "full-state MSE < 1 in only {:.0} % of trials", 100.0 * s);
+}
+
+#[test]
+fn canonical_paper_settings_stabilise_the_true_plant() {
+    let m = trained(&TrainConfig::paper(Scenario::Canonical, 2.0, 3, 6.0, 50_000, 1));
+    assert!(m.nox);
+    // x is not lifted: the inserted row x⁺ = x + Δt·ẋ and a zero first column (SPEC §8.1).
+    assert_eq!(m.a[0][..3], [1.0, 0.0, DT]);
+    assert!(m.a.iter().skip(1).all(|row| row[0] == 0.0));
+    let s = success(&m, Scenario::Canonical);
+    assert!(s >= 0.9, "full-state MSE < 1 in only {:.0} % of trials", 100.0 * s);
+}
+
+#[test]
+fn dmdc_identifies_b_from_data() {
+    let mut cfg = TrainConfig::paper(Scenario::WallsSpring, 2.0, 9, 1.1, 20_000, 3);
+    cfg.method = FitMethod::Dmdc;
+    let m = trained(&cfg);
+    // The filter equation is linear, so DMDc recovers B(5) = Δt/T exactly up to rounding.
+    assert!((m.b[4] - DT / 2.0).abs() < 1e-10, "B(5) = {}", m.b[4]);
+    assert!(m.k.iter().all(|k| k.is_finite()));
+}
+
+#[test]
+fn retraining_is_deterministic_whatever_the_thread_count() {
+    let cfg = TrainConfig::paper(Scenario::Walls, 2.0, 6, 2.1, 12_000, 9);
+    let a = trained(&cfg);
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let b = one.install(|| trained(&cfg));
+    assert_eq!(a, b);
+}
+
+#[test]
+fn models_round_trip_through_json_exactly() {
+    let m = trained(&TrainConfig::paper(Scenario::Walls, 2.0, 4, 2.1, 5_000, 2));
+    let back = Model::from_json(&m.to_json()).unwrap();
+    assert_eq!(m, back);
+}
+
+#[test]
+fn bad_settings_are_named_with_what_is_allowed() {
+    let base = TrainConfig::paper(Scenario::Canonical, 2.0, 3, 6.0, 1_000, 1);
+    let err = |f: &dyn Fn(&mut TrainConfig)| {
+        let mut c = base.clone();
+        f(&mut c);
+        match train(&c, &|| 0.0, &mut |_| {}) {
+            Err(TrainError::Config(s)) => s,
+            other => panic!("expected a config error, got {:?}", other.map(|t| t.model.m())),
+        }
+    };
+    assert!(err(&|c| c.params.tau = 0.01).contains("larger than Δt"));
+    assert!(err(&|c| c.observables = 0).contains("at least 1"));
+    assert!(err(&|c| c.dilation = 0.0).contains("ε"));
+    assert!(err(&|c| c.samples = 4).contains("at least 5 + M"));
+    assert!(err(&|c| c.dilation = f64::NAN).contains("finite"));
+}
+
+#[test]
+fn tiny_dilation_is_reported_not_silently_wrong() {
+    // ε = 0.01: every RBF underflows to 0 on the data; the fit must say so or stay finite.
+    let cfg = TrainConfig::paper(Scenario::Walls, 2.0, 5, 0.01, 2_000, 1);
+    match train(&cfg, &|| 0.0, &mut |_| {}) {
+        Ok(t) => assert!(t.model.a.iter().flatten().all(|v| v.is_finite()) && t.model.diagnostics.unwrap().used_pinv),
+        Err(e) => assert!(!e.to_string().is_empty()),
+    }
+}
