@@ -1,1 +1,73 @@
-fn main() {}
+//! Project tasks, the Rust convention (`cargo xtask …`, alias in .cargo/config.toml).
+//!
+//! - `cargo xtask test`  — every test: native (unit, reference, CLI, pipeline), the wasm build
+//!   of the core, and whatever the browser layer adds. Installs what a fresh machine lacks.
+//! - `cargo xtask serve` — builds the browser app and serves it on http://127.0.0.1:$PORT.
+//!
+//! Only std, so that the task runner itself builds in seconds.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+
+mod serve;
+mod setup;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+/// Runs a command in the repository root, echoing it; Err if it fails.
+pub fn run(cmd: &str, args: &[&str]) -> Result<(), String> {
+    run_env(cmd, args, &[])
+}
+
+pub fn run_env(cmd: &str, args: &[&str], env: &[(&str, &str)]) -> Result<(), String> {
+    eprintln!("xtask: $ {cmd} {}", args.join(" "));
+    let status = Command::new(cmd)
+        .args(args)
+        .envs(env.iter().copied())
+        .current_dir(root())
+        .status()
+        .map_err(|e| format!("cannot start '{cmd}': {e}"))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("'{cmd} {}' failed ({status})", args.join(" ")))
+    }
+}
+
+fn test(args: &[String]) -> Result<(), String> {
+    let t0 = std::time::Instant::now();
+    setup::wasm_target()?;
+    // Native: unit tests, the reference reproductions, the CLI contract, benches compile.
+    run("cargo", &["test", "--workspace", "--release", "--all-targets"])?;
+    run("cargo", &["test", "--release", "--doc"])?;
+    // The core is platform-free: it must build for the browser.
+    run("cargo", &["build", "--lib", "--release", "--target", "wasm32-unknown-unknown"])?;
+    if args.iter().any(|a| a == "--long") {
+        eprintln!("xtask: long mode: seed sweep of the fresh pipeline");
+        run("cargo", &["test", "--release", "--test", "pipeline", "--", "--ignored"])?;
+    }
+    eprintln!("xtask: all tests passed in {:.0} s", t0.elapsed().as_secs_f64());
+    Ok(())
+}
+
+fn usage() -> String {
+    "usage: cargo xtask <test [--long] | serve [--port PORT]>".into()
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let r = match args.first().map(String::as_str) {
+        Some("test") => test(&args[1..]),
+        Some("serve") => serve::serve(&args[1..]),
+        _ => Err(usage()),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xtask: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
