@@ -46,8 +46,17 @@ impl KMeansResult {
 
 #[inline]
 fn sqdist(a: &[f64], b: &[f64]) -> f64 {
+    sqdist_n::<0>(a, b)
+}
+
+/// Squared distance with the dimension fixed at compile time (D > 0) so the loop unrolls;
+/// D = 0 takes the slices' length.
+#[inline(always)]
+fn sqdist_n<const D: usize>(a: &[f64], b: &[f64]) -> f64 {
+    let n = if D == 0 { a.len() } else { D };
+    let (a, b) = (&a[..n], &b[..n]);
     let mut s = 0.0;
-    for j in 0..a.len() {
+    for j in 0..n {
         let e = a[j] - b[j];
         s += e * e;
     }
@@ -56,10 +65,10 @@ fn sqdist(a: &[f64], b: &[f64]) -> f64 {
 
 /// Nearest and second-nearest centre (squared distances); the first minimum wins ties.
 #[inline]
-fn nearest_two(x: &[f64], centers: &[f64], d: usize) -> (usize, f64, f64) {
+fn nearest_two<const D: usize>(x: &[f64], centers: &[f64], d: usize) -> (usize, f64, f64) {
     let (mut best, mut b1, mut b2) = (0usize, f64::INFINITY, f64::INFINITY);
     for (j, c) in centers.chunks_exact(d).enumerate() {
-        let s = sqdist(x, c);
+        let s = sqdist_n::<D>(x, c);
         if s < b1 {
             b2 = b1;
             b1 = s;
@@ -107,13 +116,15 @@ fn seed_pp(data: &[f64], d: usize, k: usize, rng: &mut MatlabRng) -> Vec<f64> {
     centers
 }
 
-/// Per-point state of the Lloyd iterations: assigned centre and Hamerly's bounds (distances,
-/// not squared) to the assigned and to the second-nearest centre.
+/// Per-point state of the Lloyd iterations: assigned centre, Hamerly's bounds (distances, not
+/// squared) to the assigned and to the second-nearest centre, and the cumulative largest
+/// centre drift when the lower bound was set (it is updated lazily, see `kmeans`).
 #[derive(Clone, Copy)]
 struct Point {
     a: u32,
     upper: f64,
     lower: f64,
+    snap_max: f64,
 }
 
 const UNASSIGNED: u32 = u32::MAX;
@@ -122,14 +133,17 @@ const UNASSIGNED: u32 = u32::MAX;
 /// result does not depend on the number of threads.
 const CHUNK: usize = 2048;
 
-/// Per-chunk cluster sums, updated incrementally when a point changes cluster.
+/// Per-chunk cluster sums (updated incrementally when a point changes cluster) and, per point,
+/// the drift G at which its bounds may stop proving its assignment (a flat array: scanning it
+/// is much cheaper than a priority queue).
 #[derive(Clone)]
-struct ChunkSums {
+struct Chunk {
     sums: Vec<f64>,
     counts: Vec<usize>,
+    expiry: Vec<f64>,
 }
 
-impl ChunkSums {
+impl Chunk {
     fn add(&mut self, c: usize, x: &[f64], sign: f64) {
         let d = x.len();
         for j in 0..d {
@@ -141,10 +155,40 @@ impl ChunkSums {
             self.counts[c] -= 1;
         }
     }
+
+    /// Point `j` is looked at again once the global drift G exceeds `at` (at the latest next
+    /// iteration when `at` is not above the current G).
+    fn schedule(&mut self, j: usize, at: f64) {
+        self.expiry[j] = at;
+    }
 }
 
+/// Relative and absolute slack so that rounding in the bounds never skips a point whose
+/// nearest centre is in doubt; such points get the exact search of the naive path.
+const SLACK: f64 = 1e-9;
+const SLACK_ABS: f64 = 1e-12;
+
 /// Clusters `data` (row-major, n × d) into `cfg.k` centres.
+///
+/// Hamerly's bounds, updated lazily. A point is correctly assigned while its distance u to
+/// its centre is below m = max(s_a, l), with s_a half the distance from its centre to the
+/// nearest other one and l the lower bound on the second-nearest distance. Per iteration u
+/// grows by at most the largest centre drift, and s_a and l shrink by at most as much, so the
+/// gap m − u shrinks by at most 2·(largest drift). With G = Σ 2·(largest drift), a point whose gap at time t₀
+/// was g is provably still correctly assigned while G − G(t₀) < g:  it is not touched
+/// until then (a scan of one number per point). After the first iterations only a few percent
+/// of the points are visited per iteration, which is what makes k-means on 50 000 samples
+/// take milliseconds. The naive path visits every point; both give the same assignments.
 pub fn kmeans(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng) -> Result<KMeansResult, String> {
+    // The RBF inputs are 4- or 5-dimensional: fix those at compile time.
+    match d {
+        4 => kmeans_n::<4>(data, d, cfg, rng),
+        5 => kmeans_n::<5>(data, d, cfg, rng),
+        _ => kmeans_n::<0>(data, d, cfg, rng),
+    }
+}
+
+fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng) -> Result<KMeansResult, String> {
     if d == 0 || data.len() % d != 0 {
         return Err("k-means: data must have a positive number of columns".into());
     }
@@ -161,16 +205,15 @@ pub fn kmeans(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng) -
     }
     let hamerly = cfg.assignment == Assignment::Hamerly;
     let mut centers = seed_pp(data, d, k, rng);
-    let mut pts = vec![Point { a: UNASSIGNED, upper: 0.0, lower: 0.0 }; n];
-    let mut acc = vec![ChunkSums { sums: vec![0.0; k * d], counts: vec![0; k] }; n.div_ceil(CHUNK)];
-    let mut moved = vec![0.0; k];
-    let (mut m1, mut m1_at, mut m2) = (0.0, usize::MAX, 0.0);
+    let mut pts = vec![Point { a: UNASSIGNED, upper: 0.0, lower: 0.0, snap_max: 0.0 }; n];
+    let mut chunks = (0..n.div_ceil(CHUNK))
+        .map(|c| Chunk { sums: vec![0.0; k * d], counts: vec![0; k], expiry: vec![0.0; CHUNK.min(n - c * CHUNK)] })
+        .collect::<Vec<_>>();
+    // Cumulative largest drift of any centre, and G = Σ 2·(largest drift).
+    let (mut drift_max, mut g) = (0.0f64, 0.0f64);
     let mut half_sep = vec![0.0; k];
     let mut full_search = true;
     let (mut iterations, mut reseeds, mut converged) = (0, 0, false);
-    // Relative slack so that rounding in the bounds never skips a point whose nearest centre
-    // is in doubt; such points get the exact search of the naive path.
-    const SLACK: f64 = 1e-9;
     while iterations < cfg.max_iter {
         iterations += 1;
         if hamerly {
@@ -184,38 +227,69 @@ pub fn kmeans(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng) -
                 half_sep[a] = 0.5 * m.sqrt();
             }
         }
-        let (centers_ref, moved_ref, half_ref) = (&centers, &moved, &half_sep);
-        let changed: usize = crate::par::zip_chunks_mut(&mut pts, CHUNK, &mut acc, |ci, chunk, sums| {
-            let mut changed = 0;
-            for (j, st) in chunk.iter_mut().enumerate() {
+        let (centers_ref, half_ref) = (&centers, &half_sep);
+        let changed: usize = crate::par::zip_chunks_mut(&mut pts, CHUNK, &mut chunks, |ci, chunk_pts, ch| {
+            // Points that change cluster, applied to the sums in index order afterwards so that
+            // the rounding of the sums does not depend on the visiting order.
+            let mut moves: Vec<(u32, u32, u32)> = Vec::new();
+            // Exact search for one point; refreshes its bounds and queue entry.
+            let search = |j: usize, st: &mut Point, ch: &mut Chunk, moves: &mut Vec<(u32, u32, u32)>| {
                 let i = ci * CHUNK + j;
                 let x = &data[i * d..(i + 1) * d];
-                if hamerly && !full_search {
-                    let a = st.a as usize;
-                    st.upper += moved_ref[a];
-                    st.lower -= if a == m1_at { m2 } else { m1 };
-                    let m = half_ref[a].max(st.lower);
-                    if st.upper * (1.0 + SLACK) < m {
-                        continue;
-                    }
-                    st.upper = sqdist(x, &centers_ref[a * d..(a + 1) * d]).sqrt();
-                    if st.upper * (1.0 + SLACK) < m {
-                        continue;
-                    }
-                }
-                let (a, b1, b2) = nearest_two(x, centers_ref, d);
+                let (a, b1, b2) = nearest_two::<D>(x, centers_ref, d);
                 st.upper = b1.sqrt();
                 st.lower = b2.sqrt();
+                st.snap_max = drift_max;
                 if st.a != a as u32 {
-                    if st.a != UNASSIGNED {
-                        sums.add(st.a as usize, x, -1.0);
-                    }
-                    sums.add(a, x, 1.0);
+                    moves.push((j as u32, st.a, a as u32));
                     st.a = a as u32;
-                    changed += 1;
                 }
+                if hamerly {
+                    let gap = half_ref[a].max(st.lower) - st.upper * (1.0 + SLACK) - SLACK_ABS;
+                    ch.schedule(j, g + gap);
+                }
+            };
+            let apply = |moves: &mut Vec<(u32, u32, u32)>, ch: &mut Chunk| {
+                moves.sort_unstable();
+                for &(j, from, to) in moves.iter() {
+                    let i = ci * CHUNK + j as usize;
+                    let x = &data[i * d..(i + 1) * d];
+                    if from != UNASSIGNED {
+                        ch.add(from as usize, x, -1.0);
+                    }
+                    ch.add(to as usize, x, 1.0);
+                }
+                moves.len()
+            };
+            if !hamerly || full_search {
+                for (j, st) in chunk_pts.iter_mut().enumerate() {
+                    search(j, st, ch, &mut moves);
+                }
+                return apply(&mut moves, ch);
             }
-            changed
+            for j in 0..chunk_pts.len() {
+                // Strictly below: a point scheduled at the current G is due now.
+                if g < ch.expiry[j] {
+                    continue;
+                }
+                let st = &mut chunk_pts[j];
+                let a = st.a as usize;
+                // The lazy lower bound, brought up to date; the distance is recomputed exactly.
+                let lower = st.lower - (drift_max - st.snap_max);
+                let m = half_ref[a].max(lower);
+                let i = ci * CHUNK + j;
+                let x = &data[i * d..(i + 1) * d];
+                let exact = sqdist_n::<D>(x, &centers_ref[a * d..(a + 1) * d]).sqrt();
+                if exact * (1.0 + SLACK) + SLACK_ABS < m {
+                    st.upper = exact;
+                    st.lower = lower;
+                    st.snap_max = drift_max;
+                    ch.schedule(j, g + (m - exact * (1.0 + SLACK) - SLACK_ABS));
+                    continue;
+                }
+                search(j, st, ch, &mut moves);
+            }
+            apply(&mut moves, ch)
         })
         .into_iter()
         .sum();
@@ -226,11 +300,11 @@ pub fn kmeans(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng) -
         let old = centers.clone();
         let mut counts = vec![0usize; k];
         let mut sums = vec![0.0; k * d];
-        for a in &acc {
+        for ch in &chunks {
             for c in 0..k {
-                counts[c] += a.counts[c];
+                counts[c] += ch.counts[c];
             }
-            for (s, v) in sums.iter_mut().zip(&a.sums) {
+            for (s, v) in sums.iter_mut().zip(&ch.sums) {
                 *s += v;
             }
         }
@@ -261,8 +335,8 @@ pub fn kmeans(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng) -
                 let Some(i) = far else { continue };
                 let x = &data[i * d..(i + 1) * d];
                 let a = pts[i].a as usize;
-                acc[i / CHUNK].add(a, x, -1.0);
-                acc[i / CHUNK].add(c, x, 1.0);
+                chunks[i / CHUNK].add(a, x, -1.0);
+                chunks[i / CHUNK].add(c, x, 1.0);
                 counts[a] -= 1;
                 counts[c] = 1;
                 pts[i].a = c as u32;
@@ -271,19 +345,12 @@ pub fn kmeans(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng) -
                 full_search = true; // the bounds no longer hold
             }
         }
-        for (j, (o, c)) in old.chunks_exact(d).zip(centers.chunks_exact(d)).enumerate() {
-            moved[j] = sqdist(o, c).sqrt();
+        let mut m1 = 0.0f64;
+        for (o, c) in old.chunks_exact(d).zip(centers.chunks_exact(d)) {
+            m1 = m1.max(sqdist(o, c).sqrt());
         }
-        (m1, m1_at, m2) = (0.0, usize::MAX, 0.0);
-        for (j, &p) in moved.iter().enumerate() {
-            if p > m1 {
-                m2 = m1;
-                m1 = p;
-                m1_at = j;
-            } else if p > m2 {
-                m2 = p;
-            }
-        }
+        drift_max += m1;
+        g += 2.0 * m1;
     }
     Ok(KMeansResult { centers, d, iterations, converged, reseeds })
 }

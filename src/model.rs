@@ -21,6 +21,9 @@ pub struct TrainingSettings {
     /// Command range of the actuated (DMDc) pairs.
     pub u_range: Option<(f64, f64)>,
     pub kmeans_max_iter: usize,
+    /// Samples clustered (all of them unless a subsample was asked for).
+    #[serde(default)]
+    pub kmeans_samples: usize,
     pub kmeans_iterations: usize,
     /// Which samples the centres were clustered on ("next-states" as the authors, or "states").
     pub centers_from: String,
@@ -300,8 +303,53 @@ impl Model {
         DMatrix::from_diagonal(&DVector::from_column_slice(&self.q_diag))
     }
 
+    /// The model as JSON: objects indented, each matrix row and vector on one line.
     pub fn to_json(&self) -> String {
-        serde_json::to_string_pretty(self).expect("a model serialises")
+        pretty_json(&serde_json::to_value(self).expect("a model serialises"))
+    }
+}
+
+/// JSON with indented objects and arrays of numbers kept on one line (a 14×14 A stays
+/// readable). Numbers print in serde_json's shortest round-trip form.
+pub fn pretty_json(v: &Value) -> String {
+    let mut out = String::new();
+    write_value(v, 0, &mut out);
+    out.push('\n');
+    out
+}
+
+fn write_value(v: &Value, indent: usize, out: &mut String) {
+    let pad = |n: usize| "  ".repeat(n);
+    match v {
+        Value::Object(map) if !map.is_empty() => {
+            out.push_str("{\n");
+            for (i, (k, x)) in map.iter().enumerate() {
+                out.push_str(&pad(indent + 1));
+                out.push_str(&Value::String(k.clone()).to_string());
+                out.push_str(": ");
+                write_value(x, indent + 1, out);
+                if i + 1 < map.len() {
+                    out.push(',');
+                }
+                out.push('\n');
+            }
+            out.push_str(&pad(indent));
+            out.push('}');
+        }
+        Value::Array(items) if items.iter().any(|x| x.is_array() || x.is_object()) => {
+            out.push_str("[\n");
+            for (i, x) in items.iter().enumerate() {
+                out.push_str(&pad(indent + 1));
+                write_value(x, indent + 1, out);
+                if i + 1 < items.len() {
+                    out.push(',');
+                }
+                out.push('\n');
+            }
+            out.push_str(&pad(indent));
+            out.push(']');
+        }
+        other => out.push_str(&other.to_string()),
     }
 }
 

@@ -43,6 +43,11 @@ pub struct TrainConfig {
     /// Command range of the DMDc actuated pairs (the committed tors code: ±5 N, SPEC §5.2).
     pub u_range: (f64, f64),
     pub kmeans_max_iter: usize,
+    /// Cluster only the first `kmeans_sample` samples (0 = all, as the authors). The pairs are
+    /// independent draws, so the first S are a uniform random subsample; centres from 10 000
+    /// of 50 000 samples differ from the full-data ones far less than two k-means++ seeds do.
+    #[serde(default)]
+    pub kmeans_sample: usize,
     pub centers_from: CentersFrom,
     pub fit: FitOptions,
 }
@@ -72,6 +77,7 @@ impl TrainConfig {
             ranges: DataRanges::paper(&params),
             u_range: (-5.0, 5.0),
             kmeans_max_iter: 100,
+            kmeans_sample: 0,
             centers_from: CentersFrom::NextStates,
             fit: FitOptions::default(),
         }
@@ -112,6 +118,12 @@ impl TrainConfig {
         }
         if !(self.fit.ridge.is_finite() && self.fit.ridge >= 0.0) {
             return Err("the ridge (Tikhonov) weight must be a finite number >= 0".into());
+        }
+        if self.kmeans_sample > 0 && self.kmeans_sample < self.observables {
+            return Err(format!(
+                "a k-means subsample of {} cannot hold M = {} centres: use at least M samples (or 0 for all)",
+                self.kmeans_sample, self.observables
+            ));
         }
         if self.kmeans_max_iter == 0 {
             return Err("k-means needs at least 1 iteration".into());
@@ -205,6 +217,7 @@ pub fn centers(
         CentersFrom::NextStates => &pairs.x_tp1,
         CentersFrom::States => &pairs.x_t,
     };
+    let src = if cfg.kmeans_sample > 0 && cfg.kmeans_sample < src.len() { &src[..cfg.kmeans_sample] } else { &src[..] };
     let skip = usize::from(cfg.nox);
     let d = 5 - skip;
     let mut flat = Vec::with_capacity(src.len() * d);
@@ -246,6 +259,7 @@ pub fn train(
     let t1 = clock();
     progress(Stage::Centers);
     let km = centers(cfg, &pairs, &mut rng, Assignment::Hamerly).map_err(TrainError::Centers)?;
+    let clustered = if cfg.kmeans_sample > 0 { cfg.kmeans_sample.min(pairs.len()) } else { pairs.len() };
     let obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows())
         .map_err(TrainError::Centers)?;
     let t2 = clock();
@@ -283,6 +297,7 @@ pub fn train(
             ranges: cfg.ranges.0,
             u_range: (cfg.method == FitMethod::Dmdc).then_some(cfg.u_range),
             kmeans_max_iter: cfg.kmeans_max_iter,
+            kmeans_samples: clustered,
             kmeans_iterations: km.iterations,
             centers_from: match cfg.centers_from {
                 CentersFrom::NextStates => "next-states".into(),

@@ -96,3 +96,24 @@ fn tiny_dilation_is_reported_not_silently_wrong() {
         Err(e) => assert!(!e.to_string().is_empty()),
     }
 }
+
+/// The k-means lottery: how often a fresh training seed gives a controller that settles the
+/// full-state MSE below 1 in ≥ 90 % of 100 trials. Slow (40 retrains): `cargo xtask test --long`.
+#[test]
+#[ignore]
+fn seed_sweep_of_the_fresh_pipeline() {
+    for (scenario, m, eps) in [(Scenario::WallsSpring, 9, 1.1), (Scenario::Canonical, 3, 6.0)] {
+        let mut good = 0;
+        let mut line = String::new();
+        for seed in 1..=20 {
+            let s = match train(&TrainConfig::paper(scenario, 2.0, m, eps, 50_000, seed), &|| 0.0, &mut |_| {}) {
+                Ok(t) => success(&t.model, scenario),
+                Err(_) => 0.0,
+            };
+            good += usize::from(s >= 0.9);
+            line.push_str(&format!(" {seed}:{:.0}%", 100.0 * s));
+        }
+        println!("{scenario}: {good}/20 seeds reach ≥ 90 %;{line}");
+        assert!(good >= 16, "{scenario}: only {good}/20 seeds give a controller that settles ≥ 90 % of trials");
+    }
+}

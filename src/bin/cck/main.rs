@@ -10,7 +10,7 @@ use cck_lab::data::{read_pairs_csv, DataRanges};
 use cck_lab::fit::{fit_cck, fit_dmdc, FitMethod, FitOptions};
 use cck_lab::lqr::{dlqr, paper_q_diag, PAPER_R};
 use cck_lab::metrics::summarize;
-use cck_lab::model::{rows_of, Diagnostics, Model, FORMAT};
+use cck_lab::model::{pretty_json, rows_of, Diagnostics, Model, FORMAT};
 use cck_lab::observables::Kernel;
 use cck_lab::pipeline::{native_clock, train, CentersFrom, Stage, TrainConfig};
 use cck_lab::plant::{time, Integrator, Params, Scenario, State, DT};
@@ -211,6 +211,9 @@ struct TrainArgs {
     /// Maximum Lloyd iterations of k-means.
     #[arg(long, default_value_t = 100, value_parser = parse_count)]
     kmeans_max_iter: usize,
+    /// Cluster only the first N samples (0 = all, as the authors; the page uses 10000).
+    #[arg(long, default_value_t = 0)]
+    kmeans_sample: usize,
     /// Output model file (JSON).
     #[arg(long)]
     out: PathBuf,
@@ -362,7 +365,10 @@ fn simulate(a: SimulateArgs) -> Result<(), String> {
             }
         },
     };
-    print_trajectory(&traj, DT).map_err(|e| format!("writing output: {e}"))?;
+    match print_trajectory(&traj, DT) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => return Err(format!("writing output: {e}")),
+        _ => {}
+    }
     if let Some(k) = traj.diverged_at {
         eprintln!("warning: the state became non-finite at sample {k} (t = {} s); later rows are NaN", time(k, DT));
     }
@@ -408,8 +414,16 @@ fn evaluate(a: EvaluateArgs) -> Result<(), String> {
     o.insert("seed_from".into(), a.seed_from.into());
     o.insert("steps".into(), a.steps.into());
     o.insert("model".into(), a.model.display().to_string().into());
-    println!("{}", serde_json::to_string_pretty(&v).unwrap());
-    Ok(())
+    emit(&pretty_json(&v))
+}
+
+/// Writes to stdout; a closed pipe (`cck … | head`) is not an error.
+fn emit(text: &str) -> Result<(), String> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(format!("writing output: {e}")),
+        _ => Ok(()),
+    }
 }
 
 fn fit(a: FitArgs) -> Result<(), String> {
@@ -457,8 +471,8 @@ fn fit(a: FitArgs) -> Result<(), String> {
         v["K"] = serde_json::Value::Null;
         v["lqr_error"] = e.to_string().into();
     }
-    let text = serde_json::to_string_pretty(&v).unwrap();
-    println!("{text}");
+    let text = pretty_json(&v);
+    emit(&text)?;
     if let Some(out) = &a.out {
         std::fs::write(out, &text).map_err(|e| format!("cannot write --out '{}': {e}", out.display()))?;
     }
@@ -480,6 +494,7 @@ fn train_cmd(a: TrainArgs) -> Result<(), String> {
     cfg.centers_from = a.centers_on;
     cfg.fit.ridge = a.ridge;
     cfg.kmeans_max_iter = a.kmeans_max_iter;
+    cfg.kmeans_sample = a.kmeans_sample;
     let pb = bar(4, "training");
     let clock = native_clock();
     let result = train(&cfg, &clock, &mut |stage| {
