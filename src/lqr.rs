@@ -202,7 +202,7 @@ pub fn dlqr(
     };
     let closed = a - b * &k;
     let radius = spectral_radius(&closed);
-    if !(radius < 1.0) || !k.iter().all(|v| v.is_finite()) {
+    if radius.is_nan() || radius >= 1.0 || !k.iter().all(|v| v.is_finite()) {
         return Err(diagnose(a, b, q).unwrap_or(LqrError::ClosedLoopUnstable { radius }));
     }
     let residual = dare_residual(a, b, q, r, &s);

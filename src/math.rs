@@ -2,24 +2,44 @@
 //! wasm builds give bit-identical results (platform `exp` differ in the last bit) and so that
 //! the RBF lift — 18 exponentials per training pair — is not bound by a general-purpose libm.
 
+const LOG2E: f64 = std::f64::consts::LOG2_E;
+/// ln 2 split (fdlibm's values) so that k·LN2_HI is exact for |k| < 2^11.
+const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+/// 1.5·2^52: adding and subtracting it rounds to the nearest integer.
+const SHIFT: f64 = 6_755_399_441_055_744.0;
+
 /// e^x to within 1 ulp on the whole f64 range (inf above 709.78, 0 below −745.13).
-///
-/// Cody–Waite reduction x = k·ln2 + r with |r| ≤ ln2/2, a degree-13 Taylor polynomial for e^r
-/// (truncation error < 4e-18), then scaling by 2^k through the exponent bits.
 #[inline]
 pub fn exp(x: f64) -> f64 {
-    const LOG2E: f64 = std::f64::consts::LOG2_E;
-    // ln 2 split so that k·LN2_HI is exact for |k| < 2^11.
-    const LN2_HI: f64 = 6.931_471_803_691_238_164_9e-1;
-    const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
-    // 1.5·2^52: adding and subtracting it rounds to the nearest integer.
-    const SHIFT: f64 = 6_755_399_441_055_744.0;
-    if !(x > -708.0 && x < 709.0) {
-        return exp_edge(x);
+    if x > -708.0 && x < 709.0 {
+        exp_kernel(x)
+    } else {
+        exp_edge(x)
     }
-    let kf = (x * LOG2E + SHIFT) - SHIFT;
+}
+
+/// e^x for every element of `v`, in place; bit-identical to [`exp`] element by element. The
+/// common case (all arguments in the normal range) runs a branch-free loop that the compiler
+/// vectorises; otherwise it falls back to the scalar function.
+#[inline]
+pub fn exp_in_place(v: &mut [f64]) {
+    if v.iter().all(|&x| x > -708.0 && x < 709.0) {
+        v.iter_mut().for_each(|x| *x = exp_kernel(*x));
+    } else {
+        v.iter_mut().for_each(|x| *x = exp(*x));
+    }
+}
+
+/// Cody–Waite reduction x = k·ln2 + r with |r| ≤ ln2/2, a degree-13 Taylor polynomial for e^r
+/// (truncation error < 4e-18), then scaling by 2^k through the exponent bits. Branch-free;
+/// valid for −708 < x < 709.
+#[inline(always)]
+fn exp_kernel(x: f64) -> f64 {
+    let shifted = x * LOG2E + SHIFT;
+    let kf = shifted - SHIFT;
     let r = (x - kf * LN2_HI) - kf * LN2_LO;
-    // Horner on 1/n! for n = 13 … 0.
+    // Horner on 1/n! for n = 13 … 2.
     let mut p = 1.0 / 6_227_020_800.0;
     p = p * r + 1.0 / 479_001_600.0;
     p = p * r + 1.0 / 39_916_800.0;
@@ -34,44 +54,9 @@ pub fn exp(x: f64) -> f64 {
     p = p * r + 0.5;
     // 1 + r + r²·p, with the leading terms kept apart for accuracy.
     let e = 1.0 + (r + r * r * p);
-    let k = kf as i64;
-    e * f64::from_bits(((1023 + k) as u64) << 52)
-}
-
-/// e^x for every element of `v`, in place; bit-identical to [`exp`] element by element. The
-/// common case (all arguments in the normal range) runs a branch-free loop that the compiler
-/// vectorises; otherwise it falls back to the scalar function.
-#[inline]
-pub fn exp_in_place(v: &mut [f64]) {
-    if !v.iter().all(|&x| x > -708.0 && x < 709.0) {
-        v.iter_mut().for_each(|x| *x = exp(*x));
-        return;
-    }
-    const LOG2E: f64 = std::f64::consts::LOG2_E;
-    const LN2_HI: f64 = 6.931_471_803_691_238_164_9e-1;
-    const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
-    const SHIFT: f64 = 6_755_399_441_055_744.0;
-    for x in v.iter_mut() {
-        let shifted = *x * LOG2E + SHIFT;
-        let kf = shifted - SHIFT;
-        let r = (*x - kf * LN2_HI) - kf * LN2_LO;
-        let mut p = 1.0 / 6_227_020_800.0;
-        p = p * r + 1.0 / 479_001_600.0;
-        p = p * r + 1.0 / 39_916_800.0;
-        p = p * r + 1.0 / 3_628_800.0;
-        p = p * r + 1.0 / 362_880.0;
-        p = p * r + 1.0 / 40_320.0;
-        p = p * r + 1.0 / 5_040.0;
-        p = p * r + 1.0 / 720.0;
-        p = p * r + 1.0 / 120.0;
-        p = p * r + 1.0 / 24.0;
-        p = p * r + 1.0 / 6.0;
-        p = p * r + 0.5;
-        let e = 1.0 + (r + r * r * p);
-        // k sits in the low mantissa bits of `shifted`; 2^k = (k + 1023) << 52.
-        let k = shifted.to_bits().wrapping_sub(SHIFT.to_bits());
-        *x = e * f64::from_bits(k.wrapping_add(1023) << 52);
-    }
+    // k sits in the low mantissa bits of `shifted`; 2^k = (k + 1023) << 52.
+    let k = shifted.to_bits().wrapping_sub(SHIFT.to_bits());
+    e * f64::from_bits(k.wrapping_add(1023) << 52)
 }
 
 /// The tails: overflow, underflow to subnormals or zero, NaN.

@@ -113,7 +113,8 @@ pub fn summarize(trials: &[Trial]) -> BatchSummary {
         frac_mse_below_1: frac(&|m| m.mse_full < 1.0),
         frac_mse_below_10: frac(&|m| m.mse_full < 10.0),
         frac_pos_mse_below_0_1: frac(&|m| m.mse_pos < 0.1),
-        frac_all_three: frac(&|m| m.mse_full < 1.0 && m.mse_full < 10.0 && m.mse_pos < 0.1),
+        // All three of §IV.B: MSE < 1 (hence < 10) and position MSE < 0.1.
+        frac_all_three: frac(&|m| m.mse_full < 1.0 && m.mse_pos < 0.1),
         frac_settled: frac(&|m| m.final_sq_norm < 1e-3),
     }
 }

@@ -1260,13 +1260,12 @@ fn summary_md(s: SummaryInput<'_>) -> String {
     .unwrap();
     writeln!(
         md,
-        "\n**Headline checks (Figs. 5, 9, §IV.B; Fig. 6 reproduction and model C): {}**{}\n",
+        "\n**Headline checks (Figs. 5, 9, §IV.B; Fig. 6 reproduction and model C): {}**\n",
         if all.iter().all(|&b| b) {
             "all PASS"
         } else {
             "some FAIL"
-        },
-        ""
+        }
     )
     .unwrap();
 
