@@ -76,7 +76,7 @@ impl StreamQr {
     }
 
     /// Adds one sample: regressor w (length p) and target y (length q).
-    #[inline]
+    #[inline(always)]
     pub fn push(&mut self, w: &[f64], y: &[f64]) {
         let b = self.filled;
         for (j, &v) in w.iter().enumerate() {
@@ -94,6 +94,7 @@ impl StreamQr {
 
     /// Folds the pending rows into R and W: Householder reflections on [R W; block], each
     /// touching row j of R and the block rows only (R is already triangular).
+    #[inline(always)]
     fn flush(&mut self) {
         let (p, q, nb) = (self.p, self.q, self.filled);
         if nb == 0 {
@@ -231,7 +232,7 @@ impl StreamQr {
 
 /// Dot product with eight partial sums: breaks the add-latency chain so the loop runs at
 /// vector throughput (the summation order is fixed, so results stay deterministic).
-#[inline]
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let mut acc = [0.0f64; 8];
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
@@ -282,6 +283,12 @@ const CHUNK: usize = 4096;
 /// `nox` the x row and column are dropped (SPEC §8.1); with `with_u` the command is appended to
 /// the regressor (DMDc).
 pub fn accumulate(obs: &Observables, pairs: &Pairs, with_u: bool) -> StreamQr {
+    accumulate_with(obs, pairs, with_u, true)
+}
+
+/// As [`accumulate`]; `wide` allows the AVX2 build of the chunk loop where the CPU has it. Both
+/// builds give the same bits (no fused operations, the same per-lane arithmetic; tested).
+pub fn accumulate_with(obs: &Observables, pairs: &Pairs, with_u: bool, wide: bool) -> StreamQr {
     let n = obs.lifted_dim();
     let off = usize::from(obs.nox);
     let p = n - off + usize::from(with_u);
@@ -290,22 +297,42 @@ pub fn accumulate(obs: &Observables, pairs: &Pairs, with_u: bool) -> StreamQr {
     let partial = crate::par::map(&idx, |&ci| {
         let lo = ci * CHUNK;
         let hi = (lo + CHUNK).min(pairs.len());
-        let mut st = StreamQr::new(p, q);
-        let mut psi0 = vec![0.0; n + 1];
-        let mut psi1 = vec![0.0; n];
-        for s in lo..hi {
-            obs.lift_into(&pairs.x_t[s], &mut psi0[..n]);
-            obs.lift_into(&pairs.x_tp1[s], &mut psi1);
-            psi0[n] = pairs.u[s];
-            st.push(&psi0[off..off + p], &psi1[off..]);
+        #[cfg(target_arch = "x86_64")]
+        if wide && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { chunk_avx2(obs, pairs, lo, hi, p, q) };
         }
-        st
+        let _ = wide;
+        chunk(obs, pairs, lo, hi, p, q)
     });
     let mut total = StreamQr::new(p, q);
     for st in partial {
         total.merge(st);
     }
     total
+}
+
+/// Lift and QR-update samples `lo..hi` (one chunk).
+#[inline(always)]
+fn chunk(obs: &Observables, pairs: &Pairs, lo: usize, hi: usize, p: usize, q: usize) -> StreamQr {
+    let n = obs.lifted_dim();
+    let off = usize::from(obs.nox);
+    let mut st = StreamQr::new(p, q);
+    let mut psi0 = vec![0.0; n + 1];
+    let mut psi1 = vec![0.0; n];
+    for s in lo..hi {
+        obs.lift_into(&pairs.x_t[s], &mut psi0[..n]);
+        obs.lift_into(&pairs.x_tp1[s], &mut psi1);
+        psi0[n] = pairs.u[s];
+        st.push(&psi0[off..off + p], &psi1[off..]);
+    }
+    st
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn chunk_avx2(obs: &Observables, pairs: &Pairs, lo: usize, hi: usize, p: usize, q: usize) -> StreamQr {
+    chunk(obs, pairs, lo, hi, p, q)
 }
 
 /// CCK (SPEC §8.1–8.3): A by least squares from passive pairs; B = Δt/T in the filter row.

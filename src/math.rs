@@ -22,7 +22,7 @@ pub fn exp(x: f64) -> f64 {
 /// e^x for every element of `v`, in place; bit-identical to [`exp`] element by element. The
 /// common case (all arguments in the normal range) runs a branch-free loop that the compiler
 /// vectorises; otherwise it falls back to the scalar function.
-#[inline]
+#[inline(always)]
 pub fn exp_in_place(v: &mut [f64]) {
     if v.iter().all(|&x| x > -708.0 && x < 709.0) {
         v.iter_mut().for_each(|x| *x = exp_kernel(*x));

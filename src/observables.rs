@@ -136,7 +136,7 @@ impl Observables {
     }
 
     /// Writes ψ(z) into `out` (length 5 + M).
-    #[inline]
+    #[inline(always)]
     pub fn lift_into(&self, z: &State, out: &mut [f64]) {
         debug_assert_eq!(out.len(), self.lifted_dim());
         out[..N_STATE].copy_from_slice(z);

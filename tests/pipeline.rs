@@ -117,3 +117,21 @@ fn seed_sweep_of_the_fresh_pipeline() {
         assert!(good >= 16, "{scenario}: only {good}/20 seeds give a controller that settles ≥ 90 % of trials");
     }
 }
+
+#[test]
+fn the_wide_simd_build_of_the_fit_gives_the_same_bits() {
+    use cck_lab::fit::accumulate_with;
+    use cck_lab::observables::Observables;
+    use cck_lab::pipeline::{centers, training_data};
+    use cck_lab::rng::MatlabRng;
+    for (scenario, m) in [(Scenario::WallsSpring, 9), (Scenario::Canonical, 3)] {
+        let cfg = TrainConfig::paper(scenario, 2.0, m, 1.1, 9_000, 5);
+        let mut rng = MatlabRng::new(5);
+        let pairs = training_data(&cfg, &mut rng);
+        let km = centers(&cfg, &pairs, &mut rng, cck_lab::kmeans::Assignment::Hamerly).unwrap();
+        let obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows()).unwrap();
+        let (mut a, mut b) = (accumulate_with(&obs, &pairs, false, true), accumulate_with(&obs, &pairs, false, false));
+        assert_eq!(a.factors(), b.factors());
+        assert_eq!(a.solve(0.0).unwrap().x, b.solve(0.0).unwrap().x);
+    }
+}
