@@ -23,7 +23,7 @@ impl Controller {
     }
 
     /// u = −K·ψ, with ψ written into `psi` (length 5 + M) for the caller's cost.
-    #[inline]
+    #[inline(always)]
     pub fn command(&self, z: &State, psi: &mut [f64]) -> f64 {
         self.observables.lift_into(z, psi);
         // Sequential fused multiply-adds: the summation of the authors' Octave runs (it
@@ -77,6 +77,25 @@ fn is_finite(z: &State) -> bool {
 /// Closed loop per SPEC §10: for k = 0 … N−2, ψ_k = ψ(z_k), u_k = −K·ψ_k, one plant step;
 /// u_{N−1} = 0 (never computed). A non-finite state ends the run (counted as failed).
 pub fn closed_loop(cfg: &SimConfig, ctrl: &Controller, z0: State) -> Trajectory {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU has AVX2 and FMA (checked just above).
+        return unsafe { closed_loop_avx2(cfg, ctrl, z0) };
+    }
+    closed_loop_impl(cfg, ctrl, z0)
+}
+
+/// The same loop compiled for AVX2 + FMA: the lift's exp/sqrt passes run four wide and
+/// `mul_add` is one instruction instead of a libm call. Same bits: `mul_add` is fused on every
+/// path, and nothing else is contracted.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn closed_loop_avx2(cfg: &SimConfig, ctrl: &Controller, z0: State) -> Trajectory {
+    closed_loop_impl(cfg, ctrl, z0)
+}
+
+#[inline(always)]
+fn closed_loop_impl(cfg: &SimConfig, ctrl: &Controller, z0: State) -> Trajectory {
     let n = cfg.steps;
     let mut t = Trajectory {
         z: Vec::with_capacity(n),

@@ -43,6 +43,8 @@ pub struct Observables {
     pub nox: bool,
     /// Centres, row-major, `m × dim` with dim = 4 (nox) or 5.
     centers: Vec<f64>,
+    /// The same, transposed (`dim × m`), so the distance loop runs over centres and vectorises.
+    centers_t: Vec<f64>,
     m: usize,
     /// 1/ε² is not precomputed: the authors divide by ε², and dividing keeps ψ bit-identical.
     eps2: f64,
@@ -82,14 +84,9 @@ impl Observables {
             }
             flat.extend_from_slice(c);
         }
-        Ok(Observables {
-            kernel,
-            epsilon,
-            nox,
-            centers: flat,
-            m: centers.len(),
-            eps2: epsilon * epsilon,
-        })
+        let m = centers.len();
+        let centers_t = (0..dim * m).map(|k| flat[(k % m) * dim + k / m]).collect();
+        Ok(Observables { kernel, epsilon, nox, centers: flat, centers_t, m, eps2: epsilon * epsilon })
     }
 
     /// Dimension of the RBF input v: 4 with `nox`, 5 otherwise.
@@ -143,14 +140,16 @@ impl Observables {
         let v = self.rbf_input(z);
         let d = v.len();
         let g = &mut out[N_STATE..];
-        // Distances first, then one vectorisable pass each for the radial map and the exp.
-        for (gi, c) in g.iter_mut().zip(self.centers.chunks_exact(d)) {
-            let mut r2 = 0.0;
-            for j in 0..d {
-                let e = v[j] - c[j];
-                r2 += e * e;
+        // Squared distances accumulated one coordinate at a time over all centres (the same
+        // order of additions per centre as a per-centre loop, but vectorisable), then one pass
+        // each for the radial map and the exp.
+        let m = self.m;
+        g.iter_mut().for_each(|x| *x = 0.0);
+        for (j, &vj) in v.iter().enumerate().take(d) {
+            for (gi, &c) in g.iter_mut().zip(&self.centers_t[j * m..(j + 1) * m]) {
+                let e = vj - c;
+                *gi += e * e;
             }
-            *gi = r2;
         }
         match self.kernel {
             Kernel::Authors => g.iter_mut().for_each(|x| *x = -x.sqrt() / self.eps2),

@@ -258,7 +258,7 @@ impl std::str::FromStr for Integrator {
 }
 
 /// One step of length `dt` with u held (zero-order hold; u_k changes F_{k+1}, SPEC §3).
-#[inline]
+#[inline(always)]
 pub fn step(p: &Params, z: &State, u: f64, dt: f64, integrator: Integrator) -> State {
     match integrator {
         Integrator::Euler => {
