@@ -23,3 +23,4 @@ pub mod par;
 pub mod pipeline;
 pub mod plant;
 pub mod rng;
+pub mod search;

@@ -41,6 +41,65 @@ enum Command {
     Train(TrainArgs),
     /// Regenerate the paper's figures (4–9) and the §IV.B table from the authors' models.
     Reproduce(ReproduceArgs),
+    /// Grid search over T, M, ε and seeds, scored with the authors' loss and the paper's
+    /// metrics; one JSON line per grid point. `cck search merge` combines shards.
+    Search(SearchArgs),
+}
+
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct SearchArgs {
+    #[command(subcommand)]
+    merge: Option<SearchCommand>,
+    #[command(flatten)]
+    grid: Option<GridArgs>,
+}
+
+#[derive(Subcommand)]
+enum SearchCommand {
+    /// Combine the JSONL slices of a sharded search (ordered by grid index, duplicates dropped).
+    Merge {
+        /// The shard files.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// The merged file.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(Args)]
+struct GridArgs {
+    /// Scenario: canonical, walls, walls-spring.
+    #[arg(long, value_parser = parse_scenario)]
+    scenario: Scenario,
+    /// Pre-filter time constants, comma separated (e.g. 1,2,4).
+    #[arg(long, value_delimiter = ',', required = true, value_parser = parse_tau)]
+    tau: Vec<f64>,
+    /// Numbers of observables M, comma separated.
+    #[arg(long, value_delimiter = ',', required = true, value_parser = parse_count)]
+    observables: Vec<usize>,
+    /// RBF dilations ε, comma separated.
+    #[arg(long, value_delimiter = ',', required = true, value_parser = parse_pos)]
+    dilation: Vec<f64>,
+    /// Sampled states N per training.
+    #[arg(long, default_value_t = 50_000, value_parser = parse_count)]
+    samples: usize,
+    /// Training seeds, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "1")]
+    seed: Vec<u32>,
+    /// cck or dmdc.
+    #[arg(long, default_value = "cck", value_parser = parse_method)]
+    method: FitMethod,
+    /// Trials of the metric evaluation per grid point (0 = only the authors' loss).
+    #[arg(long, default_value_t = 100)]
+    trials: usize,
+    /// Run only slice i of n of the grid (0-based i), e.g. --shard 3/16 for a job array.
+    #[arg(long, value_parser = parse_shard)]
+    shard: Option<(usize, usize)>,
+    /// Output file, one JSON line per grid point.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 /// Plant parameters; defaults are the paper's for the chosen scenario.
@@ -295,6 +354,15 @@ fn parse_steps(s: &str) -> Result<usize, String> {
     }
     Ok(v)
 }
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let bad = || format!("'{s}' is not a shard; use i/n with 0 <= i < n, e.g. 0/4");
+    let (i, n) = s.split_once('/').ok_or_else(bad)?;
+    let (i, n): (usize, usize) = (i.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+    if n == 0 || i >= n {
+        return Err(bad());
+    }
+    Ok((i, n))
+}
 fn parse_pair(s: &str) -> Result<(f64, f64), String> {
     let v: Vec<&str> = s.split(',').collect();
     if v.len() != 2 {
@@ -533,6 +601,78 @@ fn train_cmd(a: TrainArgs) -> Result<(), String> {
     Ok(())
 }
 
+fn search(a: SearchArgs) -> Result<(), String> {
+    if let Some(SearchCommand::Merge { files, out }) = a.merge {
+        return merge(&files, &out);
+    }
+    let g = a.grid.ok_or("cck search needs --scenario, --tau, --observables, --dilation and --out (or `merge`)")?;
+    let grid = cck_lab::search::Grid {
+        scenario: g.scenario,
+        taus: g.tau,
+        observables: g.observables,
+        dilations: g.dilation,
+        seeds: g.seed,
+        samples: g.samples,
+        method: g.method,
+        trials: g.trials,
+    };
+    let (i, n) = g.shard.unwrap_or((0, 1));
+    let indices = grid.shard(i, n);
+    let pb = bar(indices.len() as u64, "grid points");
+    let rows = cck_lab::search::run(&grid, &indices, &|| pb.inc(1));
+    pb.finish_and_clear();
+    let mut text = String::new();
+    for r in &rows {
+        text.push_str(&serde_json::to_string(r).unwrap());
+        text.push('\n');
+    }
+    std::fs::write(&g.out, text).map_err(|e| format!("cannot write --out '{}': {e}", g.out.display()))?;
+    if let Some(best) = rows.iter().min_by(|x, y| x.loss.total_cmp(&y.loss)) {
+        eprintln!(
+            "{} of {} grid points (shard {i}/{n}) → {}; best loss {:.4} at T = {}, M = {}, ε = {}, seed {}",
+            rows.len(),
+            grid.len(),
+            g.out.display(),
+            best.loss,
+            best.point.tau,
+            best.point.observables,
+            best.point.dilation,
+            best.point.seed
+        );
+    }
+    Ok(())
+}
+
+/// Merges shard files: lines ordered by their grid `index`, a repeated index kept once.
+fn merge(files: &[PathBuf], out: &Path) -> Result<(), String> {
+    let mut rows: Vec<(u64, String)> = Vec::new();
+    for f in files {
+        let text = std::fs::read_to_string(f).map_err(|e| format!("cannot read '{}': {e}", f.display()))?;
+        for (ln, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+            let v: serde_json::Value = serde_json::from_str(line)
+                .map_err(|e| format!("'{}' line {}: not a search row ({e})", f.display(), ln + 1))?;
+            let idx = v["index"]
+                .as_u64()
+                .ok_or_else(|| format!("'{}' line {}: no grid \"index\"", f.display(), ln + 1))?;
+            rows.push((idx, line.to_owned()));
+        }
+    }
+    rows.sort_by_key(|r| r.0);
+    rows.dedup_by_key(|r| r.0);
+    let mut text = String::new();
+    for (_, l) in &rows {
+        text.push_str(l);
+        text.push('\n');
+    }
+    std::fs::write(out, text).map_err(|e| format!("cannot write --out '{}': {e}", out.display()))?;
+    if let (Some(first), Some(last)) = (rows.first(), rows.last()) {
+        let missing = (last.0 + 1 - first.0) as usize - rows.len();
+        eprintln!("merged {} rows (indices {}…{}) → {}{}", rows.len(), first.0, last.0, out.display(),
+            if missing > 0 { format!("; {missing} indices in that range are missing") } else { String::new() });
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let r = match cli.command {
@@ -541,6 +681,7 @@ fn main() -> ExitCode {
         Command::Fit(a) => fit(a),
         Command::Train(a) => train_cmd(a),
         Command::Reproduce(a) => reproduce::run(&a.out, &a.models),
+        Command::Search(a) => search(a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,172 @@
+//! Hyper-parameter search (SPEC §12): a grid over T, M, ε and the training seed, each point
+//! trained from scratch and scored with the authors' loss and the paper's metrics.
+//!
+//! The authors' loss: three closed-loop trials (the scenario's IC generator, rng(0), rng(1),
+//! rng(2), the scenario's horizon), the three trajectories concatenated, m_j = mean |z_j| over
+//! all samples (NaN → 1000), loss = ‖(w₁m_x, w₂m_θ, w₃m_ẋ, w₄m_θ̇)‖ with w = (20, 50, 0, 0)
+//! for the canonical scenario and (50, 30, 1, 1) with walls; 1000 when the LQR fails.
+
+use crate::closed_loop::{closed_loop, run_batch, Controller, SimConfig};
+use crate::fit::FitMethod;
+use crate::metrics::{summarize, BatchSummary};
+use crate::pipeline::{train, TrainConfig};
+use crate::plant::{Integrator, Params, Scenario, DT};
+use crate::rng::IcGenerator;
+use serde::{Deserialize, Serialize};
+
+/// The loss of a candidate without a stabilizing gain (and of a NaN mean), as the authors.
+pub const FAILED_LOSS: f64 = 1000.0;
+
+/// Horizon of the scenario's trials in samples: 12 s, or 6 s for the walls scenario (SPEC §10).
+pub fn horizon(s: Scenario) -> usize {
+    match s {
+        Scenario::Walls => 600,
+        _ => 1200,
+    }
+}
+
+/// Loss weights on (x, θ, ẋ, θ̇).
+pub fn loss_weights(s: Scenario) -> [f64; 4] {
+    match s {
+        Scenario::Canonical => [20.0, 50.0, 0.0, 0.0],
+        _ => [50.0, 30.0, 1.0, 1.0],
+    }
+}
+
+/// The grid and the settings shared by its points.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Grid {
+    pub scenario: Scenario,
+    pub taus: Vec<f64>,
+    pub observables: Vec<usize>,
+    pub dilations: Vec<f64>,
+    pub seeds: Vec<u32>,
+    pub samples: usize,
+    pub method: FitMethod,
+    /// Trials of the metric evaluation per point (the scenario's generator, seeds 0…trials−1).
+    pub trials: usize,
+}
+
+/// One grid point.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    pub index: usize,
+    pub tau: f64,
+    pub observables: usize,
+    pub dilation: f64,
+    pub seed: u32,
+}
+
+impl Grid {
+    pub fn len(&self) -> usize {
+        self.taus.len() * self.observables.len() * self.dilations.len() * self.seeds.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Point `index` in row-major order over (T, M, ε, seed).
+    pub fn point(&self, index: usize) -> Point {
+        let (ns, ne, nm) = (self.seeds.len(), self.dilations.len(), self.observables.len());
+        let seed = self.seeds[index % ns];
+        let dilation = self.dilations[(index / ns) % ne];
+        let observables = self.observables[(index / (ns * ne)) % nm];
+        let tau = self.taus[index / (ns * ne * nm)];
+        Point { index, tau, observables, dilation, seed }
+    }
+
+    /// The indices of shard `i` of `n` (0-based): every n-th point starting at i, so that slow
+    /// and fast points spread evenly over the shards.
+    pub fn shard(&self, i: usize, n: usize) -> Vec<usize> {
+        (0..self.len()).filter(|k| k % n == i).collect()
+    }
+
+    pub fn config(&self, p: &Point) -> TrainConfig {
+        let mut c = TrainConfig::paper(self.scenario, p.tau, p.observables, p.dilation, self.samples, p.seed);
+        c.method = self.method;
+        c
+    }
+}
+
+/// The outcome of one grid point (one JSON line). Deterministic: no timings, so a merged
+/// sharded search equals the unsharded one line for line.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Row {
+    #[serde(flatten)]
+    pub point: Point,
+    pub scenario: Scenario,
+    pub samples: usize,
+    pub method: FitMethod,
+    /// The authors' loss (SPEC §12); 1000 when the LQR failed.
+    pub loss: f64,
+    /// m_x, m_θ, m_ẋ, m_θ̇ of the loss (None when the LQR failed).
+    pub mean_abs: Option<[f64; 4]>,
+    pub lqr_ok: bool,
+    /// Why the point failed (the LQR or the fit), in words.
+    pub error: Option<String>,
+    /// The paper's metrics over `trials` trials (None when the LQR failed).
+    pub metrics: Option<BatchSummary>,
+}
+
+/// Trains and scores one grid point.
+pub fn score(grid: &Grid, p: &Point) -> Row {
+    let cfg = grid.config(p);
+    let base = |loss, error: Option<String>| Row {
+        point: *p,
+        scenario: grid.scenario,
+        samples: grid.samples,
+        method: grid.method,
+        loss,
+        mean_abs: None,
+        lqr_ok: false,
+        error,
+        metrics: None,
+    };
+    let trained = match train(&cfg, &|| 0.0, &mut |_| {}) {
+        Ok(t) => t,
+        Err(e) => return base(FAILED_LOSS, Some(e.to_string())),
+    };
+    let sim = SimConfig {
+        params: Params::scenario(grid.scenario, p.tau),
+        integrator: Integrator::Euler,
+        dt: DT,
+        steps: horizon(grid.scenario),
+    };
+    let ics = IcGenerator::for_scenario(grid.scenario);
+    let ctrl = Controller::from_model(&trained.model);
+    let mut sums = [0.0; 4];
+    let mut count = 0usize;
+    for seed in 0..3 {
+        let t = closed_loop(&sim, &ctrl, ics.generate(seed));
+        for z in &t.z {
+            for j in 0..4 {
+                sums[j] += z[j].abs();
+            }
+        }
+        count += t.z.len();
+    }
+    let w = loss_weights(grid.scenario);
+    let mean_abs = sums.map(|s| {
+        let m = s / count as f64;
+        if m.is_nan() {
+            FAILED_LOSS
+        } else {
+            m
+        }
+    });
+    let loss = (0..4).map(|j| (w[j] * mean_abs[j]).powi(2)).sum::<f64>().sqrt();
+    let loss = if loss.is_finite() { loss } else { FAILED_LOSS };
+    let seeds: Vec<u32> = (0..grid.trials as u32).collect();
+    let metrics = (grid.trials > 0).then(|| summarize(&run_batch(&sim, &trained.model, ics, &seeds, false)));
+    Row { loss, mean_abs: Some(mean_abs), lqr_ok: true, error: None, metrics, ..base(0.0, None) }
+}
+
+/// Scores the given points (all cores natively), in index order.
+pub fn run(grid: &Grid, indices: &[usize], on_point: &(dyn Fn() + Sync)) -> Vec<Row> {
+    crate::par::map(indices, |&i| {
+        let r = score(grid, &grid.point(i));
+        on_point();
+        r
+    })
+}

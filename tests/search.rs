@@ -1,0 +1,91 @@
+//! `cck search`: the grid, its shards and their merge (a merged search equals the unsharded
+//! one, line for line), and the authors' loss (SPEC §12).
+
+use cck_lab::closed_loop::{closed_loop, Controller, SimConfig};
+use cck_lab::fit::FitMethod;
+use cck_lab::pipeline::train;
+use cck_lab::plant::{Integrator, Params, Scenario, DT};
+use cck_lab::rng::IcGenerator;
+use cck_lab::search::{score, Grid};
+use std::process::Command;
+
+fn cck(args: &[&str]) -> (i32, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_cck")).args(args).output().unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8(out.stderr).unwrap())
+}
+
+#[test]
+fn merged_shards_equal_the_unsharded_search() {
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("search");
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = |n: &str| dir.join(n).to_str().unwrap().to_owned();
+    let grid = ["--scenario", "walls", "--tau", "2", "--observables", "3,6", "--dilation", "1.1,2.1", "--samples", "3000", "--seed", "1,2", "--trials", "10"];
+    let run = |extra: &[&str]| {
+        let mut a = vec!["search"];
+        a.extend_from_slice(&grid);
+        a.extend_from_slice(extra);
+        let (code, err) = cck(&a);
+        assert_eq!(code, 0, "{err}");
+    };
+    let all = p("all.jsonl");
+    run(&["--out", &all]);
+    let (s0, s1) = (p("s0.jsonl"), p("s1.jsonl"));
+    run(&["--shard", "0/2", "--out", &s0]);
+    run(&["--shard", "1/2", "--out", &s1]);
+    let merged = p("merged.jsonl");
+    let (code, err) = cck(&["search", "merge", &s1, &s0, "--out", &merged]);
+    assert_eq!(code, 0, "{err}");
+    let (a, m) = (std::fs::read_to_string(&all).unwrap(), std::fs::read_to_string(&merged).unwrap());
+    assert_eq!(a.lines().count(), 8);
+    assert_eq!(a, m);
+    for (i, line) in a.lines().enumerate() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        assert_eq!(v["index"], i);
+        assert!(v["loss"].as_f64().unwrap() > 0.0);
+    }
+    // Shards are disjoint and cover the grid.
+    let n0 = std::fs::read_to_string(&s0).unwrap().lines().count();
+    let n1 = std::fs::read_to_string(&s1).unwrap().lines().count();
+    assert_eq!(n0 + n1, 8);
+}
+
+#[test]
+fn bad_shards_and_lists_are_named() {
+    let (code, err) = cck(&["search", "--scenario", "walls", "--tau", "2", "--observables", "3", "--dilation", "1", "--shard", "2/2", "--out", "/tmp/x"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("i/n with 0 <= i < n"), "{err}");
+    let (code, err) = cck(&["search", "--scenario", "walls", "--tau", "2,x", "--observables", "3", "--dilation", "1", "--out", "/tmp/x"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--tau") && err.contains("'x' is not a number"), "{err}");
+}
+
+#[test]
+fn the_loss_is_the_authors_weighted_mean_absolute_state() {
+    let grid = Grid {
+        scenario: Scenario::WallsSpring,
+        taus: vec![2.0],
+        observables: vec![9],
+        dilations: vec![1.1],
+        seeds: vec![3],
+        samples: 8000,
+        method: FitMethod::Cck,
+        trials: 0,
+    };
+    let row = score(&grid, &grid.point(0));
+    assert!(row.lqr_ok && row.metrics.is_none());
+    // Recompute: rng(0), rng(1), rng(2) trials of 12 s concatenated, w = (50, 30, 1, 1).
+    let model = train(&grid.config(&grid.point(0)), &|| 0.0, &mut |_| {}).unwrap().model;
+    let sim = SimConfig { params: Params::scenario(Scenario::WallsSpring, 2.0), integrator: Integrator::Euler, dt: DT, steps: 1200 };
+    let ctrl = Controller::from_model(&model);
+    let mut m = [0.0; 4];
+    for seed in 0..3 {
+        for z in closed_loop(&sim, &ctrl, IcGenerator::WallsSpring.generate(seed)).z {
+            for j in 0..4 {
+                m[j] += z[j].abs() / 3600.0;
+            }
+        }
+    }
+    let w = [50.0, 30.0, 1.0, 1.0];
+    let loss = (0..4).map(|j| (w[j] * m[j]).powi(2)).sum::<f64>().sqrt();
+    assert!((row.loss - loss).abs() <= 1e-12 * loss, "{} vs {loss}", row.loss);
+}
