@@ -24,3 +24,10 @@ pub mod pipeline;
 pub mod plant;
 pub mod rng;
 pub mod search;
+
+/// The renderer of the browser lab (wgpu; wasm only).
+#[cfg(target_arch = "wasm32")]
+pub mod render;
+/// wasm-bindgen glue of the browser lab (wasm only).
+#[cfg(target_arch = "wasm32")]
+pub mod web;

@@ -11,6 +11,7 @@ use std::process::{Command, ExitCode};
 
 mod serve;
 mod setup;
+mod web;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
@@ -42,8 +43,16 @@ fn test(args: &[String]) -> Result<(), String> {
     // Native: unit tests, the reference reproductions, the CLI contract, benches compile.
     run("cargo", &["test", "--workspace", "--release", "--all-targets"])?;
     run("cargo", &["test", "--release", "--doc"])?;
-    // The core is platform-free: it must build for the browser.
-    run("cargo", &["build", "--lib", "--release", "--target", "wasm32-unknown-unknown"])?;
+    // The core is platform-free: it must build for the browser. The web steps build it with the
+    // browser's profile (wasm-release) anyway, so the plain release check only runs without them.
+    if args.iter().any(|a| a == "--no-web") {
+        run("cargo", &["build", "--lib", "--release", "--target", "wasm32-unknown-unknown"])?;
+        eprintln!("xtask: --no-web: skipping the browser tests");
+    } else {
+        // The browser layer: the app build, wasm-bindgen tests in headless Chromium, then the
+        // end-to-end test (WebGPU and WebGL2).
+        web::test()?;
+    }
     if args.iter().any(|a| a == "--long") {
         eprintln!("xtask: long mode: seed sweep of the fresh pipeline");
         run("cargo", &["test", "--release", "--test", "pipeline", "--", "--ignored"])?;
@@ -53,7 +62,7 @@ fn test(args: &[String]) -> Result<(), String> {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test [--long] | serve [--port PORT]>".into()
+    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | build-web | test-web>".into()
 }
 
 fn main() -> ExitCode {
@@ -61,6 +70,8 @@ fn main() -> ExitCode {
     let r = match args.first().map(String::as_str) {
         Some("test") => test(&args[1..]),
         Some("serve") => serve::serve(&args[1..]),
+        Some("test-web") => web::test(),
+        Some("build-web") => web::build(),
         _ => Err(usage()),
     };
     match r {

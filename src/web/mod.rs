@@ -1,0 +1,638 @@
+//! wasm-bindgen glue for the browser lab: the live simulation ([`Lab`]), the renderer
+//! ([`Renderer`]) and the worker's retrain entry point ([`handle_request`]). All the numerics
+//! are the core's; this layer only owns state and converts to and from JS values.
+
+use crate::closed_loop::Controller;
+use crate::fit::FitMethod;
+use crate::metrics::eigenvalues;
+use crate::model::Model;
+use crate::pipeline::{train, Stage, TrainConfig};
+use crate::plant::{contact, step, tip_x, Integrator, Params, Scenario, State, DT};
+use crate::render::scene::{self, SceneState, View};
+use crate::render::{backend_name, instance_descriptor, Gpu};
+use crate::rng::IcGenerator;
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use std::collections::VecDeque;
+use wasm_bindgen::prelude::*;
+
+#[cfg(test)]
+mod tests;
+
+/// Installs the panic hook (panics show in the console with a message, never silently).
+#[wasm_bindgen(start)]
+pub fn start() {
+    console_error_panic_hook::set_once();
+}
+
+/// Samples kept for the plots (10 s).
+const HISTORY: usize = 1000;
+/// Tip positions in the trail (1.5 s).
+const TRAIL: usize = 150;
+/// Values per history sample: t, x, θ, ẋ, θ̇, F, u, J, wall force.
+pub const STRIDE: usize = 9;
+
+/// The retrain settings the page sends (the paper's pipeline for everything else).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct WebConfig {
+    pub scenario: String,
+    pub tau: f64,
+    pub observables: usize,
+    pub dilation: f64,
+    pub samples: usize,
+    pub seed: u32,
+    #[serde(default = "default_method")]
+    pub method: String,
+}
+
+fn default_method() -> String {
+    "cck".into()
+}
+
+/// Largest N the page accepts (memory and time in a browser tab).
+pub const MAX_SAMPLES: usize = 400_000;
+/// Largest M the page accepts.
+pub const MAX_OBSERVABLES: usize = 60;
+
+impl WebConfig {
+    pub fn to_train_config(&self) -> Result<TrainConfig, String> {
+        let scenario: Scenario = self.scenario.parse()?;
+        let method: FitMethod = self.method.parse()?;
+        if self.observables > MAX_OBSERVABLES {
+            return Err(format!(
+                "M = {} observables is too many for the browser: use at most {MAX_OBSERVABLES}",
+                self.observables
+            ));
+        }
+        if self.samples > MAX_SAMPLES {
+            return Err(format!(
+                "N = {} samples is too many for the browser: use at most {MAX_SAMPLES}",
+                self.samples
+            ));
+        }
+        if !self.tau.is_finite() {
+            return Err("T must be a number".into());
+        }
+        let mut cfg = TrainConfig::paper(
+            scenario,
+            self.tau,
+            self.observables,
+            self.dilation,
+            self.samples,
+            self.seed,
+        );
+        cfg.method = method;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+}
+
+fn stage_name(s: Stage) -> &'static str {
+    match s {
+        Stage::Data => "data",
+        Stage::Centers => "centres",
+        Stage::Fit => "fit",
+        Stage::Lqr => "lqr",
+    }
+}
+
+/// Retrains from a request (the worker protocol, JSON in, JSON out):
+/// `{"type":"train","id":n,"config":{…WebConfig}}` →
+/// `{"type":"trained","id":n,"model":"<model JSON>","times":{…},"radius":ρ,"residual":r}` or
+/// `{"type":"failed","id":n,"stage":"config|centres|fit|lqr","message":"…"}`.
+/// `clock()` returns milliseconds; `progress(stage)` is called as each stage starts.
+pub fn handle_request_with(
+    request: &str,
+    clock: &dyn Fn() -> f64,
+    progress: &mut dyn FnMut(&str),
+) -> String {
+    #[derive(Deserialize)]
+    struct Req {
+        #[serde(rename = "type")]
+        kind: String,
+        #[serde(default)]
+        id: u64,
+        config: Option<WebConfig>,
+    }
+    let fail = |id: u64, stage: &str, message: String| {
+        json!({"type": "failed", "id": id, "stage": stage, "message": message}).to_string()
+    };
+    let req: Req = match serde_json::from_str(request) {
+        Ok(r) => r,
+        Err(e) => return fail(0, "config", format!("malformed request: {e}")),
+    };
+    if req.kind != "train" {
+        return fail(req.id, "config", format!("unknown request type '{}'", req.kind));
+    }
+    let Some(wc) = req.config else {
+        return fail(req.id, "config", "the request has no config".into());
+    };
+    let cfg = match wc.to_train_config() {
+        Ok(c) => c,
+        Err(e) => return fail(req.id, "config", e),
+    };
+    let mut prog = |s: Stage| progress(stage_name(s));
+    match train(&cfg, clock, &mut prog) {
+        Ok(t) => json!({
+            "type": "trained",
+            "id": req.id,
+            "model": t.model.to_json(),
+            "times": {
+                "data_ms": t.times.data_ms,
+                "centers_ms": t.times.centers_ms,
+                "fit_ms": t.times.fit_ms,
+                "lqr_ms": t.times.lqr_ms,
+                "total_ms": t.times.total_ms,
+            },
+            "radius": t.lqr.closed_loop_radius,
+            "residual": t.lqr.residual,
+            "kmeans_iterations": t.kmeans.iterations,
+        })
+        .to_string(),
+        Err(e) => {
+            let stage = match &e {
+                crate::pipeline::TrainError::Config(_) => "config",
+                crate::pipeline::TrainError::Centers(_) => "centres",
+                crate::pipeline::TrainError::Fit(_) => "fit",
+                crate::pipeline::TrainError::Lqr(_) => "lqr",
+            };
+            fail(req.id, stage, e.to_string())
+        }
+    }
+}
+
+/// The worker's entry point: [`handle_request_with`] with JS callbacks
+/// (`clock = () => performance.now()`, `progress = stage => postMessage(…)`).
+#[wasm_bindgen]
+pub fn handle_request(request: &str, clock: &js_sys::Function, progress: &js_sys::Function) -> String {
+    let this = JsValue::NULL;
+    let clock_fn = || {
+        clock
+            .call0(&this)
+            .ok()
+            .and_then(|v| v.as_f64())
+            .unwrap_or(0.0)
+    };
+    let mut prog = |s: &str| {
+        let _ = progress.call1(&this, &JsValue::from_str(s));
+    };
+    handle_request_with(request, &clock_fn, &mut prog)
+}
+
+/// Complex numbers as [re, im] pairs.
+fn pairs(ev: &[nalgebra::Complex<f64>]) -> Vec<[f64; 2]> {
+    ev.iter().map(|c| [c.re, c.im]).collect()
+}
+
+/// The live lab: true plant, controller, history for the plots.
+#[wasm_bindgen]
+pub struct Lab {
+    scenario: Scenario,
+    params: Params,
+    z: State,
+    u: f64,
+    steps: u64,
+    cost: f64,
+    model: Option<Model>,
+    ctrl: Option<Controller>,
+    a: Option<DMatrix<f64>>,
+    psi: Vec<f64>,
+    history: VecDeque<[f64; STRIDE]>,
+    trail: VecDeque<[f32; 2]>,
+    diverged_at: Option<f64>,
+    drag: Option<f64>,
+    seed: u32,
+}
+
+fn finite_state(z: &State) -> bool {
+    z.iter().all(|v| v.is_finite()) && z[0].abs() < 1e4 && z[1].abs() < 1e4 && z[4].abs() < 1e9
+}
+
+#[wasm_bindgen]
+impl Lab {
+    /// A lab on a scenario ("canonical", "walls", "walls-spring") with plant time constant T.
+    #[wasm_bindgen(constructor)]
+    pub fn new(scenario: &str, tau: f64) -> Result<Lab, JsError> {
+        let scenario: Scenario = scenario.parse().map_err(|e: String| JsError::new(&e))?;
+        let tau = if tau.is_finite() && tau > DT { tau } else { 2.0 };
+        let mut lab = Lab {
+            scenario,
+            params: Params::scenario(scenario, tau),
+            z: [0.0; 5],
+            u: 0.0,
+            steps: 0,
+            cost: 0.0,
+            model: None,
+            ctrl: None,
+            a: None,
+            psi: Vec::new(),
+            history: VecDeque::with_capacity(HISTORY),
+            trail: VecDeque::with_capacity(TRAIL),
+            diverged_at: None,
+            drag: None,
+            seed: 0,
+        };
+        lab.reset(0);
+        Ok(lab)
+    }
+
+    /// Resets to the scenario's initial state for `seed` (the authors' rng(seed) generator).
+    pub fn reset(&mut self, seed: u32) {
+        self.seed = seed;
+        self.z = IcGenerator::for_scenario(self.scenario).generate(seed);
+        self.steps = 0;
+        self.cost = 0.0;
+        self.u = 0.0;
+        self.diverged_at = None;
+        self.history.clear();
+        self.trail.clear();
+        self.record();
+    }
+
+    /// Changes the plant's scenario (keeps the state; the walls appear or vanish).
+    pub fn set_scenario(&mut self, scenario: &str) -> Result<(), JsError> {
+        let s: Scenario = scenario.parse().map_err(|e: String| JsError::new(&e))?;
+        self.scenario = s;
+        self.params = Params::scenario(s, self.params.tau);
+        Ok(())
+    }
+
+    pub fn scenario(&self) -> String {
+        self.scenario.name().into()
+    }
+
+    /// Loads a model (the project's or the authors' JSON) as the controller; the plant's T
+    /// follows the model's. On error the previous controller stays and the message says why.
+    pub fn set_model_json(&mut self, text: &str) -> Result<(), JsError> {
+        let model = Model::from_json(text).map_err(|e| JsError::new(&e.0))?;
+        if !model.k.iter().all(|v| v.is_finite()) {
+            return Err(JsError::new("the model's gain K is not finite"));
+        }
+        let ctrl = Controller::from_model(&model);
+        self.params = Params::scenario(self.scenario, model.tau);
+        self.psi = vec![0.0; model.lifted_dim()];
+        self.a = Some(model.a_matrix());
+        self.ctrl = Some(ctrl);
+        self.model = Some(model);
+        Ok(())
+    }
+
+    pub fn has_model(&self) -> bool {
+        self.ctrl.is_some()
+    }
+
+    /// The current model as the project's JSON (empty string if none).
+    pub fn model_json(&self) -> String {
+        self.model.as_ref().map(|m| m.to_json()).unwrap_or_default()
+    }
+
+    /// T, M, ε, method, source and the eigenvalues of A (split as the paper's Fig. 7: pre-filter
+    /// pole A(5,5), the observable block A(6:,6:), the rest) and of A − BK, as JSON.
+    pub fn model_info(&self) -> String {
+        let Some(m) = &self.model else {
+            return "null".into();
+        };
+        let a = m.a_matrix();
+        let n = a.nrows();
+        let b = m.b_matrix();
+        let k = m.k_row();
+        let acl = &a - &b * &k;
+        let rbf = if n > 5 {
+            eigenvalues(&a.view((5, 5), (n - 5, n - 5)).into_owned())
+        } else {
+            vec![]
+        };
+        let rest = eigenvalues(&a.view((0, 0), (4, 4)).into_owned());
+        json!({
+            "tau": m.tau,
+            "m": m.m(),
+            "epsilon": m.epsilon,
+            "method": match m.method { FitMethod::Cck => "cck", FitMethod::Dmdc => "dmdc" },
+            "scenario": m.scenario.map(|s| s.name()),
+            "source": m.source,
+            "prefilter": [a[(4, 4)], 0.0],
+            "rbf": pairs(&rbf),
+            "rest": pairs(&rest),
+            "eig_a": pairs(&eigenvalues(&a)),
+            "eig_cl": pairs(&eigenvalues(&acl)),
+            "k_max": m.k.iter().fold(0.0f64, |acc, v| acc.max(v.abs())),
+        })
+        .to_string()
+    }
+
+    /// Advances the simulation by `n` steps of Δt (at most 2000 a call). Returns whether the run
+    /// is still finite.
+    pub fn advance(&mut self, n: u32) -> bool {
+        for _ in 0..n.min(2000) {
+            if self.diverged_at.is_some() {
+                return false;
+            }
+            self.step_once();
+        }
+        self.diverged_at.is_none()
+    }
+
+    fn step_once(&mut self) {
+        let u = match &self.ctrl {
+            Some(c) => {
+                let u = c.command(&self.z, &mut self.psi);
+                let m = self.model.as_ref().unwrap();
+                let qcost: f64 = m
+                    .q_diag
+                    .iter()
+                    .zip(&self.psi)
+                    .map(|(q, p)| q * p * p)
+                    .sum();
+                self.cost += qcost + m.r * u * u;
+                u
+            }
+            None => 0.0,
+        };
+        self.u = u;
+        let mut z = step(&self.params, &self.z, u, DT, Integrator::Euler);
+        if let Some(target) = self.drag {
+            // The hand holds the cart: it moves toward the pointer, the pole keeps its dynamics.
+            let v = ((target - self.z[0]) / 0.08).clamp(-4.0, 4.0);
+            z[2] = v;
+            z[0] = self.z[0] + v * DT;
+        }
+        self.steps += 1;
+        if !finite_state(&z) || !u.is_finite() {
+            self.diverged_at = Some(self.t());
+            return;
+        }
+        self.z = z;
+        self.record();
+    }
+
+    fn record(&mut self) {
+        let c = contact(&self.params, &self.z);
+        let [x, th, xd, thd, f] = self.z;
+        if self.history.len() == HISTORY {
+            self.history.pop_front();
+        }
+        self.history
+            .push_back([self.t(), x, th, xd, thd, f, self.u, self.cost, c.left - c.right]);
+        let tip = scene::tip(&self.params, x, th);
+        if self.trail.len() == TRAIL {
+            self.trail.pop_front();
+        }
+        self.trail.push_back([tip.x, tip.y]);
+    }
+
+    /// Simulated time (s).
+    pub fn t(&self) -> f64 {
+        crate::plant::time(self.steps as usize, DT)
+    }
+
+    /// [t, x, θ, ẋ, θ̇, F, u, J, wall force] now.
+    pub fn state(&self) -> Vec<f64> {
+        self.history.back().map(|h| h.to_vec()).unwrap_or_default()
+    }
+
+    /// The last 10 s, flattened with [`STRIDE`] values a sample.
+    pub fn history(&self) -> Vec<f64> {
+        let mut v = Vec::with_capacity(self.history.len() * STRIDE);
+        for h in &self.history {
+            v.extend_from_slice(h);
+        }
+        v
+    }
+
+    /// Time at which the run diverged, or NaN while it is finite.
+    pub fn diverged_at(&self) -> f64 {
+        self.diverged_at.unwrap_or(f64::NAN)
+    }
+
+    /// Sets the state (x, θ, ẋ, θ̇, F); rejected if not finite.
+    pub fn set_state(&mut self, z: &[f64]) -> Result<(), JsError> {
+        if z.len() != 5 || !z.iter().all(|v| v.is_finite()) {
+            return Err(JsError::new("the state must be 5 finite numbers (x, θ, ẋ, θ̇, F)"));
+        }
+        self.z.copy_from_slice(z);
+        self.diverged_at = None;
+        self.record();
+        Ok(())
+    }
+
+    /// Starts or moves a drag of the cart toward world x (m); NaN ends it.
+    pub fn drag_to(&mut self, x: f64) {
+        self.drag = if x.is_finite() {
+            Some(x.clamp(-20.0, 20.0))
+        } else {
+            None
+        };
+    }
+
+    pub fn dragging(&self) -> bool {
+        self.drag.is_some()
+    }
+
+    /// A kick: adds `dv` (m/s) to the cart velocity and `dw` (rad/s) to the pole's.
+    pub fn kick(&mut self, dv: f64, dw: f64) {
+        if dv.is_finite() && dw.is_finite() && self.diverged_at.is_none() {
+            self.z[2] += dv;
+            self.z[3] += dw;
+        }
+    }
+
+    /// Tip x (m) of the current state.
+    pub fn tip_x(&self) -> f64 {
+        tip_x(&self.params, &self.z)
+    }
+
+    /// The model's own closed-loop forecast of the next `steps` samples from ψ(z_now)
+    /// (ψ⁺ = Aψ + Bu, u = −Kψ), then the true plant's run under the same controller from the
+    /// same state: 2·steps·5 values (model first), NaN where a run left the finite range.
+    pub fn predict(&self, steps: u32) -> Vec<f64> {
+        let steps = steps.min(1000) as usize;
+        let mut out = vec![f64::NAN; 2 * steps * 5];
+        let (Some(m), Some(a), Some(ctrl)) = (&self.model, &self.a, &self.ctrl) else {
+            return out;
+        };
+        let n = m.lifted_dim();
+        let mut psi = vec![0.0; n];
+        ctrl.observables.lift_into(&self.z, &mut psi);
+        let mut next = vec![0.0; n];
+        for k in 0..steps {
+            let u: f64 = -m.k.iter().zip(&psi).map(|(k, p)| k * p).sum::<f64>();
+            for i in 0..n {
+                let mut s = m.b[i] * u;
+                for j in 0..n {
+                    s += a[(i, j)] * psi[j];
+                }
+                next[i] = s;
+            }
+            std::mem::swap(&mut psi, &mut next);
+            if !psi.iter().all(|v| v.is_finite() && v.abs() < 1e6) {
+                break;
+            }
+            out[k * 5..k * 5 + 5].copy_from_slice(&psi[..5]);
+        }
+        let mut z = self.z;
+        let mut scratch = vec![0.0; n];
+        let base = steps * 5;
+        for k in 0..steps {
+            let u = ctrl.command(&z, &mut scratch);
+            z = step(&self.params, &z, u, DT, Integrator::Euler);
+            if !finite_state(&z) {
+                break;
+            }
+            out[base + k * 5..base + k * 5 + 5].copy_from_slice(&z);
+        }
+        out
+    }
+
+    fn scene_state(&self) -> SceneState {
+        SceneState {
+            params: self.params,
+            x: self.z[0],
+            theta: self.z[1],
+            f: self.z[4],
+            u: self.u,
+            contact: contact(&self.params, &self.z),
+            trail: self.trail.iter().copied().collect(),
+            dragging: self.drag.is_some(),
+        }
+    }
+}
+
+/// The canvas renderer. Keep it alive: dropping the surface blanks the canvas.
+#[wasm_bindgen]
+pub struct Renderer {
+    gpu: Gpu,
+    surface: wgpu::Surface<'static>,
+    config: wgpu::SurfaceConfiguration,
+    view: View,
+}
+
+/// Creates a renderer on a canvas: WebGPU where an adapter exists, else WebGL2 (or WebGL2 only
+/// with `force_webgl`). Fails with a readable message when neither works.
+#[wasm_bindgen]
+pub async fn create_renderer(
+    canvas: web_sys::HtmlCanvasElement,
+    force_webgl: bool,
+) -> Result<Renderer, JsError> {
+    let (w, h) = (canvas.width().max(1), canvas.height().max(1));
+    let instance = wgpu::util::new_instance_with_webgpu_detection(instance_descriptor(force_webgl)).await;
+    let surface = instance
+        .create_surface(wgpu::SurfaceTarget::Canvas(canvas))
+        .map_err(|e| JsError::new(&format!("this browser can draw with neither WebGPU nor WebGL2 ({e})")))?;
+    let mut chosen = None;
+    let gpu = Gpu::new(&instance, Some(&surface), |adapter| {
+        let caps = surface.get_capabilities(adapter);
+        let f = caps
+            .formats
+            .iter()
+            .copied()
+            .find(|f| !f.is_srgb())
+            .or_else(|| caps.formats.first().copied())
+            .unwrap_or(wgpu::TextureFormat::Rgba8Unorm);
+        chosen = Some(caps);
+        f
+    })
+    .await
+    .map_err(|e| JsError::new(&format!("this browser can draw with neither WebGPU nor WebGL2 ({e})")))?;
+    let caps = chosen.unwrap();
+    let config = wgpu::SurfaceConfiguration {
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+        format: gpu.format,
+        width: w,
+        height: h,
+        present_mode: wgpu::PresentMode::Fifo,
+        desired_maximum_frame_latency: 2,
+        alpha_mode: caps.alpha_modes.first().copied().unwrap_or(wgpu::CompositeAlphaMode::Auto),
+        view_formats: vec![],
+        color_space: wgpu::SurfaceColorSpace::Auto,
+    };
+    surface.configure(&gpu.device, &config);
+    Ok(Renderer {
+        view: View::fit(w, h, 0.0),
+        gpu,
+        surface,
+        config,
+    })
+}
+
+#[wasm_bindgen]
+impl Renderer {
+    /// "WebGPU" or "WebGL2".
+    pub fn backend(&self) -> String {
+        backend_name(self.gpu.backend).into()
+    }
+
+    /// Draws the lab at the given drawing-buffer size (CSS size × devicePixelRatio).
+    pub fn draw(&mut self, lab: &Lab, width: u32, height: u32) {
+        let max = self.gpu.device.limits().max_texture_dimension_2d;
+        let (w, h) = (width.clamp(1, max), height.clamp(1, max));
+        if w != self.config.width || h != self.config.height {
+            self.config.width = w;
+            self.config.height = h;
+            self.surface.configure(&self.gpu.device, &self.config);
+        }
+        let frame = match self.surface.get_current_texture() {
+            wgpu::CurrentSurfaceTexture::Success(f) | wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
+            _ => {
+                self.surface.configure(&self.gpu.device, &self.config);
+                return;
+            }
+        };
+        let state = lab.scene_state();
+        self.view = View::fit(w, h, state.x);
+        let verts = scene::build(&state, &self.view);
+        let view = frame.texture.create_view(&Default::default());
+        self.gpu.draw(&view, &verts);
+        self.gpu.queue.present(frame);
+    }
+
+    /// Pixel x (drawing-buffer pixels) → world x (m), for dragging.
+    pub fn pixel_to_world_x(&self, px: f64) -> f64 {
+        self.view.pixel_to_world_x(px as f32) as f64
+    }
+
+    /// World x (m) → pixel x, and the cart's pixel rectangle [x0, y0, x1, y1] for hit tests.
+    pub fn cart_rect(&self, lab: &Lab) -> Vec<f64> {
+        let x = lab.z[0] as f32;
+        let (x0, y0) = self
+            .view
+            .to_pixel(glam::Vec2::new(x - 0.5 * scene::CART_W - 0.03, scene::PIVOT_Y + 0.03));
+        let (x1, y1) = self.view.to_pixel(glam::Vec2::new(x + 0.5 * scene::CART_W + 0.03, -0.02));
+        vec![x0 as f64, y0 as f64, x1 as f64, y1 as f64]
+    }
+}
+
+/// Test support: draws a scene offscreen (Rgba8Unorm) and returns the pixels and the view.
+#[doc(hidden)]
+pub async fn render_offscreen_for_test(
+    state: &SceneState,
+    width: u32,
+    height: u32,
+    force_webgl: bool,
+) -> Result<(Vec<u8>, View, String), String> {
+    let instance = wgpu::util::new_instance_with_webgpu_detection(instance_descriptor(force_webgl)).await;
+    let document = web_sys::window().and_then(|w| w.document()).ok_or("no document")?;
+    let canvas: web_sys::HtmlCanvasElement = document
+        .create_element("canvas")
+        .map_err(|_| "no canvas")?
+        .dyn_into()
+        .map_err(|_| "not a canvas")?;
+    canvas.set_width(width);
+    canvas.set_height(height);
+    let surface = instance
+        .create_surface(wgpu::SurfaceTarget::Canvas(canvas))
+        .map_err(|e| e.to_string())?;
+    let mut gpu = Gpu::new(&instance, Some(&surface), |_| wgpu::TextureFormat::Rgba8Unorm).await?;
+    let backend = backend_name(gpu.backend).to_string();
+    let px = crate::render::draw_offscreen(&mut gpu, state, width, height, || async {
+        let p = js_sys::Promise::new(&mut |res, _| {
+            let _ = web_sys::window()
+                .unwrap()
+                .set_timeout_with_callback_and_timeout_and_arguments_0(&res, 5);
+        });
+        let _ = wasm_bindgen_futures::JsFuture::from(p).await;
+    })
+    .await?;
+    drop(surface);
+    Ok((px, View::fit(width, height, state.x), backend))
+}

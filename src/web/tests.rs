@@ -1,0 +1,138 @@
+//! Browser tests of the wasm build (wasm-bindgen-test in headless Chromium; `cargo xtask test`
+//! runs `cargo test --target wasm32-unknown-unknown --lib` with webdriver.json's WebGPU flags;
+//! they are lib tests because an integration test would also build the native-only CLI):
+//! - the wasm core gives the native core's numbers (tests/fixtures/web_parity.json, written and
+//!   checked by the native tests/web_parity.rs) for a retrain and a closed-loop run;
+//! - the worker protocol round-trips (request → trained model → live controller; failures named);
+//! - the renderer draws a known scene offscreen, on WebGPU and on WebGL2, and the read-back
+//!   pixels show sky, ground, walls, cart and pole where they belong.
+
+#[path = "../../tests/parity_case/mod.rs"]
+mod parity_case;
+
+use crate::model::Model;
+use crate::plant::{contact, Params, Scenario};
+use crate::render::scene::{self, colors, SceneState};
+use crate::web::{handle_request_with, render_offscreen_for_test, Lab};
+use serde_json::Value;
+use wasm_bindgen_test::*;
+
+wasm_bindgen_test_configure!(run_in_browser);
+
+const FIXTURE: &str = include_str!("../../tests/fixtures/web_parity.json");
+
+#[wasm_bindgen_test]
+fn wasm_core_matches_the_native_core() {
+    let now = parity_case::compute();
+    let native: Value = serde_json::from_str(FIXTURE).unwrap();
+    parity_case::compare(&now, &native, 1e-9, "").unwrap_or_else(|e| panic!("wasm differs from native: {e}"));
+}
+
+fn request(id: u64, config: &str) -> Value {
+    let text = format!(r#"{{"type":"train","id":{id},"config":{config}}}"#);
+    let mut stages = Vec::new();
+    let out = handle_request_with(&text, &|| 0.0, &mut |s| stages.push(s.to_string()));
+    let v: Value = serde_json::from_str(&out).unwrap();
+    if v["type"] == "trained" {
+        assert_eq!(stages, ["data", "centres", "fit", "lqr"]);
+    }
+    v
+}
+
+#[wasm_bindgen_test]
+fn worker_protocol_round_trips() {
+    let v = request(
+        41,
+        r#"{"scenario":"walls-spring","tau":2,"observables":5,"dilation":1.1,"samples":3000,"seed":2,"method":"cck"}"#,
+    );
+    assert_eq!(v["type"], "trained", "{v}");
+    assert_eq!(v["id"], 41);
+    assert!(v["times"]["total_ms"].is_number());
+    let text = v["model"].as_str().unwrap();
+    let model = Model::from_json(text).unwrap();
+    assert_eq!((model.m(), model.tau, model.epsilon), (5, 2.0, 1.1));
+    // The model drives the live lab, and the lab exports the same model.
+    let mut lab = Lab::new("walls-spring", 2.0).ok().unwrap();
+    lab.set_model_json(text).ok().unwrap();
+    assert!(lab.advance(100));
+    assert_eq!(lab.state().len(), 9);
+    assert!(lab.state().iter().all(|x| x.is_finite()));
+    assert_eq!(Model::from_json(&lab.model_json()).unwrap().k, model.k);
+    let pred = lab.predict(50);
+    assert_eq!(pred.len(), 2 * 50 * 5);
+    assert!(pred[..5].iter().all(|x| x.is_finite()));
+    let info: Value = serde_json::from_str(&lab.model_info()).unwrap();
+    assert_eq!(info["rbf"].as_array().unwrap().len(), 5);
+    assert_eq!(info["eig_cl"].as_array().unwrap().len(), 10);
+    // DMDc goes through the same protocol.
+    let d = request(
+        42,
+        r#"{"scenario":"canonical","tau":2,"observables":4,"dilation":6,"samples":3000,"seed":1,"method":"dmdc"}"#,
+    );
+    assert_eq!(d["type"], "trained", "{d}");
+    // Failures are named with their stage and a readable message.
+    let bad = request(43, r#"{"scenario":"walls","tau":0.01,"observables":9,"dilation":1.1,"samples":3000,"seed":1}"#);
+    assert_eq!((bad["type"].as_str(), bad["stage"].as_str(), bad["id"].as_u64()), (Some("failed"), Some("config"), Some(43)));
+    assert!(bad["message"].as_str().unwrap().contains("not allowed"));
+    let bad = request(44, r#"{"scenario":"moon","tau":2,"observables":9,"dilation":1.1,"samples":3000,"seed":1}"#);
+    assert!(bad["message"].as_str().unwrap().contains("unknown scenario"));
+    let out = handle_request_with("{not json", &|| 0.0, &mut |_| {});
+    assert!(out.contains("malformed request"));
+    // A malformed model file leaves the running controller in place.
+    assert!(lab.set_model_json("{\"format\": \"cck-lab-model/1\"}").is_err());
+    assert!(lab.has_model() && lab.advance(10));
+}
+
+fn to_u8(c: [f32; 4]) -> [u8; 3] {
+    [(c[0] * 255.0).round() as u8, (c[1] * 255.0).round() as u8, (c[2] * 255.0).round() as u8]
+}
+
+async fn check_render(force_webgl: bool) {
+    let params = Params::scenario(Scenario::Walls, 2.0);
+    let z = [0.05, 0.0, 0.0, 0.0, 0.0];
+    let state = SceneState {
+        params,
+        x: z[0],
+        theta: z[1],
+        f: 0.0,
+        u: 0.0,
+        contact: contact(&params, &z),
+        trail: vec![],
+        dragging: false,
+    };
+    let (w, h) = (320u32, 180u32);
+    let (px, view, backend) = render_offscreen_for_test(&state, w, h, force_webgl).await.unwrap();
+    console_log!("offscreen render on {backend}");
+    if force_webgl {
+        assert_eq!(backend, "WebGL2");
+    }
+    let at = |wx: f32, wy: f32| {
+        let (x, y) = view.to_pixel(glam::Vec2::new(wx, wy));
+        let (x, y) = (x.round() as usize, y.round() as usize);
+        let o = (y * w as usize + x) * 4;
+        [px[o], px[o + 1], px[o + 2]]
+    };
+    let near = |got: [u8; 3], want: [f32; 4], what: &str| {
+        let want = to_u8(want);
+        let d = (0..3).map(|i| (got[i] as i32 - want[i] as i32).abs()).max().unwrap();
+        assert!(d <= 3, "{backend}: {what}: got {got:?}, want {want:?}");
+    };
+    near(at(0.45, 0.7), colors::SKY, "sky");
+    near(at(0.45, -0.1), colors::GROUND, "ground");
+    near(at(0.05, 2.0 * scene::WHEEL_R + 0.5 * scene::CART_H), colors::CART, "cart");
+    near(at(0.05, scene::PIVOT_Y + 0.25), colors::POLE, "pole");
+    near(at(0.05, scene::PIVOT_Y + 0.5), colors::TIP, "tip");
+    near(at(-0.2 - 0.5 * scene::WALL_THICK, 0.4), colors::WALL, "left wall");
+    near(at(0.2 + 0.5 * scene::WALL_THICK, 0.4), colors::WALL, "right wall");
+    near(at(0.0, 0.4), colors::SKY, "between the walls");
+}
+
+#[wasm_bindgen_test]
+async fn renderer_draws_a_known_scene() {
+    check_render(false).await;
+}
+
+#[wasm_bindgen_test]
+async fn renderer_draws_a_known_scene_on_webgl2() {
+    check_render(true).await;
+}

@@ -1,0 +1,147 @@
+// End-to-end test of the browser lab in real headless Chromium (playwright-core driving
+// Debian's /usr/bin/chromium). `cargo xtask test` serves web/ and runs this twice:
+//   BACKEND=webgpu  (WebGPU on SwiftShader)   and   BACKEND=webgl2 (no WebGPU: the WebGL2 path).
+// Env: BASE_URL (http://127.0.0.1:PORT/), CHROMIUM, ARTIFACTS (screenshots), BACKEND.
+import { chromium } from 'playwright-core';
+import { mkdtempSync, rmSync, writeFileSync, mkdirSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { inflateSync } from 'node:zlib';
+
+const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
+const BACKEND = process.env.BACKEND ?? 'webgpu';
+const EXPECT = BACKEND === 'webgpu' ? 'WebGPU' : 'WebGL2';
+const ART = process.env.ARTIFACTS ?? 'tests/artifacts';
+const LONG = 240_000; // SwiftShader and a busy 2-core machine are slow: be generous.
+mkdirSync(ART, { recursive: true });
+
+const args = ['--no-sandbox', '--disable-background-networking', '--disable-component-update', '--disable-sync',
+  '--no-first-run', '--disable-quic', '--disable-dev-shm-usage', '--hide-scrollbars'];
+if (BACKEND === 'webgpu') args.push('--enable-unsafe-webgpu', '--enable-features=Vulkan', '--use-vulkan=swiftshader', '--use-angle=swiftshader');
+
+function log(...a) { console.log(`[e2e ${BACKEND}]`, ...a); }
+
+// Minimal PNG decoder (8-bit RGB/RGBA, non-interlaced): enough for screenshots.
+function decodePng(buf) {
+  let pos = 8, w = 0, h = 0, ct = 0; const idat = [];
+  while (pos < buf.length) {
+    const len = buf.readUInt32BE(pos); const type = buf.toString('ascii', pos + 4, pos + 8);
+    const data = buf.subarray(pos + 8, pos + 8 + len);
+    if (type === 'IHDR') { w = data.readUInt32BE(0); h = data.readUInt32BE(4); ct = data[9]; if (data[8] !== 8 || data[12] !== 0) throw new Error('unsupported PNG'); }
+    else if (type === 'IDAT') idat.push(data);
+    else if (type === 'IEND') break;
+    pos += 12 + len;
+  }
+  const bpp = ct === 6 ? 4 : ct === 2 ? 3 : (() => { throw new Error(`PNG colour type ${ct}`); })();
+  const raw = inflateSync(Buffer.concat(idat)); const stride = w * bpp; const out = Buffer.alloc(h * stride);
+  for (let y = 0; y < h; y++) {
+    const f = raw[y * (stride + 1)]; const line = raw.subarray(y * (stride + 1) + 1, (y + 1) * (stride + 1));
+    for (let x = 0; x < stride; x++) {
+      const a = x >= bpp ? out[y * stride + x - bpp] : 0; const b = y > 0 ? out[(y - 1) * stride + x] : 0;
+      const c = x >= bpp && y > 0 ? out[(y - 1) * stride + x - bpp] : 0; let v = line[x];
+      if (f === 1) v += a; else if (f === 2) v += b; else if (f === 3) v += (a + b) >> 1;
+      else if (f === 4) { const p = a + b - c; const pa = Math.abs(p - a), pb = Math.abs(p - b), pc = Math.abs(p - c); v += pa <= pb && pa <= pc ? a : pb <= pc ? b : c; }
+      out[y * stride + x] = v & 255;
+    }
+  }
+  return { w, h, bpp, px: out };
+}
+
+// The picture is not blank: many pixels differ from the corner (sky) colour, in several colours.
+function checkNotBlank(png, name) {
+  const { w, h, bpp, px } = decodePng(png);
+  const bg = [px[0], px[1], px[2]]; let diff = 0; const colours = new Set();
+  for (let i = 0; i < w * h; i += 7) {
+    const o = i * bpp; const d = Math.abs(px[o] - bg[0]) + Math.abs(px[o + 1] - bg[1]) + Math.abs(px[o + 2] - bg[2]);
+    if (d > 40) diff++;
+    colours.add((px[o] >> 4) << 8 | (px[o + 1] >> 4) << 4 | (px[o + 2] >> 4));
+  }
+  const frac = diff / Math.ceil(w * h / 7);
+  log(`${name}: ${w}x${h}, ${(100 * frac).toFixed(1)} % non-background, ${colours.size} colours`);
+  if (frac < 0.05 || colours.size < 5) throw new Error(`${name} looks blank (${(100 * frac).toFixed(1)} % non-background, ${colours.size} colours)`);
+}
+
+const version = (page) => page.getAttribute('[data-testid=model-status]', 'data-model-version').then(Number);
+async function waitVersionAbove(page, v, what) {
+  await page.waitForFunction((v) => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) > v, v, { timeout: LONG, polling: 200 })
+    .catch((e) => { throw new Error(`${what}: data-model-version did not advance past ${v}: ${e.message}`); });
+}
+const statusText = (page) => page.textContent('[data-testid=model-status]');
+
+async function main() {
+  const dir = mkdtempSync(join(tmpdir(), 'cck-e2e-'));
+  const ctx = await chromium.launchPersistentContext(dir, { executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium', headless: true, args, viewport: { width: 1360, height: 900 } });
+  const errors = [];
+  const watch = (page) => {
+    page.on('console', (m) => { if (m.type() === 'error') errors.push(`console: ${m.text()}`); });
+    page.on('pageerror', (e) => errors.push(`pageerror: ${e.message}`));
+  };
+  try {
+    const page = ctx.pages()[0] ?? await ctx.newPage();
+    watch(page);
+    await page.goto(`${BASE}index.html?N=10000`, { waitUntil: 'load' });
+    await page.waitForFunction(() => ['WebGPU', 'WebGL2', 'none'].includes(document.querySelector('[data-testid=backend]')?.textContent), null, { timeout: LONG });
+    const backend = await page.textContent('[data-testid=backend]');
+    log('backend', backend);
+    if (backend !== EXPECT) throw new Error(`backend is ${backend}, expected ${EXPECT}`);
+    await waitVersionAbove(page, 0, 'first retrain');
+    log('status', await statusText(page));
+    if (!/LQR ok/.test(await statusText(page))) throw new Error(`first retrain failed: ${await statusText(page)}`);
+    await page.waitForTimeout(500); // let a few frames draw (the check itself is by pixels)
+    checkNotBlank(await page.locator('[data-testid=sim-canvas]').screenshot(), 'canvas');
+
+    for (const [id, value, expect] of [['slider-tau', '3', /T=3 s/], ['slider-observables', '7', /M=7\b/], ['slider-dilation', '1.5', /ε=1.5\b/]]) {
+      const v0 = await version(page);
+      await page.locator(`[data-testid=${id}]`).fill(value);
+      await waitVersionAbove(page, v0, id);
+      await page.waitForFunction((src) => new RegExp(src).test(document.querySelector('[data-testid=model-status]').textContent), expect.source, { timeout: LONG });
+      log(id, '→', await statusText(page));
+    }
+    // The slider's extreme: T at the minimum cannot be trained; the page says why and keeps the last controller.
+    {
+      const v0 = await version(page);
+      await page.locator('[data-testid=slider-tau]').fill('0.01');
+      await waitVersionAbove(page, v0, 'T minimum');
+      const s = await statusText(page);
+      log('T minimum →', s);
+      if (!/not allowed/.test(s) || !/last good controller/.test(s)) throw new Error(`T at the minimum: unexpected status ${s}`);
+    }
+    // Drag the cart with the mouse: the cart follows the pointer.
+    const box = await page.locator('[data-testid=sim-canvas]').boundingBox();
+    const x0 = await page.evaluate(() => document.querySelector('cck-lab').app.lab.state()[1]);
+    await page.mouse.move(box.x + box.width / 2, box.y + box.height * 0.7);
+    await page.mouse.down();
+    for (let i = 1; i <= 10; i++) await page.mouse.move(box.x + box.width / 2 + 12 * i, box.y + box.height * 0.7);
+    await page.waitForFunction((x0) => {
+      const lab = document.querySelector('cck-lab').app.lab; return lab.dragging() && Math.abs(lab.state()[1] - x0) > 0.02;
+    }, x0, { timeout: LONG });
+    await page.mouse.up();
+    await page.waitForFunction(() => !document.querySelector('cck-lab').app.lab.dragging(), null, { timeout: LONG });
+    log('drag moved the cart');
+    await page.screenshot({ path: join(ART, `page-${BACKEND}.png`) });
+
+    if (BACKEND === 'webgpu') {
+      // The embedding example: two independent labs.
+      const p2 = await ctx.newPage();
+      watch(p2);
+      await p2.goto(`${BASE}embed.html`, { waitUntil: 'load' });
+      await p2.waitForFunction(() => {
+        const s = [...document.querySelectorAll('[data-testid=model-status]')];
+        return s.length === 2 && s.every((e) => Number(e.getAttribute('data-model-version')) >= 1);
+      }, null, { timeout: LONG });
+      const st = await p2.$$eval('[data-testid=model-status]', (s) => s.map((e) => e.textContent));
+      log('embed', st);
+      if (!st.every((s) => /loaded/.test(s))) throw new Error(`embed presets did not load: ${st}`);
+      await p2.waitForTimeout(500);
+      await p2.screenshot({ path: join(ART, 'embed.png') });
+      await p2.close();
+    }
+    if (errors.length) throw new Error(`console errors:\n${errors.join('\n')}`);
+    log('ok');
+  } finally {
+    await ctx.close();
+    rmSync(dir, { recursive: true, force: true });
+  }
+}
+
+main().catch((e) => { console.error(`[e2e ${BACKEND}] FAILED: ${e.stack ?? e}`); process.exit(1); });

@@ -1,0 +1,509 @@
+// One lab: canvas, controls, plots, retrain worker. Used by the <cck-lab> element (cck-lab.js),
+// in full mode on index.html and in compact mode when embedded. Data flows one way:
+// controls → worker (retrain) → model → simulation (wasm) → renderer and plots.
+import init, { Lab, create_renderer } from '../pkg/cck_lab.js';
+import { DEFAULTS, LIMITS, SCENARIOS, METHODS, PRESETS, parseConfig, toQuery, trainConfig, fmt } from './config.js';
+import { drawSeries, drawEigen, drawPrediction } from './plots.js';
+
+let wasmReady = null;
+export function loadWasm() {
+  if (!wasmReady) wasmReady = init();
+  return wasmReady;
+}
+
+const DT = 0.01;
+const PRED_STEPS = 200;
+
+function el(tag, attrs = {}, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k === 'class') e.className = v;
+    else if (k === 'text') e.textContent = v;
+    else if (k.startsWith('on')) e.addEventListener(k.slice(2), v);
+    else if (v !== false && v !== undefined && v !== null) e.setAttribute(k, v === true ? '' : String(v));
+  }
+  for (const c of children) if (c) e.append(c);
+  return e;
+}
+
+function describe(cfg) {
+  return `T=${fmt(cfg.tau)} s · M=${cfg.observables} · ε=${fmt(cfg.dilation)}`;
+}
+
+// Student-readable explanation of a failed retrain.
+function explain(stage, message) {
+  const why = {
+    config: 'This setting cannot be trained',
+    centres: 'The observables could not be placed',
+    fit: 'The Koopman model could not be fitted',
+    lqr: 'The LQR has no stabilizing solution for this model',
+    worker: 'The retrain stopped',
+  }[stage] ?? 'The retrain failed';
+  return `${why}: ${message}`;
+}
+
+export class LabApp {
+  constructor(root, { mode = 'full', attrs = (_) => null, urlState = false } = {}) {
+    this.root = root;
+    this.mode = mode;
+    this.urlState = urlState;
+    const fromUrl = urlState ? new URLSearchParams(location.search) : null;
+    const parsed = parseConfig(fromUrl ? (k) => fromUrl.get(k) ?? attrs(k) : attrs);
+    this.cfg = parsed.config;
+    this.warnings = parsed.warnings;
+    this.forceWebgl = (fromUrl?.get('backend') ?? attrs('backend')) === 'webgl2';
+    this.autoplay = attrs('autoplay') !== 'false';
+    this.playing = this.autoplay;
+    this.version = 0;
+    this.jobId = 0;
+    this.worker = null;
+    this.busy = false;
+    this.lastGood = null; // description of the running controller
+    this.failedMsg = '';
+    this.frameTimes = [];
+    this.simAcc = 0;
+    this.rtfWin = [];
+    this.lastFrame = 0;
+    this.predT = -1;
+    this.divergedShownAt = 0;
+    this.build();
+  }
+
+  // ---------- DOM ----------
+  build() {
+    const full = this.mode === 'full';
+    this.root.classList.add('cck-root', full ? 'cck-full' : 'cck-compact');
+    this.canvas = el('canvas', { class: 'cck-canvas', 'data-testid': 'sim-canvas', tabindex: '0', 'aria-label': 'cart-pole simulation; drag the cart' });
+    this.hud = el('div', { class: 'cck-hud' });
+    this.hudT = el('span'); this.hudRtf = el('span');
+    this.backendEl = el('span', { class: 'cck-backend', 'data-testid': 'backend', text: '…' });
+    this.staleBadge = el('span', { class: 'cck-stale-badge', hidden: true });
+    this.hud.append(this.hudT, this.hudRtf, this.backendEl, this.staleBadge);
+    this.banner = el('div', { class: 'cck-banner', hidden: true });
+    this.help = el('div', { class: 'cck-help', hidden: true },
+      el('h3', { text: 'Keyboard' }),
+      el('dl', {},
+        el('dt', { text: 'space' }), el('dd', { text: 'play / pause' }),
+        el('dt', { text: 's or .' }), el('dd', { text: 'single step (10 ms)' }),
+        el('dt', { text: 'r' }), el('dd', { text: 'reset to the seeded initial state' }),
+        el('dt', { text: '← →' }), el('dd', { text: 'kick the cart' }),
+        el('dt', { text: '↑ ↓' }), el('dd', { text: 'kick the pole' }),
+        el('dt', { text: 'h or ?' }), el('dd', { text: 'this help' })),
+      el('p', { text: 'Drag the cart with the mouse or a finger to perturb it.' }),
+      el('button', { type: 'button', onclick: () => this.toggleHelp(false), text: 'close' }));
+    this.stage = el('div', { class: 'cck-stage' }, this.canvas, this.hud, this.banner, this.help);
+
+    this.status = el('div', { class: 'cck-status', 'data-testid': 'model-status', 'data-model-version': '0', role: 'status', text: 'loading the wasm core…' });
+    this.progress = el('div', { class: 'cck-progress' });
+
+    const sliders = el('div', { class: 'cck-sliders' });
+    this.inputs = {};
+    const slider = (key, label, testid) => {
+      const lim = LIMITS[key];
+      const input = el('input', { type: 'range', min: lim.min, max: lim.max, step: lim.step, value: this.cfg[key], 'data-testid': testid, 'aria-label': label });
+      const out = el('output', { text: fmt(this.cfg[key]) });
+      input.addEventListener('input', () => { out.textContent = fmt(Number(input.value)); this.onSetting(key, Number(input.value)); });
+      this.inputs[key] = { input, out };
+      sliders.append(el('label', { class: 'cck-slider' }, el('span', { text: label }), input, out));
+    };
+    slider('tau', 'pre-filter T (s)', 'slider-tau');
+    slider('observables', 'observables M', 'slider-observables');
+    slider('dilation', 'RBF dilation ε', 'slider-dilation');
+
+    const btn = (text, title, fn, cls = '') => el('button', { type: 'button', title, class: cls, onclick: fn, text });
+    this.playBtn = btn(this.playing ? 'pause' : 'play', 'play / pause (space)', () => this.setPlaying(!this.playing), 'cck-primary');
+    const transport = el('div', { class: 'cck-row' },
+      this.playBtn,
+      btn('step', 'single step (s)', () => this.singleStep()),
+      btn('reset', 'reset to the seeded initial state (r)', () => this.reset()),
+      btn('kick', 'kick the cart', () => this.kick(0.6, 0)),
+      btn('?', 'keyboard shortcuts (h)', () => this.toggleHelp()));
+
+    const controls = el('div', { class: 'cck-controls' });
+    if (full) {
+      this.scenarioSel = el('select', { 'aria-label': 'scenario', 'data-testid': 'scenario' });
+      for (const [id, label] of SCENARIOS) this.scenarioSel.append(el('option', { value: id, text: label }));
+      this.scenarioSel.value = this.cfg.scenario;
+      this.scenarioSel.addEventListener('change', () => this.onScenario(this.scenarioSel.value));
+      this.presetSel = el('select', { 'aria-label': 'preset', 'data-testid': 'preset' });
+      this.presetSel.append(el('option', { value: '', text: 'trained here (sliders)' }));
+      for (const [id, p] of Object.entries(PRESETS)) this.presetSel.append(el('option', { value: id, text: p.label }));
+      this.presetSel.value = this.cfg.preset;
+      this.presetSel.addEventListener('change', () => this.onPreset(this.presetSel.value));
+      this.methodSel = el('select', { 'aria-label': 'fit method', 'data-testid': 'method' });
+      for (const [id, label] of METHODS) this.methodSel.append(el('option', { value: id, text: label }));
+      this.methodSel.value = this.cfg.method;
+      this.methodSel.addEventListener('change', () => this.onSetting('method', this.methodSel.value));
+      const numIn = (key, label) => {
+        const lim = LIMITS[key];
+        const input = el('input', { type: 'number', min: lim.min, max: lim.max, step: lim.step, value: this.cfg[key], 'aria-label': label, 'data-testid': `input-${key}` });
+        input.addEventListener('change', () => {
+          const v = Number(input.value);
+          if (!Number.isFinite(v) || v < lim.min || v > lim.max || !Number.isInteger(v)) {
+            this.note(`${label} must be a whole number in ${lim.min}…${lim.max}`);
+            input.value = this.cfg[key];
+            return;
+          }
+          this.onSetting(key, v);
+        });
+        this.inputs[key] = { input };
+        return el('label', { class: 'cck-field' }, el('span', { text: label }), input);
+      };
+      this.speedIn = el('input', { type: 'range', min: LIMITS.speed.min, max: LIMITS.speed.max, step: LIMITS.speed.step, value: this.cfg.speed, 'aria-label': 'simulation speed' });
+      this.speedOut = el('output', { text: `${fmt(this.cfg.speed)}×` });
+      this.speedIn.addEventListener('input', () => { this.cfg.speed = Number(this.speedIn.value); this.speedOut.textContent = `${fmt(this.cfg.speed)}×`; this.syncUrl(); });
+      this.fileIn = el('input', { type: 'file', accept: '.json,application/json', class: 'cck-hidden', 'aria-label': 'import a model file' });
+      this.fileIn.addEventListener('change', () => { const f = this.fileIn.files?.[0]; if (f) this.importFile(f); this.fileIn.value = ''; });
+      controls.append(
+        el('label', { class: 'cck-field' }, el('span', { text: 'scenario' }), this.scenarioSel),
+        el('label', { class: 'cck-field' }, el('span', { text: 'controller' }), this.presetSel),
+        sliders,
+        el('div', { class: 'cck-row' }, numIn('samples', 'samples N'), numIn('seed', 'seed'),
+          el('label', { class: 'cck-field' }, el('span', { text: 'fit' }), this.methodSel)),
+        el('label', { class: 'cck-slider' }, el('span', { text: 'speed' }), this.speedIn, this.speedOut),
+        transport,
+        el('div', { class: 'cck-row' },
+          btn('export model', 'download the current model as JSON', () => this.exportModel()),
+          btn('import model…', 'load a model file (this project\'s or the authors\' JSON); you can also drop it on the page', () => this.fileIn.click()),
+          btn('copy link', 'copy a link to this configuration', () => this.copyLink()),
+          this.fileIn),
+        this.status, this.progress);
+    } else {
+      controls.append(sliders, transport, this.status, this.progress);
+    }
+
+    const plots = el('div', { class: 'cck-plots' });
+    const pc = (cls = '') => el('canvas', { class: `cck-plot ${cls}` });
+    this.plotStates = pc(); this.plotU = pc(); this.plotJ = pc(); this.plotEig = pc('cck-square'); this.plotPred = pc();
+    if (full) plots.append(this.plotStates, this.plotU, this.plotJ, this.plotPred, this.plotEig);
+    else plots.append(this.plotStates);
+
+    this.root.replaceChildren(el('div', { class: 'cck-main' }, this.stage, controls), plots);
+    this.bindInput();
+  }
+
+  // ---------- start ----------
+  async start() {
+    try {
+      await loadWasm();
+    } catch (e) {
+      this.status.textContent = `The wasm core did not load: ${e}`;
+      return;
+    }
+    this.lab = new Lab(this.cfg.scenario, this.cfg.tau);
+    this.lab.reset(this.cfg.seed);
+    this.resizeCanvas();
+    try {
+      this.renderer = await create_renderer(this.canvas, this.forceWebgl);
+      this.backendEl.textContent = this.renderer.backend();
+    } catch (e) {
+      this.renderer = null;
+      const msg = el('div', { class: 'cck-nogpu', 'data-testid': 'no-gpu' },
+        el('strong', { text: 'No WebGPU or WebGL2 here.' }),
+        el('span', { text: ` The simulation and plots still run, but the picture cannot be drawn (${e?.message ?? e}).` }));
+      this.canvas.replaceWith(msg);
+      this.backendEl.textContent = 'none';
+    }
+    if (this.warnings.length) this.note(this.warnings.join('; '));
+    new ResizeObserver(() => { this.resizeCanvas(); this.drawnInfo = undefined; this.predT = -1; }).observe(this.root);
+    this.lastFrame = performance.now();
+    requestAnimationFrame((t) => this.frame(t));
+    if (this.cfg.preset) await this.onPreset(this.cfg.preset, true);
+    else this.scheduleRetrain(0);
+  }
+
+  resizeCanvas() {
+    const dpr = window.devicePixelRatio || 1;
+    const r = this.canvas.getBoundingClientRect();
+    this.canvas.width = Math.max(1, Math.round(r.width * dpr));
+    this.canvas.height = Math.max(1, Math.round(r.height * dpr));
+  }
+
+  // ---------- settings and retraining ----------
+  onSetting(key, value) {
+    this.cfg[key] = value;
+    if (this.cfg.preset) { this.cfg.preset = ''; if (this.presetSel) this.presetSel.value = ''; }
+    this.syncUrl();
+    this.scheduleRetrain();
+  }
+
+  onScenario(s) {
+    this.cfg.scenario = s;
+    this.lab?.set_scenario(s);
+    this.onSetting('scenario', s);
+  }
+
+  scheduleRetrain(delay = 250) {
+    clearTimeout(this.debounce);
+    this.progress.textContent = 'retrain queued…';
+    this.debounce = setTimeout(() => this.retrain(), delay);
+  }
+
+  spawnWorker() {
+    const w = new Worker(new URL('./worker.js', import.meta.url), { type: 'module' });
+    w.onmessage = (ev) => this.onWorkerMessage(ev.data);
+    w.onerror = (ev) => {
+      ev.preventDefault?.();
+      this.onWorkerMessage(JSON.stringify({ type: 'failed', id: this.jobId, stage: 'worker', message: ev.message || 'the worker could not start' }));
+      this.worker?.terminate(); this.worker = null;
+    };
+    return w;
+  }
+
+  retrain() {
+    if (this.busy && this.worker) { this.worker.terminate(); this.worker = null; } // cancel the stale job
+    if (!this.worker) this.worker = this.spawnWorker();
+    const id = ++this.jobId;
+    this.busy = true;
+    this.job = { id, cfg: { ...this.cfg }, start: performance.now(), stages: {}, last: performance.now() };
+    this.progress.textContent = 'retraining: starting the worker…';
+    this.worker.postMessage(JSON.stringify({ type: 'train', id, config: trainConfig(this.cfg) }));
+  }
+
+  onWorkerMessage(text) {
+    let msg;
+    try { msg = JSON.parse(text); } catch (_) { return; }
+    if (msg.type === 'hello') return;
+    if (!this.job || msg.id !== this.job.id) return; // a stale job
+    if (msg.type === 'progress') {
+      this.progress.textContent = `retraining: ${msg.stage}…`;
+      return;
+    }
+    this.busy = false;
+    const cfg = this.job.cfg;
+    if (msg.type === 'trained') {
+      try {
+        this.lab.set_model_json(msg.model);
+        const t = msg.times;
+        this.lastGood = describe(cfg);
+        this.failedMsg = '';
+        this.trainMs = t.total_ms;
+        this.setStatus(`${describe(cfg)} · trained in ${Math.round(t.total_ms)} ms · LQR ok`, false);
+        this.progress.textContent = `data ${Math.round(t.data_ms)} ms · centres ${Math.round(t.centers_ms)} ms · fit ${Math.round(t.fit_ms)} ms · DARE ${Math.round(t.lqr_ms)} ms · worker round trip ${Math.round(performance.now() - this.job.start)} ms · ρ(A−BK) = ${fmt(msg.radius, 4)}`;
+        this.modelChanged();
+      } catch (e) {
+        this.fail(cfg, 'worker', e?.message ?? String(e));
+      }
+    } else {
+      if (msg.stage === 'worker') { this.worker?.terminate(); this.worker = null; }
+      this.fail(cfg, msg.stage, msg.message);
+    }
+  }
+
+  fail(cfg, stage, message) {
+    const keep = this.lastGood ? ` — still running the last good controller (${this.lastGood})` : ' — no controller yet: the cart runs open loop';
+    this.setStatus(`${describe(cfg)} · ${explain(stage, message)}${keep}`, true);
+    this.progress.textContent = '';
+    this.modelChanged(false);
+  }
+
+  setStatus(text, failed) {
+    this.status.textContent = text;
+    this.status.classList.toggle('cck-failed', failed);
+    this.version += 1;
+    this.status.setAttribute('data-model-version', String(this.version));
+    const stale = failed && !!this.lastGood;
+    this.stage.classList.toggle('cck-stale', stale);
+    this.staleBadge.hidden = !stale;
+    this.staleBadge.textContent = stale ? `last good controller: ${this.lastGood}` : '';
+  }
+
+  note(text) {
+    this.banner.textContent = text;
+    this.banner.hidden = false;
+    clearTimeout(this.noteTimer);
+    this.noteTimer = setTimeout(() => { this.banner.hidden = true; }, 6000);
+  }
+
+  modelChanged(changed = true) {
+    if (changed) {
+      try { this.info = JSON.parse(this.lab.model_info()); } catch (_) { this.info = null; }
+    }
+    this.predT = -1;
+  }
+
+  async onPreset(id, initial = false) {
+    this.cfg.preset = id;
+    this.syncUrl();
+    if (!id) { this.scheduleRetrain(0); return; }
+    const p = PRESETS[id];
+    try {
+      const res = await fetch(new URL(`../models/${p.file}`, import.meta.url));
+      if (!res.ok) throw new Error(`${p.file} is not on this server (HTTP ${res.status}); \`cargo xtask serve\` copies the authors' models`);
+      const text = await res.text();
+      clearTimeout(this.debounce);
+      if (this.busy && this.worker) { this.worker.terminate(); this.worker = null; this.busy = false; }
+      this.cfg.scenario = p.scenario;
+      if (this.scenarioSel) this.scenarioSel.value = p.scenario;
+      this.lab.set_scenario(p.scenario);
+      this.loadModelText(text, p.label);
+      if (initial) this.lab.reset(this.cfg.seed);
+    } catch (e) {
+      this.setStatus(`preset ${id}: ${e?.message ?? e}${this.lastGood ? ` — still running ${this.lastGood}` : ''}`, true);
+    }
+  }
+
+  loadModelText(text, source) {
+    this.lab.set_model_json(text); // throws with a readable message
+    const info = JSON.parse(this.lab.model_info());
+    for (const [key, v] of [['tau', info.tau], ['observables', info.m], ['dilation', info.epsilon]]) {
+      this.cfg[key] = v;
+      const i = this.inputs[key];
+      if (i) { i.input.value = v; if (i.out) i.out.textContent = fmt(v); }
+    }
+    this.cfg.method = info.method;
+    if (this.methodSel) this.methodSel.value = info.method;
+    this.lastGood = describe(this.cfg);
+    this.setStatus(`${describe(this.cfg)} · loaded ${source} · LQR ok (stored K)`, false);
+    this.progress.textContent = '';
+    this.modelChanged();
+  }
+
+  async importFile(file) {
+    try {
+      if (file.size > 5e6) throw new Error('the file is larger than 5 MB; a model file is a few kB');
+      const text = await file.text();
+      clearTimeout(this.debounce);
+      this.cfg.preset = '';
+      if (this.presetSel) this.presetSel.value = '';
+      this.loadModelText(text, `"${file.name}"`);
+      this.syncUrl();
+    } catch (e) {
+      this.setStatus(`import of "${file.name}" failed: ${e?.message ?? e}${this.lastGood ? ` — still running the last good controller (${this.lastGood})` : ''}`, true);
+    }
+  }
+
+  exportModel() {
+    const text = this.lab?.model_json();
+    if (!text) { this.note('there is no model to export yet'); return; }
+    const a = el('a', { href: URL.createObjectURL(new Blob([text], { type: 'application/json' })), download: `cck-model_${this.cfg.scenario}_T${this.cfg.tau}_M${this.cfg.observables}_eps${this.cfg.dilation}.json` });
+    document.body.append(a); a.click(); a.remove();
+  }
+
+  copyLink() {
+    const url = `${location.origin}${location.pathname}?${toQuery(this.cfg)}`;
+    navigator.clipboard?.writeText(url).then(() => this.note('link copied'), () => this.note(url));
+  }
+
+  syncUrl() {
+    if (!this.urlState) return;
+    const q = toQuery(this.cfg);
+    history.replaceState(null, '', q ? `?${q}` : location.pathname);
+  }
+
+  // ---------- simulation ----------
+  setPlaying(p) { this.playing = p; this.playBtn.textContent = p ? 'pause' : 'play'; }
+  singleStep() { this.setPlaying(false); this.lab?.advance(1); }
+  reset() { this.lab?.reset(this.cfg.seed); this.banner.hidden = true; this.divergedShownAt = 0; this.predT = -1; }
+  kick(dv, dw) { this.lab?.kick(dv, dw); }
+  toggleHelp(show) { this.help.hidden = show === undefined ? !this.help.hidden : !show; }
+
+  bindInput() {
+    const c = this.canvas;
+    c.addEventListener('pointerdown', (e) => {
+      if (!this.lab || !this.renderer) return;
+      c.setPointerCapture(e.pointerId);
+      this.dragging = true;
+      this.dragTo(e);
+      e.preventDefault();
+    });
+    c.addEventListener('pointermove', (e) => { if (this.dragging) this.dragTo(e); });
+    const end = () => { if (this.dragging) { this.dragging = false; this.lab?.drag_to(NaN); } };
+    c.addEventListener('pointerup', end);
+    c.addEventListener('pointercancel', end);
+    c.addEventListener('lostpointercapture', end);
+    const target = this.mode === 'full' ? window : this.root;
+    if (this.mode !== 'full') this.root.tabIndex = 0;
+    target.addEventListener('keydown', (e) => {
+      if (e.target instanceof HTMLInputElement || e.target instanceof HTMLSelectElement) return;
+      const k = e.key;
+      if (k === ' ') { this.setPlaying(!this.playing); }
+      else if (k === 'r' || k === 'R') this.reset();
+      else if (k === 's' || k === '.') this.singleStep();
+      else if (k === 'ArrowLeft') this.kick(-0.6, 0);
+      else if (k === 'ArrowRight') this.kick(0.6, 0);
+      else if (k === 'ArrowUp') this.kick(0, 1.0);
+      else if (k === 'ArrowDown') this.kick(0, -1.0);
+      else if (k === 'h' || k === '?') this.toggleHelp();
+      else if (k === 'Escape') this.toggleHelp(false);
+      else return;
+      e.preventDefault();
+    });
+    this.root.addEventListener('dragover', (e) => { e.preventDefault(); this.root.classList.add('cck-drop'); });
+    this.root.addEventListener('dragleave', () => this.root.classList.remove('cck-drop'));
+    this.root.addEventListener('drop', (e) => {
+      e.preventDefault();
+      this.root.classList.remove('cck-drop');
+      const f = e.dataTransfer?.files?.[0];
+      if (f) this.importFile(f);
+    });
+  }
+
+  dragTo(e) {
+    const r = this.canvas.getBoundingClientRect();
+    const dpr = window.devicePixelRatio || 1;
+    const x = this.renderer.pixel_to_world_x((e.clientX - r.left) * dpr);
+    if (Number.isFinite(x)) this.lab.drag_to(x);
+  }
+
+  frame(now) {
+    const dtReal = Math.min(0.1, Math.max(0, (now - this.lastFrame) / 1000));
+    this.frameTimes.push(now - this.lastFrame);
+    if (this.frameTimes.length > 600) this.frameTimes.shift();
+    this.lastFrame = now;
+    const lab = this.lab;
+    if (this.playing && lab) {
+      this.simAcc += dtReal * this.cfg.speed;
+      const n = Math.floor(this.simAcc / DT + 1e-9);
+      this.simAcc -= n * DT;
+      if (n > 0) lab.advance(n);
+      this.rtfWin.push([now, n * DT, dtReal]);
+    } else {
+      this.rtfWin.push([now, 0, dtReal]);
+    }
+    while (this.rtfWin.length && now - this.rtfWin[0][0] > 1000) this.rtfWin.shift();
+    if (lab) {
+      const div = lab.diverged_at();
+      if (Number.isFinite(div)) {
+        if (!this.divergedShownAt) {
+          this.divergedShownAt = now;
+          this.banner.textContent = `The run left the finite range at t = ${div.toFixed(2)} s: this controller could not hold the pole from here. Press r (or reset) to start again.`;
+          this.banner.hidden = false;
+        } else if (this.playing && now - this.divergedShownAt > 4000) {
+          this.reset();
+        }
+      }
+      if (this.renderer) {
+        try { this.renderer.draw(lab, this.canvas.width, this.canvas.height); } catch (e) { console.warn('draw', e); }
+      }
+      const st = lab.state();
+      const sim = this.rtfWin.reduce((a, r) => a + r[1], 0), wall = this.rtfWin.reduce((a, r) => a + r[2], 0);
+      this.hudT.textContent = `t = ${(st[0] ?? 0).toFixed(2)} s`;
+      this.hudRtf.textContent = `${wall > 0 ? (sim / wall).toFixed(2) : '0.00'}× real time`;
+      this.plotCounter = (this.plotCounter ?? 0) + 1;
+      if (this.plotCounter % 2 === 0) this.drawPlots(lab, st);
+    }
+    requestAnimationFrame((t) => this.frame(t));
+  }
+
+  drawPlots(lab, st) {
+    const hist = lab.history();
+    drawSeries(this.plotStates, hist, [1, 2, 3, 4, 5], ['x', 'θ', 'ẋ', 'θ̇', 'F'], 'plant states and F');
+    if (this.mode !== 'full') return;
+    drawSeries(this.plotU, hist, [6], ['u'], 'command u (N)', { colors: ['#5fd6cc'], zero: true });
+    drawSeries(this.plotJ, hist, [7], ['J'], 'running LQR cost J', { colors: ['#c6a0ff'], zero: true });
+    if (this.info !== this.drawnInfo) { drawEigen(this.plotEig, this.info); this.drawnInfo = this.info; }
+    const t = st[0] ?? 0;
+    if (this.predT < 0 || t - this.predT >= 0.5 || t < this.predT) {
+      this.pred = lab.predict(PRED_STEPS);
+      this.predT = t;
+      drawPrediction(this.plotPred, this.pred, PRED_STEPS, t);
+    }
+  }
+
+  stats() {
+    const ft = [...this.frameTimes].sort((a, b) => a - b);
+    const q = (p) => ft.length ? ft[Math.min(ft.length - 1, Math.floor(p * ft.length))] : NaN;
+    return { version: this.version, trainMs: this.trainMs, frames: ft.length, median: q(0.5), p95: q(0.95), max: ft[ft.length - 1], backend: this.backendEl.textContent };
+  }
+}

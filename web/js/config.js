@@ -1,0 +1,148 @@
+// The lab's configuration: defaults, limits, presets, and the URL query string / element
+// attributes it is read from. Pure functions (no DOM), so that they behave the same everywhere.
+
+export const DEFAULTS = Object.freeze({
+  scenario: 'walls-spring',
+  tau: 2,
+  observables: 9,
+  dilation: 1.1,
+  samples: 50000,
+  seed: 1,
+  method: 'cck',
+  preset: '',
+  speed: 1,
+});
+
+export const LIMITS = Object.freeze({
+  tau: { min: 0.01, max: 10, step: 0.01 },
+  observables: { min: 1, max: 40, step: 1 },
+  dilation: { min: 0.1, max: 20, step: 0.1 },
+  samples: { min: 100, max: 400000, step: 100 },
+  seed: { min: 0, max: 4294967295, step: 1 },
+  speed: { min: 0.1, max: 4, step: 0.1 },
+});
+
+export const SCENARIOS = [
+  ['canonical', 'canonical (no walls)'],
+  ['walls', 'walls'],
+  ['walls-spring', 'walls + torsional spring'],
+];
+
+export const METHODS = [
+  ['cck', 'CCK (analytic B)'],
+  ['dmdc', 'DMDc (B from data)'],
+];
+
+// The paper's controllers, from the authors' models (copied into web/models by xtask).
+export const PRESETS = {
+  A: { label: 'Fig. 6 Model A — canonical model (no walls, no spring)', scenario: 'walls-spring',
+       file: 'cartpole_tors_walls__tau_2_obs_3_eps_6_NOWALLS_NOSPRING.json' },
+  B: { label: 'Fig. 6 Model B — spring, no walls', scenario: 'walls-spring',
+       file: 'cartpole_tors_walls__tau_2_obs_9_eps_1.1_0_wall_0_2_0.05.json' },
+  C: { label: 'Fig. 6 Model C — spring + walls (CCK)', scenario: 'walls-spring',
+       file: 'cartpole_tors_walls__tau_2.0_obs_9_eps_1.1_-0.2_wall_0.2_2_0.05.json' },
+  D: { label: 'Fig. 6 Model D — spring + walls (DMDc B)', scenario: 'walls-spring',
+       file: 'cartpole_tors_walls__DMDc_tau_2_obs_9_eps_1.1_-0.2_wall_0.2_2_0.05.json' },
+  aware: { label: '§IV.B wall-aware controller (M=25, ε=2.1)', scenario: 'walls',
+           file: 'cartpole_walls__0theta_best_tau_2_obs_25_eps_2.1_-0.2_wall_0.2.json' },
+  unaware: { label: '§IV.B wall-unaware controller (M=3, ε=6)', scenario: 'walls',
+             file: 'cartpole_walls__tau_2_obs_3_eps_6.json' },
+};
+
+// Short keys in the URL and in attributes.
+const KEYS = {
+  scenario: ['scenario'],
+  tau: ['T', 'tau'],
+  observables: ['M', 'observables'],
+  dilation: ['eps', 'dilation', 'epsilon'],
+  samples: ['N', 'samples'],
+  seed: ['seed'],
+  method: ['method'],
+  preset: ['preset'],
+  speed: ['speed'],
+};
+
+function num(name, raw, lim, integer, warnings) {
+  const v = Number(raw);
+  if (raw === '' || !Number.isFinite(v)) {
+    warnings.push(`${name}=${raw} is not a number; using ${DEFAULTS[name]}`);
+    return undefined;
+  }
+  if (integer && !Number.isInteger(v)) {
+    warnings.push(`${name}=${raw} must be a whole number; using ${Math.round(v)}`);
+  }
+  const r = integer ? Math.round(v) : v;
+  if (r < lim.min || r > lim.max) {
+    const c = Math.min(lim.max, Math.max(lim.min, r));
+    warnings.push(`${name}=${raw} is outside ${lim.min}…${lim.max}; using ${c}`);
+    return c;
+  }
+  return r;
+}
+
+// Reads a configuration from a lookup function (URLSearchParams.get or getAttribute).
+// Returns { config, warnings }: bad values fall back to defaults with a readable warning.
+export function parseConfig(get, base = DEFAULTS) {
+  const config = { ...base };
+  const warnings = [];
+  const raw = (k) => {
+    for (const key of KEYS[k]) {
+      const v = get(key);
+      if (v !== null && v !== undefined) return String(v);
+    }
+    return null;
+  };
+  const s = raw('scenario');
+  if (s !== null) {
+    if (SCENARIOS.some(([id]) => id === s)) config.scenario = s;
+    else warnings.push(`scenario=${s} is unknown (allowed: canonical, walls, walls-spring); using ${config.scenario}`);
+  }
+  const m = raw('method');
+  if (m !== null) {
+    const ml = m.toLowerCase();
+    if (ml === 'cck' || ml === 'dmdc') config.method = ml;
+    else warnings.push(`method=${m} is unknown (allowed: cck, dmdc); using ${config.method}`);
+  }
+  const p = raw('preset');
+  if (p !== null && p !== '') {
+    if (PRESETS[p]) config.preset = p;
+    else warnings.push(`preset=${p} is unknown (allowed: ${Object.keys(PRESETS).join(', ')}); ignoring it`);
+  }
+  for (const [k, integer] of [['tau', false], ['observables', true], ['dilation', false],
+                              ['samples', true], ['seed', true], ['speed', false]]) {
+    const r = raw(k);
+    if (r === null) continue;
+    const v = num(k, r, LIMITS[k], integer, warnings);
+    if (v !== undefined) config[k] = v;
+  }
+  return { config, warnings };
+}
+
+// The URL query string of a configuration (only what differs from the defaults).
+export function toQuery(config) {
+  const q = new URLSearchParams();
+  const short = { scenario: 'scenario', tau: 'T', observables: 'M', dilation: 'eps', samples: 'N',
+                  seed: 'seed', method: 'method', preset: 'preset', speed: 'speed' };
+  for (const [k, key] of Object.entries(short)) {
+    if (config[k] !== DEFAULTS[k] && config[k] !== '' && config[k] !== undefined) q.set(key, String(config[k]));
+  }
+  return q.toString();
+}
+
+// The settings the worker trains with.
+export function trainConfig(config) {
+  return {
+    scenario: config.scenario,
+    tau: config.tau,
+    observables: config.observables,
+    dilation: config.dilation,
+    samples: config.samples,
+    seed: config.seed,
+    method: config.method,
+  };
+}
+
+export function fmt(v, digits = 3) {
+  if (!Number.isFinite(v)) return '—';
+  return String(Number(v.toPrecision(digits)));
+}
