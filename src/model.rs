@@ -58,6 +58,9 @@ pub struct Model {
     pub kernel: Kernel,
     pub epsilon: f64,
     pub nox: bool,
+    /// The centred lift g(v) − g(0) (an option beyond the paper; absent = false).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub centered: bool,
     pub centers: Vec<Vec<f64>>,
     /// Lifted state matrix A, as rows.
     #[serde(rename = "A")]
@@ -207,6 +210,7 @@ impl Model {
             kernel: Kernel::Authors,
             epsilon: num("epsilon")?,
             nox,
+            centered: false,
             centers: mat("centers")?,
             a: mat("A")?,
             b,
@@ -282,8 +286,13 @@ impl Model {
     }
 
     pub fn observables(&self) -> Observables {
-        Observables::new(self.kernel, self.epsilon, self.nox, &self.centers)
-            .expect("a validated model has valid observables")
+        let o = Observables::new(self.kernel, self.epsilon, self.nox, &self.centers)
+            .expect("a validated model has valid observables");
+        if self.centered {
+            o.centered()
+        } else {
+            o
+        }
     }
 
     pub fn a_matrix(&self) -> DMatrix<f64> {

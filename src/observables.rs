@@ -48,6 +48,8 @@ pub struct Observables {
     m: usize,
     /// 1/ε² is not precomputed: the authors divide by ε², and dividing keeps ψ bit-identical.
     eps2: f64,
+    /// g(0) per observable when the lift is centred (empty: the authors' lift).
+    offset: Vec<f64>,
 }
 
 impl Observables {
@@ -86,7 +88,22 @@ impl Observables {
         }
         let m = centers.len();
         let centers_t = (0..dim * m).map(|k| flat[(k % m) * dim + k / m]).collect();
-        Ok(Observables { kernel, epsilon, nox, centers: flat, centers_t, m, eps2: epsilon * epsilon })
+        Ok(Observables { kernel, epsilon, nox, centers: flat, centers_t, m, eps2: epsilon * epsilon, offset: Vec::new() })
+    }
+
+    /// The centred lift g_i(v) − g_i(0), an option beyond the paper: ψ(0) = 0, so u = −K·ψ is 0
+    /// at the origin and the closed loop can settle there instead of at the small offset the
+    /// authors' lift leaves (SPEC §10, last paragraph).
+    pub fn centered(mut self) -> Self {
+        self.offset.clear();
+        let mut psi = vec![0.0; self.lifted_dim()];
+        self.lift_into(&[0.0; 5], &mut psi);
+        self.offset = psi[N_STATE..].to_vec();
+        self
+    }
+
+    pub fn is_centered(&self) -> bool {
+        !self.offset.is_empty()
     }
 
     /// Dimension of the RBF input v: 4 with `nox`, 5 otherwise.
@@ -156,6 +173,9 @@ impl Observables {
             Kernel::Gaussian => g.iter_mut().for_each(|x| *x = -*x / self.eps2),
         }
         crate::math::exp_in_place(g);
+        if !self.offset.is_empty() {
+            g.iter_mut().zip(&self.offset).for_each(|(x, o)| *x -= o);
+        }
     }
 
     /// ψ(z) as a new vector.

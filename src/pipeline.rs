@@ -50,6 +50,9 @@ pub struct TrainConfig {
     pub kmeans_sample: usize,
     pub centers_from: CentersFrom,
     pub fit: FitOptions,
+    /// The centred lift g(v) − g(0) (beyond the paper; off by default).
+    #[serde(default)]
+    pub centered: bool,
 }
 
 impl TrainConfig {
@@ -80,6 +83,7 @@ impl TrainConfig {
             kmeans_sample: 0,
             centers_from: CentersFrom::NextStates,
             fit: FitOptions::default(),
+            centered: false,
         }
     }
 
@@ -262,6 +266,7 @@ pub fn train(
     let clustered = if cfg.kmeans_sample > 0 { cfg.kmeans_sample.min(pairs.len()) } else { pairs.len() };
     let obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows())
         .map_err(TrainError::Centers)?;
+    let obs = if cfg.centered { obs.centered() } else { obs };
     let t2 = clock();
     progress(Stage::Fit);
     let fit = identify(cfg, &obs, &pairs).map_err(TrainError::Fit)?;
@@ -285,6 +290,7 @@ pub fn train(
         kernel: cfg.kernel,
         epsilon: cfg.dilation,
         nox: cfg.nox,
+        centered: cfg.centered,
         centers: km.rows(),
         a: rows_of(&fit.a),
         b: fit.b.iter().copied().collect(),

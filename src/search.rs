@@ -45,6 +45,35 @@ pub struct Grid {
     pub method: FitMethod,
     /// Trials of the metric evaluation per point (the scenario's generator, seeds 0…trials−1).
     pub trials: usize,
+    /// Options beyond the paper, applied to every point (defaults = the paper's pipeline).
+    #[serde(default)]
+    pub options: Options,
+}
+
+/// Training options beyond the paper (SPEC-faithful defaults).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Options {
+    pub kernel: crate::observables::Kernel,
+    pub ridge: f64,
+    /// Data ranges widened about their centres by this factor.
+    pub widen: f64,
+    pub centers_from: crate::pipeline::CentersFrom,
+    pub kmeans_sample: usize,
+    #[serde(default)]
+    pub centered: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            kernel: crate::observables::Kernel::Authors,
+            ridge: 0.0,
+            widen: 1.0,
+            centers_from: crate::pipeline::CentersFrom::NextStates,
+            kmeans_sample: 0,
+            centered: false,
+        }
+    }
 }
 
 /// One grid point.
@@ -85,6 +114,12 @@ impl Grid {
     pub fn config(&self, p: &Point) -> TrainConfig {
         let mut c = TrainConfig::paper(self.scenario, p.tau, p.observables, p.dilation, self.samples, p.seed);
         c.method = self.method;
+        c.kernel = self.options.kernel;
+        c.fit.ridge = self.options.ridge;
+        c.ranges = c.ranges.widened(self.options.widen);
+        c.centers_from = self.options.centers_from;
+        c.kmeans_sample = self.options.kmeans_sample;
+        c.centered = self.options.centered;
         c
     }
 }

@@ -135,3 +135,21 @@ fn the_wide_simd_build_of_the_fit_gives_the_same_bits() {
         assert_eq!(a.solve(0.0).unwrap().x, b.solve(0.0).unwrap().x);
     }
 }
+
+#[test]
+fn centred_observables_put_the_equilibrium_at_the_origin() {
+    let mut cfg = TrainConfig::paper(Scenario::Canonical, 2.0, 3, 6.0, 20_000, 2);
+    cfg.centered = true;
+    let m = trained(&cfg);
+    assert!(m.centered);
+    let ctrl = cck_lab::closed_loop::Controller::from_model(&m);
+    let mut psi = vec![0.0; m.lifted_dim()];
+    assert_eq!(ctrl.command(&[0.0; 5], &mut psi), 0.0, "u(0) must be 0 with the centred lift");
+    let back = Model::from_json(&m.to_json()).unwrap();
+    assert_eq!(back, m);
+    // The authors' lift settles at a small offset; the centred one goes to the origin.
+    let sim = SimConfig { params: Params::scenario(Scenario::Canonical, 2.0), integrator: Integrator::Euler, dt: DT, steps: 1200 };
+    let seeds: Vec<u32> = (0..50).collect();
+    let s = summarize(&run_batch(&sim, &m, IcGenerator::Canonical, &seeds, false));
+    assert!(s.frac_settled >= 0.95, "settled {}", s.frac_settled);
+}

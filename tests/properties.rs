@@ -72,6 +72,7 @@ proptest! {
             kernel: Default::default(),
             epsilon: eps,
             nox: false,
+            centered: eps > 25.0,
             centers: vec![vals[..5].to_vec(), vals[5..10].to_vec()],
             a: (0..n).map(|i| vals[i * n..(i + 1) * n].to_vec()).collect(),
             b: vals[49..56].to_vec(),

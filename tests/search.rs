@@ -70,6 +70,7 @@ fn the_loss_is_the_authors_weighted_mean_absolute_state() {
         samples: 8000,
         method: FitMethod::Cck,
         trials: 0,
+        options: Default::default(),
     };
     let row = score(&grid, &grid.point(0));
     assert!(row.lqr_ok && row.metrics.is_none());

@@ -94,6 +94,24 @@ struct GridArgs {
     /// Trials of the metric evaluation per grid point (0 = only the authors' loss).
     #[arg(long, default_value_t = 100)]
     trials: usize,
+    /// Observable kernel for every point: authors or gaussian.
+    #[arg(long, default_value = "authors", value_parser = parse_kernel)]
+    kernel: Kernel,
+    /// Tikhonov regularisation of every fit.
+    #[arg(long, default_value_t = 0.0, value_parser = parse_nonneg)]
+    ridge: f64,
+    /// Widen the data ranges by this factor.
+    #[arg(long, default_value_t = 1.0, value_parser = parse_pos)]
+    widen: f64,
+    /// Cluster the centres on next-states (the authors') or states.
+    #[arg(long, default_value = "next-states", value_parser = parse_centers_from)]
+    centers_on: CentersFrom,
+    /// Cluster only the first N samples (0 = all).
+    #[arg(long, default_value_t = 0)]
+    kmeans_sample: usize,
+    /// Centre the observables, g(v) − g(0) (beyond the paper).
+    #[arg(long)]
+    center_observables: bool,
     /// Run only slice i of n of the grid (0-based i), e.g. --shard 3/16 for a job array.
     #[arg(long, value_parser = parse_shard)]
     shard: Option<(usize, usize)>,
@@ -273,6 +291,9 @@ struct TrainArgs {
     /// Cluster only the first N samples (0 = all, as the authors; the page uses 10000).
     #[arg(long, default_value_t = 0)]
     kmeans_sample: usize,
+    /// Centre the observables, g(v) − g(0), so that u = 0 at the origin (beyond the paper).
+    #[arg(long)]
+    center_observables: bool,
     /// Output model file (JSON).
     #[arg(long)]
     out: PathBuf,
@@ -518,6 +539,7 @@ fn fit(a: FitArgs) -> Result<(), String> {
         kernel: base.kernel,
         epsilon: base.epsilon,
         nox: base.nox,
+        centered: base.centered,
         centers: base.centers.clone(),
         a: rows_of(&fit.a),
         b: fit.b.iter().copied().collect(),
@@ -563,6 +585,7 @@ fn train_cmd(a: TrainArgs) -> Result<(), String> {
     cfg.fit.ridge = a.ridge;
     cfg.kmeans_max_iter = a.kmeans_max_iter;
     cfg.kmeans_sample = a.kmeans_sample;
+    cfg.centered = a.center_observables;
     let pb = bar(4, "training");
     let clock = native_clock();
     let result = train(&cfg, &clock, &mut |stage| {
@@ -615,6 +638,14 @@ fn search(a: SearchArgs) -> Result<(), String> {
         samples: g.samples,
         method: g.method,
         trials: g.trials,
+        options: cck_lab::search::Options {
+            kernel: g.kernel,
+            ridge: g.ridge,
+            widen: g.widen,
+            centers_from: g.centers_on,
+            kmeans_sample: g.kmeans_sample,
+            centered: g.center_observables,
+        },
     };
     let (i, n) = g.shard.unwrap_or((0, 1));
     let indices = grid.shard(i, n);
