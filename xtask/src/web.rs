@@ -63,6 +63,17 @@ pub fn npm() -> Result<(), String> {
     run("npm", &["ci", "--prefix", dir, "--no-audit", "--no-fund"])
 }
 
+/// Cargo's target directory (CARGO_TARGET_DIR if set).
+fn target_dir() -> PathBuf {
+    match std::env::var_os("CARGO_TARGET_DIR") {
+        Some(d) if !d.is_empty() => {
+            let d = PathBuf::from(d);
+            if d.is_absolute() { d } else { root().join(d) }
+        }
+        _ => root().join("target"),
+    }
+}
+
 fn newer(a: &Path, b: &Path) -> bool {
     let m = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
     match (m(a), m(b)) {
@@ -81,7 +92,7 @@ pub fn build() -> Result<(), String> {
         "cargo",
         &["build", "--lib", "--profile", "wasm-release", "--target", "wasm32-unknown-unknown"],
     )?;
-    let wasm = root().join("target/wasm32-unknown-unknown/wasm-release/cck_lab.wasm");
+    let wasm = target_dir().join("wasm32-unknown-unknown/wasm-release/cck_lab.wasm");
     let pkg = root().join("web/pkg");
     let out = pkg.join("cck_lab_bg.wasm");
     if newer(&wasm, &out) {
