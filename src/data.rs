@@ -68,14 +68,6 @@ impl Pairs {
         self.x_t.is_empty()
     }
 
-    fn with_capacity(n: usize) -> Pairs {
-        Pairs {
-            x_t: Vec::with_capacity(n),
-            x_tp1: Vec::with_capacity(n),
-            u: Vec::with_capacity(n),
-        }
-    }
-
     fn push(&mut self, z: State, z1: State, u: f64) {
         self.x_t.push(z);
         self.x_tp1.push(z1);
@@ -84,20 +76,23 @@ impl Pairs {
 }
 
 /// N passive pairs: z0 drawn from `ranges`, `X_tp1 = z0 + Δt·f(z0, 0)` (SPEC §5.1).
-pub fn passive_pairs(
-    p: &Params,
-    integrator: Integrator,
-    dt: f64,
-    ranges: &DataRanges,
-    n: usize,
-    rng: &mut MatlabRng,
-) -> Pairs {
-    let mut out = Pairs::with_capacity(n);
-    for _ in 0..n {
-        let z = ranges.sample(rng);
-        out.push(z, step(p, &z, 0.0, dt, integrator), 0.0);
-    }
-    out
+pub fn passive_pairs(p: &Params, integrator: Integrator, dt: f64, ranges: &DataRanges, n: usize, rng: &mut MatlabRng) -> Pairs {
+    // The draws are sequential (one RNG stream, as MATLAB's); the plant steps are independent.
+    let x_t: Vec<State> = (0..n).map(|_| ranges.sample(rng)).collect();
+    let x_tp1 = step_all(p, integrator, dt, &x_t, None);
+    Pairs { x_t, x_tp1, u: vec![0.0; n] }
+}
+
+/// One plant step from every state (in parallel chunks natively; the order of the results
+/// does not depend on the threads).
+fn step_all(p: &Params, integrator: Integrator, dt: f64, z: &[State], u: Option<&[f64]>) -> Vec<State> {
+    const CHUNK: usize = 8192;
+    let idx: Vec<usize> = (0..z.len().div_ceil(CHUNK)).collect();
+    crate::par::map(&idx, |&c| {
+        let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(z.len()));
+        (lo..hi).map(|i| step(p, &z[i], u.map_or(0.0, |u| u[i]), dt, integrator)).collect::<Vec<_>>()
+    })
+    .concat()
 }
 
 /// Data for DMDc (SPEC §5.2): each z0 gives a passive pair (u = 0) and an actuated one with
@@ -111,18 +106,19 @@ pub fn actuated_pairs(
     n: usize,
     rng: &mut MatlabRng,
 ) -> Pairs {
-    let mut passive = Pairs::with_capacity(2 * n);
-    let mut actuated = Pairs::with_capacity(n);
+    let mut z = Vec::with_capacity(n);
+    let mut u = Vec::with_capacity(n);
     for _ in 0..n {
-        let z = ranges.sample(rng);
-        let u = rng.uniform(u_range.0, u_range.1);
-        passive.push(z, step(p, &z, 0.0, dt, integrator), 0.0);
-        actuated.push(z, step(p, &z, u, dt, integrator), u);
+        z.push(ranges.sample(rng));
+        u.push(rng.uniform(u_range.0, u_range.1));
     }
-    passive.x_t.extend(actuated.x_t);
-    passive.x_tp1.extend(actuated.x_tp1);
-    passive.u.extend(actuated.u);
-    passive
+    let mut x_tp1 = step_all(p, integrator, dt, &z, None);
+    x_tp1.extend(step_all(p, integrator, dt, &z, Some(&u)));
+    let mut x_t = z.clone();
+    x_t.extend(z);
+    let mut all_u = vec![0.0; n];
+    all_u.extend(u);
+    Pairs { x_t, x_tp1, u: all_u }
 }
 
 /// Column names of a pairs CSV (as `regression_canonical_data.csv`).
