@@ -328,38 +328,37 @@ pub fn pretty_json(v: &Value) -> String {
 }
 
 fn write_value(v: &Value, indent: usize, out: &mut String) {
-    let pad = |n: usize| "  ".repeat(n);
     match v {
         Value::Object(map) if !map.is_empty() => {
-            out.push_str("{\n");
-            for (i, (k, x)) in map.iter().enumerate() {
-                out.push_str(&pad(indent + 1));
-                out.push_str(&Value::String(k.clone()).to_string());
-                out.push_str(": ");
-                write_value(x, indent + 1, out);
-                if i + 1 < map.len() {
-                    out.push(',');
-                }
-                out.push('\n');
-            }
-            out.push_str(&pad(indent));
-            out.push('}');
+            write_block(out, indent, ('{', '}'), map.iter().map(|(k, x)| (Some(k.as_str()), x)).collect())
         }
         Value::Array(items) if items.iter().any(|x| x.is_array() || x.is_object()) => {
-            out.push_str("[\n");
-            for (i, x) in items.iter().enumerate() {
-                out.push_str(&pad(indent + 1));
-                write_value(x, indent + 1, out);
-                if i + 1 < items.len() {
-                    out.push(',');
-                }
-                out.push('\n');
-            }
-            out.push_str(&pad(indent));
-            out.push(']');
+            write_block(out, indent, ('[', ']'), items.iter().map(|x| (None, x)).collect())
         }
         other => out.push_str(&other.to_string()),
     }
+}
+
+/// An object or array with one entry per line (keys given for objects).
+fn write_block(out: &mut String, indent: usize, brackets: (char, char), entries: Vec<(Option<&str>, &Value)>) {
+    let pad = |n: usize| "  ".repeat(n);
+    out.push(brackets.0);
+    out.push('\n');
+    let last = entries.len().saturating_sub(1);
+    for (i, (key, x)) in entries.into_iter().enumerate() {
+        out.push_str(&pad(indent + 1));
+        if let Some(k) = key {
+            out.push_str(&Value::String(k.to_owned()).to_string());
+            out.push_str(": ");
+        }
+        write_value(x, indent + 1, out);
+        if i < last {
+            out.push(',');
+        }
+        out.push('\n');
+    }
+    out.push_str(&pad(indent));
+    out.push(brackets.1);
 }
 
 /// Converts a nalgebra matrix to rows.

@@ -1082,30 +1082,14 @@ fn ivb_outputs(
         )
         .unwrap();
     }
-    md.push_str("\n| quantity | paper | computed | within ±3 points |\n|---|---:|---:|---|\n");
+    md.push('\n');
     let got = [
         percent(aware.frac_mse_below_1),
         percent(aware.frac_mse_below_10),
         percent(aware.frac_pos_mse_below_0_1),
         percent(unaware.frac_all_three),
     ];
-    let names = [
-        "aware, MSE < 1",
-        "aware, MSE < 10",
-        "aware, position MSE < 0.1",
-        "unaware, all three",
-    ];
-    for i in 0..4 {
-        writeln!(
-            md,
-            "| {} | {:.1} % | {:.1} % | {} |",
-            names[i],
-            IVB_PAPER[i],
-            got[i],
-            check(ok[i])
-        )
-        .unwrap();
-    }
+    ivb_comparison(&mut md, &got, &ok);
     md.push_str(
         "\nThe wall-aware closed loop is chaotic (SPEC §11.2): 1e-15 perturbations of the ICs move its \
          percentages by a few points, so 27.4 % and 69.5 % count as reproduced within ±3 points; the 100 % \
@@ -1405,25 +1389,8 @@ fn summary_md(s: SummaryInput<'_>) -> String {
     )
     .unwrap();
     md.push_str("## §IV.B — walls\n\nSee [table_ivb.md](table_ivb.md) · [table_ivb.csv](table_ivb.csv).\n\n");
-    md.push_str("| quantity | paper | computed | within ±3 points |\n|---|---:|---:|---|\n");
     let got = [pa[0], pa[1], pa[2], percent(s.unaware.frac_all_three)];
-    let names = [
-        "aware, MSE < 1",
-        "aware, MSE < 10",
-        "aware, position MSE < 0.1",
-        "unaware, all three",
-    ];
-    for i in 0..4 {
-        writeln!(
-            md,
-            "| {} | {:.1} % | {:.1} % | {} |",
-            names[i],
-            IVB_PAPER[i],
-            got[i],
-            check(s.ivb_each[i])
-        )
-        .unwrap();
-    }
+    ivb_comparison(&mut md, &got, &s.ivb_each);
     writeln!(
         md,
         "\nFinite trials: aware {}/{}, unaware {}/{}.",
@@ -1431,4 +1398,13 @@ fn summary_md(s: SummaryInput<'_>) -> String {
     )
     .unwrap();
     md
+}
+
+/// The §IV.B comparison table: each number beside the paper's, with its ±3-point check.
+fn ivb_comparison(md: &mut String, got: &[f64; 4], ok: &[bool]) {
+    md.push_str("| quantity | paper | computed | within ±3 points |\n|---|---:|---:|---|\n");
+    let names = ["aware, MSE < 1", "aware, MSE < 10", "aware, position MSE < 0.1", "unaware, all three"];
+    for i in 0..4 {
+        writeln!(md, "| {} | {:.1} % | {:.1} % | {} |", names[i], IVB_PAPER[i], got[i], check(ok[i])).unwrap();
+    }
 }
