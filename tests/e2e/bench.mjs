@@ -14,20 +14,20 @@ const args = ['--no-sandbox', '--disable-background-networking', '--disable-comp
 if (BACKEND === 'webgpu') args.push('--enable-unsafe-webgpu', '--enable-features=Vulkan', '--use-vulkan=swiftshader', '--use-angle=swiftshader');
 
 const dir = mkdtempSync(join(tmpdir(), 'cck-bench-'));
-const ctx = await chromium.launchPersistentContext(dir, { executablePath: '/usr/bin/chromium', headless: true, args, viewport: { width: 1360, height: 900 } });
+const ctx = await chromium.launchPersistentContext(dir, { executablePath: '/usr/bin/chromium', headless: true, args, viewport: { width: 1360, height: 960 } });
 try {
   const page = ctx.pages()[0] ?? await ctx.newPage();
   await page.goto(`${BASE}index.html`, { waitUntil: 'load' });
   const ver = () => page.getAttribute('[data-testid=model-status]', 'data-model-version').then(Number);
   await page.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]').getAttribute('data-model-version')) >= 1, null, { timeout: 300000 });
   const idle = await page.evaluate(async () => {
-    const app = document.querySelector('cck-lab').app; app.frameTimes.length = 0;
+    const app = document.querySelector('cck-lab').app; app.frameTimes.length = 0; app.workTimes.length = 0;
     await new Promise((r) => setTimeout(r, 3000)); return app.stats();
   });
   const runs = [];
   for (const seed of [2, 3, 4, 5, 6]) {
     const v0 = await ver();
-    await page.evaluate(() => { document.querySelector('cck-lab').app.frameTimes.length = 0; });
+    await page.evaluate(() => { const a = document.querySelector('cck-lab').app; a.frameTimes.length = 0; a.workTimes.length = 0; });
     await page.locator('[data-testid=input-seed]').fill(String(seed));
     await page.locator('[data-testid=input-seed]').dispatchEvent('change');
     await page.waitForFunction((v) => Number(document.querySelector('[data-testid=model-status]').getAttribute('data-model-version')) > v, v0, { timeout: 300000 });

@@ -118,7 +118,37 @@ async function main() {
     await page.mouse.up();
     await page.waitForFunction(() => !document.querySelector('cck-lab').app.lab.dragging(), null, { timeout: LONG });
     log('drag moved the cart');
+    // A malformed model file: a clear message, the running controller stays.
+    {
+      const v0 = await version(page);
+      await page.locator('input[type=file]').setInputFiles({ name: 'broken.json', mimeType: 'application/json', buffer: Buffer.from('{"format": "cck-lab-model/1", "a": [[1, 2]]') });
+      await waitVersionAbove(page, v0, 'malformed import');
+      const s = await statusText(page);
+      log('malformed import →', s);
+      if (!/import of "broken.json" failed/.test(s) || !/last good controller/.test(s)) throw new Error(`malformed import: unexpected status ${s}`);
+    }
+    // A preset from the authors' files.
+    {
+      const v0 = await version(page);
+      await page.locator('[data-testid=preset]').selectOption('C');
+      await waitVersionAbove(page, v0, 'preset C');
+      const s = await statusText(page);
+      log('preset C →', s);
+      if (!/Model C/.test(s)) throw new Error(`preset C: unexpected status ${s}`);
+    }
     await page.screenshot({ path: join(ART, `page-${BACKEND}.png`) });
+    // Bad URL parameters: a readable note, defaults used, no error.
+    {
+      const p3 = await ctx.newPage();
+      watch(p3);
+      await p3.goto(`${BASE}index.html?T=abc&M=9999&scenario=moon&N=10000`, { waitUntil: 'load' });
+      await p3.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: LONG });
+      const note = await p3.getAttribute('cck-lab', 'data-warnings');
+      log('bad URL →', note);
+      if (!/T=abc is not a number/.test(note) || !/scenario=moon is unknown/.test(note)) throw new Error(`bad URL: unexpected note ${note}`);
+      if (!/M=40\b/.test(await statusText(p3))) throw new Error(`bad URL: M not clamped: ${await statusText(p3)}`);
+      await p3.close();
+    }
 
     if (BACKEND === 'webgpu') {
       // The embedding example: two independent labs.

@@ -61,6 +61,7 @@ export class LabApp {
     this.lastGood = null; // description of the running controller
     this.failedMsg = '';
     this.frameTimes = [];
+    this.workTimes = [];
     this.simAcc = 0;
     this.rtfWin = [];
     this.lastFrame = 0;
@@ -158,8 +159,8 @@ export class LabApp {
         el('label', { class: 'cck-field' }, el('span', { text: 'scenario' }), this.scenarioSel),
         el('label', { class: 'cck-field' }, el('span', { text: 'controller' }), this.presetSel),
         sliders,
-        el('div', { class: 'cck-row' }, numIn('samples', 'samples N'), numIn('seed', 'seed'),
-          el('label', { class: 'cck-field' }, el('span', { text: 'fit' }), this.methodSel)),
+        el('div', { class: 'cck-row' }, numIn('samples', 'samples N'), numIn('seed', 'seed')),
+        el('label', { class: 'cck-field' }, el('span', { text: 'fit method' }), this.methodSel),
         el('label', { class: 'cck-slider' }, el('span', { text: 'speed' }), this.speedIn, this.speedOut),
         transport,
         el('div', { class: 'cck-row' },
@@ -204,7 +205,10 @@ export class LabApp {
       this.canvas.replaceWith(msg);
       this.backendEl.textContent = 'none';
     }
-    if (this.warnings.length) this.note(this.warnings.join('; '));
+    if (this.warnings.length) {
+      this.root.setAttribute('data-warnings', this.warnings.join('; '));
+      this.note(this.warnings.join('; '));
+    }
     new ResizeObserver(() => { this.resizeCanvas(); this.drawnInfo = undefined; this.predT = -1; }).observe(this.root);
     this.lastFrame = performance.now();
     requestAnimationFrame((t) => this.frame(t));
@@ -447,6 +451,7 @@ export class LabApp {
   }
 
   frame(now) {
+    const work0 = performance.now();
     const dtReal = Math.min(0.1, Math.max(0, (now - this.lastFrame) / 1000));
     this.frameTimes.push(now - this.lastFrame);
     if (this.frameTimes.length > 600) this.frameTimes.shift();
@@ -481,8 +486,10 @@ export class LabApp {
       this.hudT.textContent = `t = ${(st[0] ?? 0).toFixed(2)} s`;
       this.hudRtf.textContent = `${wall > 0 ? (sim / wall).toFixed(2) : '0.00'}× real time`;
       this.plotCounter = (this.plotCounter ?? 0) + 1;
-      if (this.plotCounter % 2 === 0) this.drawPlots(lab, st);
+      if (this.plotCounter % 3 === 0) this.drawPlots(lab, st);
     }
+    this.workTimes.push(performance.now() - work0);
+    if (this.workTimes.length > 600) this.workTimes.shift();
     requestAnimationFrame((t) => this.frame(t));
   }
 
@@ -504,6 +511,9 @@ export class LabApp {
   stats() {
     const ft = [...this.frameTimes].sort((a, b) => a - b);
     const q = (p) => ft.length ? ft[Math.min(ft.length - 1, Math.floor(p * ft.length))] : NaN;
-    return { version: this.version, trainMs: this.trainMs, frames: ft.length, median: q(0.5), p95: q(0.95), max: ft[ft.length - 1], backend: this.backendEl.textContent };
+    const wt = [...this.workTimes].sort((a, b) => a - b);
+    const w = (p) => wt.length ? wt[Math.min(wt.length - 1, Math.floor(p * wt.length))] : NaN;
+    return { version: this.version, trainMs: this.trainMs, frames: ft.length, median: q(0.5), p95: q(0.95), max: ft[ft.length - 1],
+             workMedian: w(0.5), workP95: w(0.95), workMax: wt[wt.length - 1], backend: this.backendEl.textContent };
   }
 }

@@ -62,19 +62,19 @@ const KEYS = {
   speed: ['speed'],
 };
 
-function num(name, raw, lim, integer, warnings) {
+function num(name, key, raw, lim, integer, warnings) {
   const v = Number(raw);
   if (raw === '' || !Number.isFinite(v)) {
-    warnings.push(`${name}=${raw} is not a number; using ${DEFAULTS[name]}`);
+    warnings.push(`${key}=${raw} is not a number; using ${DEFAULTS[name]}`);
     return undefined;
   }
   if (integer && !Number.isInteger(v)) {
-    warnings.push(`${name}=${raw} must be a whole number; using ${Math.round(v)}`);
+    warnings.push(`${key}=${raw} must be a whole number; using ${Math.round(v)}`);
   }
   const r = integer ? Math.round(v) : v;
   if (r < lim.min || r > lim.max) {
     const c = Math.min(lim.max, Math.max(lim.min, r));
-    warnings.push(`${name}=${raw} is outside ${lim.min}…${lim.max}; using ${c}`);
+    warnings.push(`${key}=${raw} is outside ${lim.min}…${lim.max}; using ${c}`);
     return c;
   }
   return r;
@@ -85,10 +85,11 @@ function num(name, raw, lim, integer, warnings) {
 export function parseConfig(get, base = DEFAULTS) {
   const config = { ...base };
   const warnings = [];
+  let usedKey = '';
   const raw = (k) => {
     for (const key of KEYS[k]) {
       const v = get(key);
-      if (v !== null && v !== undefined) return String(v);
+      if (v !== null && v !== undefined) { usedKey = key; return String(v); }
     }
     return null;
   };
@@ -112,7 +113,7 @@ export function parseConfig(get, base = DEFAULTS) {
                               ['samples', true], ['seed', true], ['speed', false]]) {
     const r = raw(k);
     if (r === null) continue;
-    const v = num(k, r, LIMITS[k], integer, warnings);
+    const v = num(k, usedKey, r, LIMITS[k], integer, warnings);
     if (v !== undefined) config[k] = v;
   }
   return { config, warnings };

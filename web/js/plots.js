@@ -39,8 +39,10 @@ function frame(ctx, w, h, title, lo, hi) {
   ctx.font = '11px system-ui, sans-serif';
   ctx.fillText(title, 8, 14);
   ctx.fillStyle = '#6f7f97';
-  ctx.fillText(fmtTick(hi), w - 46, 14);
-  ctx.fillText(fmtTick(lo), w - 46, h - 6);
+  ctx.textAlign = 'right';
+  ctx.fillText(fmtTick(hi), w - 6, 28);
+  ctx.fillText(fmtTick(lo), w - 6, h - 6);
+  ctx.textAlign = 'left';
 }
 
 // Time series of columns `cols` of the flattened history, over the last `span` seconds.
@@ -53,7 +55,9 @@ export function drawSeries(canvas, hist, cols, labels, title, opts = {}) {
     if (Number.isFinite(v)) { if (v < lo) lo = v; if (v > hi) hi = v; }
   }
   if (opts.zero) { lo = Math.min(lo, 0); hi = Math.max(hi, 0); }
+  const nonneg = opts.zero && lo >= 0;
   [lo, hi] = niceRange(lo, hi);
+  if (nonneg) lo = 0;
   frame(ctx, w, h, title, lo, hi);
   if (n < 2) return;
   const t1 = hist[(n - 1) * STRIDE];
@@ -118,6 +122,28 @@ export function drawEigen(canvas, info) {
   for (const z of info.rbf) dot(z, '#7ee0a8');
   dot(info.prefilter, '#ff9a3c');
   for (const z of info.eig_cl) dot(z, '#ff6b8a', 'x');
+  // Zoom on the neighbourhood of 1, where the slow modes (and the pre-filter pole) sit.
+  const zr = 0.06, zs = Math.min(w * 0.4, h * 0.4);
+  const zx = w - zs - 6, zy = 20;
+  ctx.fillStyle = '#0b111c'; ctx.fillRect(zx, zy, zs, zs);
+  ctx.strokeStyle = '#2a3446'; ctx.strokeRect(zx + 0.5, zy + 0.5, zs - 1, zs - 1);
+  const ZP = ([re, im]) => [zx + zs / 2 + (re - 0.97) / zr * zs / 2, zy + zs / 2 - im / zr * zs / 2];
+  ctx.save(); ctx.beginPath(); ctx.rect(zx, zy, zs, zs); ctx.clip();
+  ctx.strokeStyle = '#7d8ba3'; ctx.setLineDash([3, 3]); ctx.beginPath();
+  for (let i = 0; i <= 40; i++) { const a = -0.1 + 0.2 * i / 40; const [x, y] = ZP([Math.cos(a), Math.sin(a)]); if (i) ctx.lineTo(x, y); else ctx.moveTo(x, y); }
+  ctx.stroke(); ctx.setLineDash([]);
+  const zdot = (z, color, shape) => {
+    if (!Number.isFinite(z[0]) || !Number.isFinite(z[1])) return;
+    const [x, y] = ZP(z); ctx.fillStyle = color; ctx.strokeStyle = color;
+    if (shape === 'x') { ctx.lineWidth = 1.4; ctx.beginPath(); ctx.moveTo(x - 3, y - 3); ctx.lineTo(x + 3, y + 3); ctx.moveTo(x + 3, y - 3); ctx.lineTo(x - 3, y + 3); ctx.stroke(); }
+    else { ctx.beginPath(); ctx.arc(x, y, 2.6, 0, 2 * Math.PI); ctx.fill(); }
+  };
+  for (const z of info.rest) zdot(z, '#5fa8ff');
+  for (const z of info.rbf) zdot(z, '#7ee0a8');
+  zdot(info.prefilter, '#ff9a3c');
+  for (const z of info.eig_cl) zdot(z, '#ff6b8a', 'x');
+  ctx.restore();
+  ctx.fillStyle = '#6f7f97'; ctx.fillText('zoom near 1', zx + 3, zy + zs + 11);
   const legend = [['#ff9a3c', 'pre-filter pole 1−Δt/T'], ['#7ee0a8', 'observable block'], ['#5fa8ff', 'rest of A'], ['#ff6b8a', '× A − BK']];
   legend.forEach(([c, l], i) => { ctx.fillStyle = c; ctx.fillText(l, 8, h - 8 - 13 * (legend.length - 1 - i)); });
 }
@@ -133,7 +159,7 @@ export function drawPrediction(canvas, pred, steps, t0) {
     if (Number.isFinite(v) && Math.abs(v) < 1e3) { lo = Math.min(lo, v); hi = Math.max(hi, v); }
   }
   [lo, hi] = niceRange(lo, hi);
-  frame(ctx, w, h, `prediction: next ${steps / 100} s from t = ${t0.toFixed(1)} s`, lo, hi);
+  frame(ctx, w, h, `forecast, next ${steps / 100} s (from t = ${t0.toFixed(1)})`, lo, hi);
   const X = (k) => 6 + (w - 12) * k / Math.max(1, steps - 1);
   const Y = (v) => h - 8 - (h - 26) * (v - lo) / (hi - lo);
   for (const [block, dash] of [[1, []], [0, [5, 4]]]) {
