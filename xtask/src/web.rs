@@ -37,7 +37,7 @@ pub fn chromium() -> Result<(), String> {
     run("apt-get", &["update"])?;
     run_env(
         "apt-get",
-        &["install", "-y", "--no-install-recommends", "chromium", "chromium-driver"],
+        &["install", "-y", "chromium", "chromium-driver"],
         &[("DEBIAN_FRONTEND", "noninteractive")],
     )
 }
