@@ -149,6 +149,17 @@ async function main() {
       if (!/M=40\b/.test(await statusText(p3))) throw new Error(`bad URL: M not clamped: ${await statusText(p3)}`);
       await p3.close();
     }
+    // A model without a stabilizing LQR solution: the page says so and why.
+    {
+      const p4 = await ctx.newPage();
+      watch(p4);
+      await p4.goto(`${BASE}index.html?T=10&M=40&eps=0.1&N=2000&seed=1`, { waitUntil: 'load' });
+      await p4.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: LONG });
+      const s = await statusText(p4);
+      log('no LQR solution →', s);
+      if (!/no stabilizing solution/.test(s) || !/cannot reach/.test(s)) throw new Error(`LQR failure: unexpected status ${s}`);
+      await p4.close();
+    }
 
     if (BACKEND === 'webgpu') {
       // The embedding example: two independent labs.
