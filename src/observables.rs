@@ -157,15 +157,27 @@ impl Observables {
         let v = self.rbf_input(z);
         let d = v.len();
         let g = &mut out[N_STATE..];
-        // Squared distances accumulated one coordinate at a time over all centres (the same
-        // order of additions per centre as a per-centre loop, but vectorisable), then one pass
-        // each for the radial map and the exp.
+        // Squared distances, then one pass each for the radial map and the exp. For many
+        // centres the sums run one coordinate at a time over all centres (vectorisable); for
+        // few, centre by centre (less loop overhead). Both add the coordinates in the same
+        // order, so ψ is the same bits either way.
         let m = self.m;
-        g.iter_mut().for_each(|x| *x = 0.0);
-        for (j, &vj) in v.iter().enumerate().take(d) {
-            for (gi, &c) in g.iter_mut().zip(&self.centers_t[j * m..(j + 1) * m]) {
-                let e = vj - c;
-                *gi += e * e;
+        if m >= 16 {
+            g.iter_mut().for_each(|x| *x = 0.0);
+            for (j, &vj) in v.iter().enumerate().take(d) {
+                for (gi, &c) in g.iter_mut().zip(&self.centers_t[j * m..(j + 1) * m]) {
+                    let e = vj - c;
+                    *gi += e * e;
+                }
+            }
+        } else {
+            for (gi, c) in g.iter_mut().zip(self.centers.chunks_exact(d)) {
+                let mut r2 = 0.0;
+                for j in 0..d {
+                    let e = v[j] - c[j];
+                    r2 += e * e;
+                }
+                *gi = r2;
             }
         }
         match self.kernel {
