@@ -36,7 +36,7 @@ fn main() {
     let ns: &[usize] = if quick { &[2_000, 5_000] } else { &[5_000, 10_000, 20_000, 50_000, 100_000, 200_000, 500_000] };
     let ms: &[usize] = if quick { &[3, 9] } else { &[3, 5, 9, 15, 25, 35, 50] };
     let mut csv = String::from("sweep,N,M,kmeans_sample,data_ms,centers_ms,fit_ms,lqr_ms,total_ms\n");
-    let mut series = vec![Vec::new(), Vec::new(), Vec::new(), Vec::new()];
+    let mut series = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
     for (sweep, values) in [("N", ns), ("M", ms)] {
         for &v in values {
             let (n, m) = if sweep == "N" { (v, 9) } else { (50_000, v) };
@@ -53,11 +53,11 @@ fn main() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/scaling");
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join("scaling.csv"), csv).unwrap();
-    let panel = |title: &str, x: &str, a: &Vec<(f64, f64)>, b: &Vec<(f64, f64)>| {
+    let panel = |title: &str, x: &str, a: &[(f64, f64)], b: &[(f64, f64)]| {
         let mut p = Panel::new(title, x, "whole retrain (ms)");
         p.log_y = true;
-        p.series.push(Series::line("k-means on all samples (the authors')", color(0), a.clone()).with_kind(Kind::LineMarkers(Marker::Circle, 4)));
-        p.series.push(Series::line("k-means on a 10 000-sample subsample", color(1), b.clone()).with_kind(Kind::LineMarkers(Marker::Square, 4)));
+        p.series.push(Series::line("k-means on all samples (the authors')", color(0), a.to_vec()).with_kind(Kind::LineMarkers(Marker::Circle, 4)));
+        p.series.push(Series::line("k-means on a 10 000-sample subsample", color(1), b.to_vec()).with_kind(Kind::LineMarkers(Marker::Square, 4)));
         p.legend = Legend::UpperLeft;
         p
     };

@@ -153,6 +153,7 @@ impl Ctx {
         Model::from_json(&text).map_err(|e| format!("model '{}': {e}", path.display()))
     }
 
+    #[allow(clippy::too_many_arguments)] // one experiment's full description
     fn batch(
         &self,
         scenario: Scenario,
@@ -212,7 +213,8 @@ fn curves(tau: f64, trials: &[Trial]) -> Curves {
 
 /// The first time after which `v` stays below `level` (None if it never settles).
 fn settling_time(v: &[f64], level: f64) -> Option<f64> {
-    let last_above = v.iter().rposition(|&x| !(x < level));
+    // NaN counts as not settled.
+    let last_above = v.iter().rposition(|&x| x >= level || x.is_nan());
     match last_above {
         None => Some(0.0),
         Some(k) if k + 1 < v.len() => Some(time(k + 1, DT)),
@@ -1089,7 +1091,7 @@ fn ivb_outputs(
         percent(aware.frac_pos_mse_below_0_1),
         percent(unaware.frac_all_three),
     ];
-    ivb_comparison(&mut md, &got, &ok);
+    ivb_comparison(&mut md, &got, ok);
     md.push_str(
         "\nThe wall-aware closed loop is chaotic (SPEC §11.2): 1e-15 perturbations of the ICs move its \
          percentages by a few points, so 27.4 % and 69.5 % count as reproduced within ±3 points; the 100 % \
@@ -1390,7 +1392,7 @@ fn summary_md(s: SummaryInput<'_>) -> String {
     .unwrap();
     md.push_str("## §IV.B — walls\n\nSee [table_ivb.md](table_ivb.md) · [table_ivb.csv](table_ivb.csv).\n\n");
     let got = [pa[0], pa[1], pa[2], percent(s.unaware.frac_all_three)];
-    ivb_comparison(&mut md, &got, &s.ivb_each);
+    ivb_comparison(&mut md, &got, s.ivb_each);
     writeln!(
         md,
         "\nFinite trials: aware {}/{}, unaware {}/{}.",
