@@ -56,13 +56,17 @@ fn test(args: &[String]) -> Result<(), String> {
     if args.iter().any(|a| a == "--long") {
         eprintln!("xtask: long mode: seed sweep of the fresh pipeline");
         run("cargo", &["test", "--release", "--test", "pipeline", "--", "--ignored"])?;
+        if !args.iter().any(|a| a == "--no-web") {
+            eprintln!("xtask: long mode: browser soak test");
+            web::soak()?;
+        }
     }
     eprintln!("xtask: all tests passed in {:.0} s", t0.elapsed().as_secs_f64());
     Ok(())
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | build-web | test-web>".into()
+    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | build-web | test-web | e2e>".into()
 }
 
 fn main() -> ExitCode {
@@ -71,6 +75,7 @@ fn main() -> ExitCode {
         Some("test") => test(&args[1..]),
         Some("serve") => serve::serve(&args[1..]),
         Some("test-web") => web::test(),
+        Some("e2e") => web::build().and_then(|()| web::e2e()),
         Some("build-web") => web::build(),
         _ => Err(usage()),
     };

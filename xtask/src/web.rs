@@ -185,7 +185,44 @@ pub fn e2e() -> Result<(), String> {
             return Err(format!("the end-to-end test ({backend}) failed ({status})"));
         }
     }
+    // The focused browser tests, once each (WebGPU): the page under stress and the search panel.
+    for script in ["reliability.mjs", "search.mjs"] {
+        node_script(script, &url, &artifacts, "webgpu")?;
+    }
     Ok(())
+}
+
+/// The long browser checks (`cargo xtask test --long`): the soak test.
+pub fn soak() -> Result<(), String> {
+    build()?;
+    let port = crate::serve::spawn_background(root().join("web"))?;
+    let url = format!("http://127.0.0.1:{port}/");
+    let artifacts = root().join("tests/artifacts");
+    std::fs::create_dir_all(&artifacts).map_err(|e| e.to_string())?;
+    node_script("soak.mjs", &url, &artifacts, "webgpu")
+}
+
+/// Runs tests/e2e/SCRIPT with node against the served page, if the script exists.
+fn node_script(script: &str, url: &str, artifacts: &Path, backend: &str) -> Result<(), String> {
+    let path = e2e_dir().join(script);
+    if !path.exists() {
+        return Ok(());
+    }
+    eprintln!("xtask: $ node tests/e2e/{script} ({backend})");
+    let status = Command::new("node")
+        .arg(&path)
+        .env("BASE_URL", url)
+        .env("BACKEND", backend)
+        .env("CHROMIUM", CHROMIUM)
+        .env("ARTIFACTS", artifacts)
+        .current_dir(root())
+        .status()
+        .map_err(|e| format!("cannot start node: {e}"))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("the browser test {script} failed ({status})"))
+    }
 }
 
 /// Every browser-side step of `cargo xtask test`.
