@@ -61,6 +61,11 @@ pub struct Model {
     /// The centred lift g(v) − g(0) (an option beyond the paper; absent = false).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub centered: bool,
+    /// Per-coordinate scale of the RBF input when the states were scaled before clustering and
+    /// lifting (an option beyond the paper; absent = the authors' unscaled states). The centres
+    /// are then in scaled units.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub state_scale: Vec<f64>,
     pub centers: Vec<Vec<f64>>,
     /// Lifted state matrix A, as rows.
     #[serde(rename = "A")]
@@ -211,6 +216,7 @@ impl Model {
             epsilon: num("epsilon")?,
             nox,
             centered: false,
+            state_scale: Vec::new(),
             centers: mat("centers")?,
             a: mat("A")?,
             b,
@@ -239,7 +245,11 @@ impl Model {
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return err(format!("dt = {} is not allowed: it must be > 0", self.dt));
         }
-        Observables::new(self.kernel, self.epsilon, self.nox, &self.centers).map_err(ModelError)?;
+        let obs = Observables::new(self.kernel, self.epsilon, self.nox, &self.centers)
+            .map_err(ModelError)?;
+        if !self.state_scale.is_empty() {
+            obs.with_scale(&self.state_scale).map_err(ModelError)?;
+        }
         if self.a.len() != n || self.a.iter().any(|r| r.len() != n) {
             return err(format!(
                 "A must be {n}×{n} for {m} centres (lifted dimension 5 + M = {n})"
@@ -286,8 +296,11 @@ impl Model {
     }
 
     pub fn observables(&self) -> Observables {
-        let o = Observables::new(self.kernel, self.epsilon, self.nox, &self.centers)
+        let mut o = Observables::new(self.kernel, self.epsilon, self.nox, &self.centers)
             .expect("a validated model has valid observables");
+        if !self.state_scale.is_empty() {
+            o = o.with_scale(&self.state_scale).expect("a validated model has a valid scale");
+        }
         if self.centered {
             o.centered()
         } else {

@@ -50,6 +50,9 @@ pub struct Observables {
     eps2: f64,
     /// g(0) per observable when the lift is centred (empty: the authors' lift).
     offset: Vec<f64>,
+    /// Per-coordinate scale of the RBF input when the states are scaled (empty: the authors'
+    /// unscaled states). The RBFs then see v / s, and the centres live in those scaled units.
+    scale: Vec<f64>,
 }
 
 impl Observables {
@@ -88,7 +91,32 @@ impl Observables {
         }
         let m = centers.len();
         let centers_t = (0..dim * m).map(|k| flat[(k % m) * dim + k / m]).collect();
-        Ok(Observables { kernel, epsilon, nox, centers: flat, centers_t, m, eps2: epsilon * epsilon, offset: Vec::new() })
+        Ok(Observables { kernel, epsilon, nox, centers: flat, centers_t, m, eps2: epsilon * epsilon, offset: Vec::new(), scale: Vec::new() })
+    }
+
+    /// State scaling, an option beyond the paper: the RBFs see v / s (s per coordinate of v, e.g.
+    /// the standard deviation of the training states), so that ε means the same along x, θ, ẋ,
+    /// θ̇ and F although their ranges differ by two orders of magnitude (F spans ±100 N, θ ±0.4
+    /// rad). The centres must be given in the scaled units. Apply before `centered`.
+    pub fn with_scale(mut self, scale: &[f64]) -> Result<Self, String> {
+        let d = self.dim();
+        if scale.len() != d {
+            return Err(format!(
+                "the state scale has {} values; with nox = {} it must have {d}",
+                scale.len(),
+                self.nox
+            ));
+        }
+        if let Some(s) = scale.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+            return Err(format!("state scale {s} is not allowed: each scale must be a finite number > 0"));
+        }
+        self.scale = scale.to_vec();
+        Ok(self)
+    }
+
+    /// The state scale (empty when the states are not scaled).
+    pub fn scale(&self) -> &[f64] {
+        &self.scale
     }
 
     /// The centred lift g_i(v) − g_i(0), an option beyond the paper: ψ(0) = 0, so u = −K·ψ is 0
@@ -154,7 +182,16 @@ impl Observables {
     pub fn lift_into(&self, z: &State, out: &mut [f64]) {
         debug_assert_eq!(out.len(), self.lifted_dim());
         out[..N_STATE].copy_from_slice(z);
-        let v = self.rbf_input(z);
+        let mut scaled = [0.0; N_STATE];
+        let v = if self.scale.is_empty() {
+            self.rbf_input(z)
+        } else {
+            let raw = self.rbf_input(z);
+            for ((o, &x), &s) in scaled.iter_mut().zip(raw).zip(&self.scale) {
+                *o = x / s;
+            }
+            &scaled[..raw.len()]
+        };
         let d = v.len();
         let g = &mut out[N_STATE..];
         // Squared distances, then one pass each for the radial map and the exp. For many
@@ -211,6 +248,19 @@ mod tests {
         assert_eq!(psi[5], (-5.0f64 / 4.0).exp());
         let g = Observables::new(Kernel::Gaussian, 2.0, true, &[vec![0.0, 0.0, 3.0, 4.0]]).unwrap();
         assert!((g.lift(&[0.0; 5])[5] - (-25.0f64 / 4.0).exp()).abs() < 1e-18);
+    }
+
+    #[test]
+    fn scaled_states_divide_the_rbf_input() {
+        let c = vec![vec![0.0, 1.0, 1.0, 2.0]];
+        let obs = Observables::new(Kernel::Authors, 1.5, true, &c).unwrap().with_scale(&[1.0, 2.0, 4.0, 8.0]).unwrap();
+        let z = [7.0, 0.0, 2.0, 4.0, 16.0];
+        // v / s = (0, 1, 1, 2) sits on the centre: g = 1, and the raw state is unscaled.
+        assert_eq!(obs.lift(&z), vec![7.0, 0.0, 2.0, 4.0, 16.0, 1.0]);
+        let plain = Observables::new(Kernel::Authors, 1.5, true, &c).unwrap();
+        assert!(plain.lift(&z)[5] < 1e-2);
+        assert!(Observables::new(Kernel::Authors, 1.5, true, &c).unwrap().with_scale(&[1.0; 5]).is_err());
+        assert!(Observables::new(Kernel::Authors, 1.5, true, &c).unwrap().with_scale(&[1.0, 0.0, 1.0, 1.0]).is_err());
     }
 
     #[test]

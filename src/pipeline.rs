@@ -53,6 +53,10 @@ pub struct TrainConfig {
     /// The centred lift g(v) − g(0) (beyond the paper; off by default).
     #[serde(default)]
     pub centered: bool,
+    /// Scale the states before clustering and lifting: each RBF input coordinate is divided by
+    /// its standard deviation over the clustering samples (beyond the paper; off by default).
+    #[serde(default)]
+    pub scale_states: bool,
 }
 
 impl TrainConfig {
@@ -84,6 +88,7 @@ impl TrainConfig {
             centers_from: CentersFrom::NextStates,
             fit: FitOptions::default(),
             centered: false,
+            scale_states: false,
         }
     }
 
@@ -228,6 +233,12 @@ pub fn centers(
     for z in src {
         flat.extend_from_slice(&z[skip..]);
     }
+    let scale = state_scale(cfg, pairs);
+    if !scale.is_empty() {
+        for row in flat.chunks_exact_mut(d) {
+            row.iter_mut().zip(&scale).for_each(|(v, s)| *v /= s);
+        }
+    }
     kmeans(
         &flat,
         d,
@@ -238,6 +249,30 @@ pub fn centers(
         },
         rng,
     )
+}
+
+/// The per-coordinate scale of the RBF input when `cfg.scale_states` is set: the standard
+/// deviation of each coordinate over the clustering samples (empty otherwise). A coordinate
+/// that does not vary (σ = 0) keeps scale 1.
+pub fn state_scale(cfg: &TrainConfig, pairs: &Pairs) -> Vec<f64> {
+    if !cfg.scale_states {
+        return Vec::new();
+    }
+    let src = match cfg.centers_from {
+        CentersFrom::NextStates => &pairs.x_tp1,
+        CentersFrom::States => &pairs.x_t,
+    };
+    let src = if cfg.kmeans_sample > 0 && cfg.kmeans_sample < src.len() { &src[..cfg.kmeans_sample] } else { &src[..] };
+    let skip = usize::from(cfg.nox);
+    let n = src.len() as f64;
+    (skip..5)
+        .map(|j| {
+            let mean = src.iter().map(|z| z[j]).sum::<f64>() / n;
+            let var = src.iter().map(|z| (z[j] - mean) * (z[j] - mean)).sum::<f64>() / n;
+            let sd = var.sqrt();
+            if sd.is_finite() && sd > 0.0 { sd } else { 1.0 }
+        })
+        .collect()
 }
 
 /// Fits the model for given observables (stage 3).
@@ -264,8 +299,12 @@ pub fn train(
     progress(Stage::Centers);
     let km = centers(cfg, &pairs, &mut rng, Assignment::Hamerly).map_err(TrainError::Centers)?;
     let clustered = if cfg.kmeans_sample > 0 { cfg.kmeans_sample.min(pairs.len()) } else { pairs.len() };
-    let obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows())
+    let scale = state_scale(cfg, &pairs);
+    let mut obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows())
         .map_err(TrainError::Centers)?;
+    if !scale.is_empty() {
+        obs = obs.with_scale(&scale).map_err(TrainError::Centers)?;
+    }
     let obs = if cfg.centered { obs.centered() } else { obs };
     let t2 = clock();
     progress(Stage::Fit);
@@ -291,6 +330,7 @@ pub fn train(
         epsilon: cfg.dilation,
         nox: cfg.nox,
         centered: cfg.centered,
+        state_scale: scale,
         centers: km.rows(),
         a: rows_of(&fit.a),
         b: fit.b.iter().copied().collect(),

@@ -9,6 +9,7 @@
 use crate::closed_loop::{closed_loop, run_batch, Controller, SimConfig};
 use crate::fit::FitMethod;
 use crate::metrics::{summarize, BatchSummary};
+use crate::model::Model;
 use crate::pipeline::{train, TrainConfig};
 use crate::plant::{Integrator, Params, Scenario, DT};
 use crate::rng::IcGenerator;
@@ -61,6 +62,9 @@ pub struct Options {
     pub kmeans_sample: usize,
     #[serde(default)]
     pub centered: bool,
+    /// Scale the states before clustering and lifting (beyond the paper).
+    #[serde(default)]
+    pub scale_states: bool,
 }
 
 impl Default for Options {
@@ -72,6 +76,7 @@ impl Default for Options {
             centers_from: crate::pipeline::CentersFrom::NextStates,
             kmeans_sample: 0,
             centered: false,
+            scale_states: false,
         }
     }
 }
@@ -120,7 +125,25 @@ impl Grid {
         c.centers_from = self.options.centers_from;
         c.kmeans_sample = self.options.kmeans_sample;
         c.centered = self.options.centered;
+        c.scale_states = self.options.scale_states;
         c
+    }
+
+    /// The one-point grid of a single training setting: its scenario, T, M, ε, N, seed and
+    /// method, the paper's pipeline ([`Options::default`]) for everything else. The browser's
+    /// search panel scores its cells this way, one request a cell.
+    pub fn single(cfg: &TrainConfig, trials: usize) -> Grid {
+        Grid {
+            scenario: cfg.scenario,
+            taus: vec![cfg.params.tau],
+            observables: vec![cfg.observables],
+            dilations: vec![cfg.dilation],
+            seeds: vec![cfg.seed],
+            samples: cfg.samples,
+            method: cfg.method,
+            trials,
+            options: Options::default(),
+        }
     }
 }
 
@@ -146,6 +169,12 @@ pub struct Row {
 
 /// Trains and scores one grid point.
 pub fn score(grid: &Grid, p: &Point) -> Row {
+    score_with_model(grid, p).0
+}
+
+/// [`score`], also returning the trained model (None when the training failed), for callers
+/// that use the point's controller (the browser's search panel loads a clicked cell's model).
+pub fn score_with_model(grid: &Grid, p: &Point) -> (Row, Option<Model>) {
     let cfg = grid.config(p);
     let base = |loss, error: Option<String>| Row {
         point: *p,
@@ -160,7 +189,7 @@ pub fn score(grid: &Grid, p: &Point) -> Row {
     };
     let trained = match train(&cfg, &|| 0.0, &mut |_| {}) {
         Ok(t) => t,
-        Err(e) => return base(FAILED_LOSS, Some(e.to_string())),
+        Err(e) => return (base(FAILED_LOSS, Some(e.to_string())), None),
     };
     let sim = SimConfig {
         params: Params::scenario(grid.scenario, p.tau),
@@ -194,7 +223,8 @@ pub fn score(grid: &Grid, p: &Point) -> Row {
     let loss = if loss.is_finite() { loss } else { FAILED_LOSS };
     let seeds: Vec<u32> = (0..grid.trials as u32).collect();
     let metrics = (grid.trials > 0).then(|| summarize(&run_batch(&sim, &trained.model, ics, &seeds, false)));
-    Row { loss, mean_abs: Some(mean_abs), lqr_ok: true, error: None, metrics, ..base(0.0, None) }
+    let row = Row { loss, mean_abs: Some(mean_abs), lqr_ok: true, error: None, metrics, ..base(0.0, None) };
+    (row, Some(trained.model))
 }
 
 /// Scores the given points (all cores natively), in index order.

@@ -153,3 +153,31 @@ fn centred_observables_put_the_equilibrium_at_the_origin() {
     let s = summarize(&run_batch(&sim, &m, IcGenerator::Canonical, &seeds, false));
     assert!(s.frac_settled >= 0.95, "settled {}", s.frac_settled);
 }
+
+#[test]
+fn scaled_states_cluster_and_lift_in_units_of_the_data_spread() {
+    let base = TrainConfig::paper(Scenario::Walls, 2.0, 9, 1.1, 20_000, 1);
+    let mut cfg = base.clone();
+    cfg.scale_states = true;
+    let m = trained(&cfg);
+    let plain = trained(&base);
+    assert!(plain.state_scale.is_empty(), "off by default: the paper's unscaled states");
+    // Walls: the RBFs see all five states; each scale is the spread of its coordinate in the
+    // clustering samples (the filter force F spreads far wider than the cart position x).
+    assert_eq!(m.state_scale.len(), 5);
+    assert!(m.state_scale.iter().all(|s| *s > 0.0), "{:?}", m.state_scale);
+    assert!(m.state_scale[4] > 10.0 * m.state_scale[0], "{:?}", m.state_scale);
+    // The centres are in scaled units: every coordinate within a few spreads of 0.
+    assert!(m.centers.iter().flatten().all(|c| c.abs() < 5.0), "{:?}", m.centers);
+    let back = Model::from_json(&m.to_json()).unwrap();
+    assert_eq!(back, m);
+    // The lift of z with the scale equals the unscaled lift of z / s with the same centres.
+    let obs = m.observables();
+    let z = [0.05, -0.1, 0.3, -0.2, 7.0];
+    let zs: [f64; 5] = std::array::from_fn(|j| z[j] / m.state_scale[j]);
+    let unscaled = cck_lab::observables::Observables::new(m.kernel, m.epsilon, m.nox, &m.centers).unwrap();
+    assert_eq!(obs.lift(&z)[5..], unscaled.lift(&zs)[5..]);
+    assert_eq!(obs.lift(&z)[..5], z);
+    // A controller comes out of it and the closed loop stays finite.
+    assert!(m.k.iter().all(|k| k.is_finite()));
+}

@@ -73,6 +73,7 @@ proptest! {
             epsilon: eps,
             nox: false,
             centered: eps > 25.0,
+            state_scale: if eps > 40.0 { vec![0.5, 1.0, 2.0, 4.0, 8.0] } else { Vec::new() },
             centers: vec![vals[..5].to_vec(), vals[5..10].to_vec()],
             a: (0..n).map(|i| vals[i * n..(i + 1) * n].to_vec()).collect(),
             b: vals[49..56].to_vec(),

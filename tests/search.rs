@@ -90,3 +90,23 @@ fn the_loss_is_the_authors_weighted_mean_absolute_state() {
     let loss = (0..4).map(|j| (w[j] * m[j]).powi(2)).sum::<f64>().sqrt();
     assert!((row.loss - loss).abs() <= 1e-12 * loss, "{} vs {loss}", row.loss);
 }
+
+#[test]
+fn one_point_grids_score_as_the_search_and_return_the_model() {
+    use cck_lab::pipeline::TrainConfig;
+    use cck_lab::search::score_with_model;
+    let cfg = TrainConfig::paper(Scenario::Walls, 2.0, 4, 2.0, 3000, 1);
+    let single = Grid::single(&cfg, 4);
+    let (row, model) = score_with_model(&single, &single.point(0));
+    // The same point of a larger grid scores the same (up to its index).
+    let grid = Grid { observables: vec![3, 4], dilations: vec![1.1, 2.0], ..single.clone() };
+    let mut other = score(&grid, &grid.point(3));
+    assert_eq!((other.point.observables, other.point.dilation), (4, 2.0));
+    other.point.index = 0;
+    assert_eq!(row, other);
+    assert_eq!(row, score(&single, &single.point(0)));
+    // The returned model is the one the pipeline trains for that setting.
+    let trained = train(&cfg, &|| 0.0, &mut |_| {}).unwrap();
+    assert_eq!(model.unwrap().k, trained.model.k);
+    assert_eq!(row.metrics.unwrap().trials, 4);
+}

@@ -71,7 +71,7 @@ function num(name, key, raw, lim, integer, warnings) {
   if (integer && !Number.isInteger(v)) {
     warnings.push(`${key}=${raw} must be a whole number; using ${Math.round(v)}`);
   }
-  const r = integer ? Math.round(v) : v;
+  const r = (integer ? Math.round(v) : v) + 0; // + 0 turns -0 into 0
   if (r < lim.min || r > lim.max) {
     const c = Math.min(lim.max, Math.max(lim.min, r));
     warnings.push(`${key}=${raw} is outside ${lim.min}…${lim.max}; using ${c}`);
@@ -106,7 +106,7 @@ export function parseConfig(get, base = DEFAULTS) {
   }
   const p = raw('preset');
   if (p !== null && p !== '') {
-    if (PRESETS[p]) config.preset = p;
+    if (Object.hasOwn(PRESETS, p)) config.preset = p; // not PRESETS[p]: "constructor" is on every object
     else warnings.push(`preset=${p} is unknown (allowed: ${Object.keys(PRESETS).join(', ')}); ignoring it`);
   }
   for (const [k, integer] of [['tau', false], ['observables', true], ['dilation', false],

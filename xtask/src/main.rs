@@ -3,12 +3,14 @@
 //! - `cargo xtask test`  — every test: native (unit, reference, CLI, pipeline), the wasm build
 //!   of the core, and whatever the browser layer adds. Installs what a fresh machine lacks.
 //! - `cargo xtask serve` — builds the browser app and serves it on http://127.0.0.1:$PORT.
+//! - `cargo xtask fuzz [SECONDS]` — every fuzz target for SECONDS each (default 60).
 //!
 //! Only std, so that the task runner itself builds in seconds.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
+mod fuzz;
 mod serve;
 mod setup;
 mod web;
@@ -53,7 +55,10 @@ fn test(args: &[String]) -> Result<(), String> {
         // end-to-end test (WebGPU and WebGL2).
         web::test()?;
     }
-    if args.iter().any(|a| a == "--long") {
+    // Fuzzing of the untrusted-input parsers, bounded: 20 s a target (10 minutes in --long).
+    let long = args.iter().any(|a| a == "--long");
+    fuzz::fuzz(if long { 600 } else { 20 })?;
+    if long {
         eprintln!("xtask: long mode: seed sweep of the fresh pipeline");
         run("cargo", &["test", "--release", "--test", "pipeline", "--", "--ignored"])?;
         if !args.iter().any(|a| a == "--no-web") {
@@ -66,7 +71,7 @@ fn test(args: &[String]) -> Result<(), String> {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | build-web | test-web | e2e>".into()
+    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | build-web | test-web | e2e | fuzz [SECONDS]>".into()
 }
 
 fn main() -> ExitCode {
@@ -77,6 +82,10 @@ fn main() -> ExitCode {
         Some("test-web") => web::test(),
         Some("e2e") => web::build().and_then(|()| web::e2e()),
         Some("build-web") => web::build(),
+        Some("fuzz") => {
+            let secs = args.get(1).map(|s| s.parse::<u32>().map_err(|_| format!("cargo xtask fuzz SECONDS: '{s}' is not a whole number"))).transpose();
+            secs.and_then(|s| fuzz::fuzz(s.unwrap_or(60)))
+        }
         _ => Err(usage()),
     };
     match r {

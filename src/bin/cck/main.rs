@@ -112,6 +112,9 @@ struct GridArgs {
     /// Centre the observables, g(v) − g(0) (beyond the paper).
     #[arg(long)]
     center_observables: bool,
+    /// Scale each state by its standard deviation before clustering and lifting (beyond the paper).
+    #[arg(long)]
+    scale_states: bool,
     /// Run only slice i of n of the grid (0-based i), e.g. --shard 3/16 for a job array.
     #[arg(long, value_parser = parse_shard)]
     shard: Option<(usize, usize)>,
@@ -294,6 +297,10 @@ struct TrainArgs {
     /// Centre the observables, g(v) − g(0), so that u = 0 at the origin (beyond the paper).
     #[arg(long)]
     center_observables: bool,
+    /// Scale each state by its standard deviation over the clustering samples before clustering
+    /// and lifting, so that ε weighs x, θ, ẋ, θ̇ and F alike (beyond the paper).
+    #[arg(long)]
+    scale_states: bool,
     /// Output model file (JSON).
     #[arg(long)]
     out: PathBuf,
@@ -540,6 +547,7 @@ fn fit(a: FitArgs) -> Result<(), String> {
         epsilon: base.epsilon,
         nox: base.nox,
         centered: base.centered,
+        state_scale: base.state_scale.clone(),
         centers: base.centers.clone(),
         a: rows_of(&fit.a),
         b: fit.b.iter().copied().collect(),
@@ -586,6 +594,7 @@ fn train_cmd(a: TrainArgs) -> Result<(), String> {
     cfg.kmeans_max_iter = a.kmeans_max_iter;
     cfg.kmeans_sample = a.kmeans_sample;
     cfg.centered = a.center_observables;
+    cfg.scale_states = a.scale_states;
     let pb = bar(4, "training");
     let clock = native_clock();
     let result = train(&cfg, &clock, &mut |stage| {
@@ -645,6 +654,7 @@ fn search(a: SearchArgs) -> Result<(), String> {
             centers_from: g.centers_on,
             kmeans_sample: g.kmeans_sample,
             centered: g.center_observables,
+            scale_states: g.scale_states,
         },
     };
     let (i, n) = g.shard.unwrap_or((0, 1));
