@@ -227,6 +227,23 @@ impl Observables {
         }
     }
 
+    /// The argument of the exponential of observable i at z, times ε²: ‖v − c_i‖ for the
+    /// authors' kernel, ‖v − c_i‖² for the Gaussian (in scaled units when the states are
+    /// scaled). g_i(z) underflows to 0 once this exceeds about 745·ε².
+    pub fn radial_arg(&self, z: &State, i: usize) -> f64 {
+        let raw = self.rbf_input(z);
+        let c = self.center(i);
+        let mut r2 = 0.0;
+        for j in 0..raw.len() {
+            let v = if self.scale.is_empty() { raw[j] } else { raw[j] / self.scale[j] };
+            r2 += (v - c[j]) * (v - c[j]);
+        }
+        match self.kernel {
+            Kernel::Authors => r2.sqrt(),
+            Kernel::Gaussian => r2,
+        }
+    }
+
     /// ψ(z) as a new vector.
     pub fn lift(&self, z: &State) -> Vec<f64> {
         let mut out = vec![0.0; self.lifted_dim()];

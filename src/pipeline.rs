@@ -168,6 +168,9 @@ pub struct Trained {
     pub lqr: LqrSolution,
     pub kmeans: KMeansResult,
     pub times: StageTimes,
+    /// What the user should know although the retrain succeeded (observables that vanish on
+    /// every sample, re-seeded empty clusters), each with its remedy.
+    pub warnings: Vec<String>,
 }
 
 /// A retrain that stopped, with the stage that stopped it.
@@ -275,6 +278,58 @@ pub fn state_scale(cfg: &TrainConfig, pairs: &Pairs) -> Vec<f64> {
         .collect()
 }
 
+/// Observables that are 0 on every sample (their exponential underflows: ε is too small for
+/// the data), each with the smallest radial argument over the samples. Stops at the first
+/// samples in the usual case, where every observable is positive somewhere.
+pub fn vanishing_observables(obs: &Observables, pairs: &Pairs) -> Vec<(usize, f64)> {
+    let m = obs.m();
+    let mut seen = vec![false; m];
+    let mut left = m;
+    let mut psi = vec![0.0; obs.lifted_dim()];
+    for z in &pairs.x_t {
+        obs.lift_into(z, &mut psi);
+        for (s, g) in seen.iter_mut().zip(&psi[crate::observables::N_STATE..]) {
+            if !*s && *g != 0.0 {
+                *s = true;
+                left -= 1;
+            }
+        }
+        if left == 0 {
+            return Vec::new();
+        }
+    }
+    (0..m)
+        .filter(|&i| !seen[i])
+        .map(|i| (i, pairs.x_t.iter().map(|z| obs.radial_arg(z, i)).fold(f64::INFINITY, f64::min)))
+        .collect()
+}
+
+/// The named error or warning for observables that vanish on the data, with the remedy: the
+/// smallest ε at which the nearest sample gives g = e^(−700) instead of an underflow.
+fn vanishing_message(cfg: &TrainConfig, obs: &Observables, vanish: &[(usize, f64)]) -> String {
+    let need = vanish.iter().map(|&(_, r)| (r / 700.0).sqrt()).fold(0.0, f64::max);
+    let which: Vec<String> = vanish.iter().take(8).map(|(i, _)| (i + 1).to_string()).collect();
+    format!(
+        "{} of the M = {} observables ({}{}) are 0 on all {} samples: ε = {} is so small that exp(−r/ε²) underflows          for every sample; use ε ≥ {:.3} (the paper uses 1.1 to 6) or fewer observables",
+        vanish.len(),
+        obs.m(),
+        if vanish.len() == obs.m() { "all".to_string() } else { format!("number {}", which.join(", ")) },
+        if vanish.len() > 8 { ", …" } else { "" },
+        cfg.samples,
+        short_num(cfg.dilation),
+        need
+    )
+}
+
+/// A number as a person would write it: plain in 1e-4 … 1e6, in exponent form outside.
+pub fn short_num(v: f64) -> String {
+    if v != 0.0 && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 /// Fits the model for given observables (stage 3).
 pub fn identify(cfg: &TrainConfig, obs: &Observables, pairs: &Pairs) -> Result<Fit, String> {
     match cfg.method {
@@ -306,6 +361,21 @@ pub fn train(
         obs = obs.with_scale(&scale).map_err(TrainError::Centers)?;
     }
     let obs = if cfg.centered { obs.centered() } else { obs };
+    let mut warnings = Vec::new();
+    let vanish = vanishing_observables(&obs, &pairs);
+    if !vanish.is_empty() {
+        let msg = vanishing_message(cfg, &obs, &vanish);
+        if vanish.len() == obs.m() {
+            return Err(TrainError::Fit(msg));
+        }
+        warnings.push(msg);
+    }
+    if km.reseeds > 0 {
+        warnings.push(format!(
+            "k-means found {} empty cluster(s) and re-seeded each with the sample farthest from its centroid              (MATLAB's default); if this recurs, use fewer observables or another seed",
+            km.reseeds
+        ));
+    }
     let t2 = clock();
     progress(Stage::Fit);
     let fit = identify(cfg, &obs, &pairs).map_err(TrainError::Fit)?;
@@ -367,6 +437,7 @@ pub fn train(
         model,
         lqr,
         kmeans: km,
+        warnings,
         times: StageTimes {
             data_ms: t1 - t0,
             centers_ms: t2 - t1,

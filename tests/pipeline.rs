@@ -89,12 +89,33 @@ fn bad_settings_are_named_with_what_is_allowed() {
 
 #[test]
 fn tiny_dilation_is_reported_not_silently_wrong() {
-    // ε = 0.01: every RBF underflows to 0 on the data; the fit must say so or stay finite.
+    // ε = 0.01: every RBF underflows to 0 on the data. Named, with the ε that would work.
     let cfg = TrainConfig::paper(Scenario::Walls, 2.0, 5, 0.01, 2_000, 1);
-    match train(&cfg, &|| 0.0, &mut |_| {}) {
-        Ok(t) => assert!(t.model.a.iter().flatten().all(|v| v.is_finite()) && t.model.diagnostics.unwrap().used_pinv),
-        Err(e) => assert!(!e.to_string().is_empty()),
+    let e = train(&cfg, &|| 0.0, &mut |_| {}).map(|_| ()).unwrap_err();
+    let msg = e.to_string();
+    assert!(matches!(e, TrainError::Fit(_)), "{msg}");
+    assert!(msg.contains("all") && msg.contains("underflows") && msg.contains("use ε ≥"), "{msg}");
+    // The suggested ε is enough: at it, the observables are no longer all zero.
+    let need: f64 = msg.split("use ε ≥ ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+    let ok = TrainConfig { dilation: need * 1.01, ..cfg };
+    match train(&ok, &|| 0.0, &mut |_| {}) {
+        Ok(_) => {}
+        Err(e) => assert!(!e.to_string().contains("underflows"), "{e}"),
     }
+}
+
+#[test]
+fn observables_that_vanish_on_the_data_are_named() {
+    // Centres far outside the data for some observables, inside for others.
+    use cck_lab::observables::{Kernel, Observables};
+    use cck_lab::pipeline::vanishing_observables;
+    let mut rng = cck_lab::rng::MatlabRng::new(1);
+    let cfg = TrainConfig::paper(Scenario::Walls, 2.0, 3, 0.2, 500, 1);
+    let pairs = cck_lab::pipeline::training_data(&cfg, &mut rng);
+    let obs = Observables::new(Kernel::Authors, 0.2, false, &[vec![0.0; 5], vec![0.0, 0.0, 0.0, 0.0, 1e4], vec![0.0, 0.0, 0.0, 0.0, -1e4]]).unwrap();
+    let v = vanishing_observables(&obs, &pairs);
+    assert_eq!(v.iter().map(|x| x.0).collect::<Vec<_>>(), vec![1, 2]);
+    assert!(v.iter().all(|x| x.1 > 9000.0));
 }
 
 /// The k-means lottery: how often a fresh training seed gives a controller that settles the

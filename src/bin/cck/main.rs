@@ -420,8 +420,28 @@ fn parse_input(s: &str) -> Result<Input, String> {
     Err(format!("'{s}' is not allowed; use zero or sine:AMP:FREQ_HZ (e.g. sine:5:0.5)"))
 }
 
+/// Reads a text file no larger than `limit` bytes: a huge or binary file gets a message, not an
+/// out-of-memory abort.
+fn read_text(path: &Path, what: &str, limit: u64) -> Result<String, String> {
+    let len = std::fs::metadata(path).map_err(|e| format!("cannot read {what} '{}': {e}", path.display()))?.len();
+    if len > limit {
+        return Err(format!(
+            "{what} '{}' is {:.1} MB; at most {} MB is allowed",
+            path.display(),
+            len as f64 / 1e6,
+            limit / 1_000_000
+        ));
+    }
+    std::fs::read_to_string(path).map_err(|e| format!("cannot read {what} '{}': {e}", path.display()))
+}
+
+/// A model is a few kB (M = 60: about 100 kB).
+const MODEL_LIMIT: u64 = 64_000_000;
+/// A pairs CSV row is about 250 bytes: 4 GB is over 10 million pairs.
+const DATA_LIMIT: u64 = 4_000_000_000;
+
 fn read_model(path: &Path) -> Result<Model, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read model '{}': {e}", path.display()))?;
+    let text = read_text(path, "model", MODEL_LIMIT)?;
     Model::from_json(&text).map_err(|e| format!("model '{}': {e}", path.display()))
 }
 
@@ -523,7 +543,7 @@ fn emit(text: &str) -> Result<(), String> {
 }
 
 fn fit(a: FitArgs) -> Result<(), String> {
-    let text = std::fs::read_to_string(&a.data).map_err(|e| format!("cannot read --data '{}': {e}", a.data.display()))?;
+    let text = read_text(&a.data, "--data", DATA_LIMIT)?;
     let pairs = read_pairs_csv(&text).map_err(|e| format!("--data '{}': {e}", a.data.display()))?;
     let base = read_model(&a.centers_from)?;
     let obs = base.observables();
@@ -615,7 +635,7 @@ fn train_cmd(a: TrainArgs) -> Result<(), String> {
         cfg.method,
         cfg.params.tau,
         cfg.observables,
-        cfg.dilation,
+        cck_lab::pipeline::short_num(cfg.dilation),
         cfg.samples,
         cfg.seed,
         a.out.display(),
@@ -630,6 +650,9 @@ fn train_cmd(a: TrainArgs) -> Result<(), String> {
         trained.lqr.residual,
         trained.lqr.closed_loop_radius
     );
+    for w in &trained.warnings {
+        eprintln!("warning: {w}");
+    }
     Ok(())
 }
 
@@ -714,8 +737,16 @@ fn merge(files: &[PathBuf], out: &Path) -> Result<(), String> {
     Ok(())
 }
 
+/// Negative numbers are values, not flags, in every subcommand: `--ridge -1` gets "must be
+/// ≥ 0" rather than "unexpected argument '-1'".
+fn allow_negative(cmd: clap::Command) -> clap::Command {
+    cmd.allow_negative_numbers(true).mut_subcommands(allow_negative)
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    use clap::{CommandFactory, FromArgMatches};
+    let matches = allow_negative(Cli::command()).get_matches();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     let r = match cli.command {
         Command::Simulate(a) => simulate(a),
         Command::Evaluate(a) => evaluate(a),
