@@ -110,3 +110,30 @@ fn one_point_grids_score_as_the_search_and_return_the_model() {
     assert_eq!(model.unwrap().k, trained.model.k);
     assert_eq!(row.metrics.unwrap().trials, 4);
 }
+
+/// docs/results.md, "State scaling": two of its rows, with 100 trials instead of 1000 (the
+/// first 100 seeds of the same protocol). Walls-spring settles, walls keeps the MSE below 1.
+#[test]
+fn scaled_states_reach_the_targets_of_docs_results() {
+    let grid = |scenario, m, eps| Grid {
+        scenario,
+        taus: vec![2.0],
+        observables: vec![m],
+        dilations: vec![eps],
+        seeds: vec![2],
+        samples: 50_000,
+        method: FitMethod::Cck,
+        trials: 100,
+        options: cck_lab::search::Options { scale_states: true, ..Default::default() },
+    };
+    let g = grid(Scenario::WallsSpring, 9, 0.5);
+    let row = score(&g, &g.point(0));
+    let m = row.metrics.as_ref().unwrap_or_else(|| panic!("{:?}", row.error));
+    assert!(m.frac_settled >= 0.95, "walls-spring settled {}", m.frac_settled);
+    assert!((row.loss - 1.88).abs() < 0.01, "loss {} (docs/results.md: 1.88)", row.loss);
+    let g = grid(Scenario::Walls, 9, 1.1);
+    let row = score(&g, &g.point(0));
+    let m = row.metrics.as_ref().unwrap();
+    assert!(m.frac_mse_below_1 >= 0.9, "walls mse<1 {}", m.frac_mse_below_1);
+    assert!((row.loss - 12.07).abs() < 0.01, "loss {} (docs/results.md: 12.07)", row.loss);
+}
