@@ -382,6 +382,15 @@ pub fn train(
     if !fit.a.iter().all(|v| v.is_finite()) {
         return Err(TrainError::Fit("the fitted A is not finite".into()));
     }
+    if fit.solve.used_pinv {
+        warnings.push(format!(
+            "the Gram matrix of the lifted data is singular (rank {} of {}): the fit used MATLAB's truncated \
+             pseudo-inverse, as the authors' code does; some observables are redundant on these data — use fewer \
+             observables, a larger ε or more samples",
+            fit.solve.rank,
+            obs.lifted_dim() + usize::from(cfg.method == FitMethod::Dmdc)
+        ));
+    }
     let t3 = clock();
     progress(Stage::Lqr);
     let n = obs.lifted_dim();

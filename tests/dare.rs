@@ -132,3 +132,23 @@ fn bad_shapes_and_values_are_rejected() {
     assert!(matches!(dlqr(&an, &b, &DMatrix::identity(2, 2), &DMatrix::identity(1, 1)), Err(LqrError::BadInput(_))));
     assert!(matches!(dlqr(&a, &b, &DMatrix::identity(2, 2), &DMatrix::from_element(1, 1, -1.0)), Err(LqrError::BadInput(_))));
 }
+
+/// Every LQR failure is named and says what to do about it (the CLI and the page print these).
+#[test]
+fn every_lqr_failure_names_the_fault_and_the_remedy() {
+    use nalgebra::Complex;
+    let lam = Complex::new(1.5, 0.0);
+    let cases = [
+        (LqrError::BadInput("B has 3 rows, A has 4".into()), "B has 3 rows", ""),
+        (LqrError::NotStabilizable { eigenvalue: lam }, "cannot reach", "fewer observables"),
+        (LqrError::UnitCircleUnobservable { eigenvalue: Complex::new(1.0, 0.0) }, "unit circle", "fewer observables"),
+        (LqrError::NoConvergence { iterations: 100 }, "did not converge in 100", "fewer observables"),
+        (LqrError::NonFinite, "overflowed", "fewer observables"),
+        (LqrError::ClosedLoopUnstable { radius: 1.01 }, "1.010000", "another seed"),
+    ];
+    for (e, what, remedy) in cases {
+        let s = e.to_string();
+        assert!(s.starts_with("LQR gain not obtainable: "), "{s}");
+        assert!(s.contains(what) && s.contains(remedy), "{s}");
+    }
+}

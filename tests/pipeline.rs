@@ -202,3 +202,16 @@ fn scaled_states_cluster_and_lift_in_units_of_the_data_spread() {
     // A controller comes out of it and the closed loop stays finite.
     assert!(m.k.iter().all(|k| k.is_finite()));
 }
+
+#[test]
+fn a_singular_gram_matrix_is_reported_with_its_remedy() {
+    // ε = 0.05: the RBFs are ~e^(−400·r), numerically redundant; the fit falls back to MATLAB's
+    // truncated pseudo-inverse (as the authors' code would) and the retrain says so.
+    let cfg = TrainConfig::paper(Scenario::Walls, 2.0, 3, 0.05, 2_000, 1);
+    let t = train(&cfg, &|| 0.0, &mut |_| {}).unwrap();
+    assert!(t.model.diagnostics.as_ref().unwrap().used_pinv);
+    assert!(t.warnings.iter().any(|w| w.contains("singular (rank 5 of 8)") && w.contains("fewer observables")), "{:?}", t.warnings);
+    // The paper's setting has no warning.
+    let ok = train(&TrainConfig::paper(Scenario::WallsSpring, 2.0, 9, 1.1, 20_000, 1), &|| 0.0, &mut |_| {}).unwrap();
+    assert!(ok.warnings.is_empty(), "{:?}", ok.warnings);
+}
