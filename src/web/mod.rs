@@ -54,6 +54,8 @@ fn default_method() -> String {
 pub const MAX_SAMPLES: usize = 400_000;
 /// Largest M the page accepts.
 pub const MAX_OBSERVABLES: usize = 60;
+/// Most evaluation trials a `score` request may ask for (the authors' protocol uses 1000).
+pub const MAX_TRIALS: usize = 1000;
 
 impl WebConfig {
     pub fn to_train_config(&self) -> Result<TrainConfig, String> {
@@ -99,9 +101,15 @@ fn stage_name(s: Stage) -> &'static str {
 
 /// Retrains from a request (the worker protocol, JSON in, JSON out):
 /// `{"type":"train","id":n,"config":{…WebConfig}}` →
-/// `{"type":"trained","id":n,"model":"<model JSON>","times":{…},"radius":ρ,"residual":r}` or
+/// `{"type":"trained","id":n,"model":"<model JSON>","times":{…},"radius":ρ,"residual":r,"warnings":[…]}` or
 /// `{"type":"failed","id":n,"stage":"config|centres|fit|lqr","message":"…"}`.
 /// `clock()` returns milliseconds; `progress(stage)` is called as each stage starts.
+///
+/// The search panel's cells: `{"type":"score","id":n,"config":{…WebConfig},"trials":k}` →
+/// `{"type":"scored","id":n,"row":{…search::Row},"model":"<model JSON>"|null,"ms":t}`: the
+/// point trained and scored as one `cck search` grid point ([`crate::search::score_with_model`];
+/// a failed training is a row with `lqr_ok: false`, its `error` and a null model), or `failed`
+/// (stage `config`) for a setting or trial count (1…[`MAX_TRIALS`]) the page does not accept.
 pub fn handle_request_with(
     request: &str,
     clock: &dyn Fn() -> f64,
@@ -114,6 +122,7 @@ pub fn handle_request_with(
         #[serde(default)]
         id: u64,
         config: Option<WebConfig>,
+        trials: Option<usize>,
     }
     let fail = |id: u64, stage: &str, message: String| {
         json!({"type": "failed", "id": id, "stage": stage, "message": message}).to_string()
@@ -122,8 +131,8 @@ pub fn handle_request_with(
         Ok(r) => r,
         Err(e) => return fail(0, "config", format!("malformed request: {e}")),
     };
-    if req.kind != "train" {
-        return fail(req.id, "config", format!("unknown request type '{}'", req.kind));
+    if req.kind != "train" && req.kind != "score" {
+        return fail(req.id, "config", format!("unknown request type '{}' (allowed: train, score)", req.kind));
     }
     let Some(wc) = req.config else {
         return fail(req.id, "config", "the request has no config".into());
@@ -132,6 +141,23 @@ pub fn handle_request_with(
         Ok(c) => c,
         Err(e) => return fail(req.id, "config", e),
     };
+    if req.kind == "score" {
+        let trials = req.trials.unwrap_or(100);
+        if !(1..=MAX_TRIALS).contains(&trials) {
+            return fail(req.id, "config", format!("{trials} evaluation trials: use 1…{MAX_TRIALS}"));
+        }
+        let t0 = clock();
+        let grid = crate::search::Grid::single(&cfg, trials);
+        let (row, model) = crate::search::score_with_model(&grid, &grid.point(0));
+        return json!({
+            "type": "scored",
+            "id": req.id,
+            "row": row,
+            "model": model.map(|m| m.to_json()),
+            "ms": clock() - t0,
+        })
+        .to_string();
+    }
     let mut prog = |s: Stage| progress(stage_name(s));
     match train(&cfg, clock, &mut prog) {
         Ok(t) => json!({
@@ -148,6 +174,7 @@ pub fn handle_request_with(
             "radius": t.lqr.closed_loop_radius,
             "residual": t.lqr.residual,
             "kmeans_iterations": t.kmeans.iterations,
+            "warnings": t.warnings,
         })
         .to_string(),
         Err(e) => {
@@ -201,12 +228,39 @@ pub struct Lab {
     history: VecDeque<[f64; STRIDE]>,
     trail: VecDeque<[f32; 2]>,
     diverged_at: Option<f64>,
+    /// What left which bound when the run diverged.
+    diverged_why: String,
     drag: Option<f64>,
     seed: u32,
 }
 
+/// Bounds past which a run counts as diverged: far beyond anything the plant does physically
+/// (the walls stand at ±0.2 m), so only a run that is lost trips them.
+const X_MAX: f64 = 1e4;
+const THETA_MAX: f64 = 1e4;
+const F_MAX: f64 = 1e9;
+
 fn finite_state(z: &State) -> bool {
-    z.iter().all(|v| v.is_finite()) && z[0].abs() < 1e4 && z[1].abs() < 1e4 && z[4].abs() < 1e9
+    divergence(z, 0.0).is_none()
+}
+
+/// Why a state (and the command that led to it) counts as diverged, naming the quantity and
+/// the bound it left; `None` while it is within bounds.
+fn divergence(z: &State, u: f64) -> Option<String> {
+    if !u.is_finite() {
+        return Some(format!("the command u became {u} (not finite)"));
+    }
+    const NAMES: [(&str, &str); 5] = [("x", "m"), ("θ", "rad"), ("ẋ", "m/s"), ("θ̇", "rad/s"), ("F", "N")];
+    if let Some(i) = z.iter().position(|v| !v.is_finite()) {
+        return Some(format!("{} became {} (not finite)", NAMES[i].0, z[i]));
+    }
+    [(0, X_MAX), (1, THETA_MAX), (4, F_MAX)]
+        .into_iter()
+        .find(|&(i, max)| z[i].abs() >= max)
+        .map(|(i, max)| {
+            let (name, unit) = NAMES[i];
+            format!("{name} = {:.4e} {unit} left the bound |{name}| < {max:e} {unit}", z[i])
+        })
 }
 
 #[wasm_bindgen]
@@ -230,6 +284,7 @@ impl Lab {
             history: VecDeque::with_capacity(HISTORY),
             trail: VecDeque::with_capacity(TRAIL),
             diverged_at: None,
+            diverged_why: String::new(),
             drag: None,
             seed: 0,
         };
@@ -358,8 +413,9 @@ impl Lab {
             z[0] = self.z[0] + v * DT;
         }
         self.steps += 1;
-        if !finite_state(&z) || !u.is_finite() {
+        if let Some(why) = divergence(&z, u) {
             self.diverged_at = Some(self.t());
+            self.diverged_why = why;
             return;
         }
         self.z = z;
@@ -403,6 +459,16 @@ impl Lab {
     /// Time at which the run diverged, or NaN while it is finite.
     pub fn diverged_at(&self) -> f64 {
         self.diverged_at.unwrap_or(f64::NAN)
+    }
+
+    /// Why the run diverged ("x = 1.0001e4 m left the bound |x| < 1e4 m", "θ̇ became NaN (not
+    /// finite)", …); empty while it is finite.
+    pub fn divergence(&self) -> String {
+        if self.diverged_at.is_some() {
+            self.diverged_why.clone()
+        } else {
+            String::new()
+        }
     }
 
     /// Sets the state (x, θ, ẋ, θ̇, F); rejected if not finite.
@@ -505,6 +571,8 @@ pub struct Renderer {
     surface: wgpu::Surface<'static>,
     config: wgpu::SurfaceConfiguration,
     view: View,
+    /// Set by the device-lost callback (WebGPU's `GPUDevice.lost`): why the device went away.
+    lost: std::sync::Arc<std::sync::Mutex<Option<String>>>,
 }
 
 /// Creates a renderer on a canvas: WebGPU where an adapter exists, else WebGL2 (or WebGL2 only
@@ -547,11 +615,25 @@ pub async fn create_renderer(
         color_space: wgpu::SurfaceColorSpace::Auto,
     };
     surface.configure(&gpu.device, &config);
+    // The page polls this each frame and re-creates the renderer (or falls back to WebGL2).
+    let lost = std::sync::Arc::new(std::sync::Mutex::new(None));
+    let flag = lost.clone();
+    gpu.device.set_device_lost_callback(move |reason, message| {
+        let why = match reason {
+            wgpu::DeviceLostReason::Destroyed => "destroyed",
+            _ => "lost",
+        };
+        let text = if message.is_empty() { why.to_string() } else { format!("{why}: {message}") };
+        if let Ok(mut l) = flag.lock() {
+            *l = Some(text);
+        }
+    });
     Ok(Renderer {
         view: View::fit(w, h, 0.0),
         gpu,
         surface,
         config,
+        lost,
     })
 }
 
@@ -562,8 +644,23 @@ impl Renderer {
         backend_name(self.gpu.backend).into()
     }
 
+    /// Why the graphics device was lost ("destroyed: …", "lost: …"), or undefined while it works.
+    /// A lost renderer draws nothing; the page replaces it.
+    pub fn lost(&self) -> Option<String> {
+        self.lost.lock().ok().and_then(|l| l.clone())
+    }
+
+    /// Test support: destroys the graphics device, as a driver reset or GPU process crash would
+    /// lose it (the device-lost callback then fires, as it does for a real loss).
+    pub fn debug_destroy_device(&self) {
+        self.gpu.device.destroy();
+    }
+
     /// Draws the lab at the given drawing-buffer size (CSS size × devicePixelRatio).
     pub fn draw(&mut self, lab: &Lab, width: u32, height: u32) {
+        if self.lost().is_some() {
+            return;
+        }
         let max = self.gpu.device.limits().max_texture_dimension_2d;
         let (w, h) = (width.clamp(1, max), height.clamp(1, max));
         if w != self.config.width || h != self.config.height {

@@ -83,6 +83,52 @@ fn worker_protocol_round_trips() {
     assert!(lab.has_model() && lab.advance(10));
 }
 
+#[wasm_bindgen_test]
+fn score_requests_give_the_search_row_and_the_model() {
+    let cfg = r#"{"scenario":"walls","tau":2,"observables":4,"dilation":2,"samples":3000,"seed":1,"method":"cck"}"#;
+    let text = format!(r#"{{"type":"score","id":7,"config":{cfg},"trials":5}}"#);
+    let tick = std::cell::Cell::new(0.0);
+    let clock = || {
+        tick.set(tick.get() + 10.0);
+        tick.get()
+    };
+    let v: Value = serde_json::from_str(&handle_request_with(&text, &clock, &mut |_| {})).unwrap();
+    assert_eq!((v["type"].as_str(), v["id"].as_u64()), (Some("scored"), Some(7)), "{v}");
+    assert_eq!(v["ms"], 10.0, "the time of the cell, by the page's clock");
+    // The row is the native search's row for the same one-point grid, field for field.
+    let wc: crate::web::WebConfig = serde_json::from_str(cfg).unwrap();
+    let grid = crate::search::Grid::single(&wc.to_train_config().unwrap(), 5);
+    let (row, model) = crate::search::score_with_model(&grid, &grid.point(0));
+    assert_eq!(v["row"], serde_json::to_value(&row).unwrap());
+    assert_eq!(v["row"]["observables"], 4);
+    assert_eq!(v["row"]["dilation"], 2.0);
+    assert_eq!(v["row"]["metrics"]["trials"], 5);
+    assert!(v["row"]["loss"].as_f64().unwrap() > 0.0);
+    // The model is the cell's controller: it loads into the live lab.
+    let text = v["model"].as_str().unwrap();
+    assert_eq!(Model::from_json(text).unwrap().k, model.unwrap().k);
+    let mut lab = Lab::new("walls", 2.0).ok().unwrap();
+    lab.set_model_json(text).ok().unwrap();
+    assert!(lab.advance(50));
+    // A setting that cannot be trained is a row with its reason and no model; one the page does
+    // not accept (limits, trial count) fails as a config error.
+    let lqr = r#"{"type":"score","id":8,"config":{"scenario":"walls-spring","tau":10,"observables":40,"dilation":0.1,"samples":2000,"seed":1},"trials":2}"#;
+    let v: Value = serde_json::from_str(&handle_request_with(lqr, &|| 0.0, &mut |_| {})).unwrap();
+    assert_eq!(v["type"], "scored", "{v}");
+    assert_eq!((v["row"]["lqr_ok"].as_bool(), v["model"].is_null()), (Some(false), true));
+    assert_eq!(v["row"]["loss"], crate::search::FAILED_LOSS);
+    assert!(v["row"]["error"].as_str().unwrap().contains("cannot reach"), "{v}");
+    for (trials, what) in [("0", "use 1…1000"), ("5000", "use 1…1000")] {
+        let t = format!(r#"{{"type":"score","id":9,"config":{cfg},"trials":{trials}}}"#);
+        let v: Value = serde_json::from_str(&handle_request_with(&t, &|| 0.0, &mut |_| {})).unwrap();
+        assert_eq!((v["type"].as_str(), v["stage"].as_str()), (Some("failed"), Some("config")), "{v}");
+        assert!(v["message"].as_str().unwrap().contains(what), "{v}");
+    }
+    let big = r#"{"type":"score","id":10,"config":{"scenario":"walls","tau":2,"observables":61,"dilation":2,"samples":3000,"seed":1},"trials":2}"#;
+    let v: Value = serde_json::from_str(&handle_request_with(big, &|| 0.0, &mut |_| {})).unwrap();
+    assert!(v["message"].as_str().unwrap().contains("at most 60"), "{v}");
+}
+
 fn to_u8(c: [f32; 4]) -> [u8; 3] {
     [(c[0] * 255.0).round() as u8, (c[1] * 255.0).round() as u8, (c[2] * 255.0).round() as u8]
 }
@@ -135,4 +181,23 @@ async fn renderer_draws_a_known_scene() {
 #[wasm_bindgen_test]
 async fn renderer_draws_a_known_scene_on_webgl2() {
     check_render(true).await;
+}
+
+#[wasm_bindgen_test]
+fn a_diverged_run_names_the_quantity_and_the_bound() {
+    let mut lab = Lab::new("walls-spring", 2.0).ok().unwrap();
+    assert!(lab.advance(3) && lab.divergence().is_empty() && lab.diverged_at().is_nan());
+    // x one Euler step short of |x| < 1e4 m, moving outward (open loop: u = 0).
+    lab.set_state(&[9999.99, 0.0, 5.0, 0.0, 0.0]).ok().unwrap();
+    assert!(!lab.advance(5));
+    assert!((lab.diverged_at() - 0.04).abs() < 1e-12, "{}", lab.diverged_at());
+    assert_eq!(lab.divergence(), "x = 1.0000e4 m left the bound |x| < 1e4 m");
+    // The run stays where it left off (the last state within bounds) until reset.
+    assert_eq!(lab.state()[1], 9999.99);
+    lab.set_state(&[0.0, 0.0, 0.0, 0.0, 2e9]).ok().unwrap();
+    assert!(lab.divergence().is_empty(), "set_state starts a fresh run");
+    assert!(!lab.advance(1));
+    assert!(lab.divergence().starts_with("F = 1.9900e9 N left the bound |F| < 1e9 N"), "{}", lab.divergence());
+    lab.reset(1);
+    assert!(lab.divergence().is_empty() && lab.advance(10));
 }

@@ -160,6 +160,17 @@ async function main() {
       if (!/no stabilizing solution/.test(s) || !/cannot reach/.test(s)) throw new Error(`LQR failure: unexpected status ${s}`);
       await p4.close();
     }
+    // A model that trains but with a warning (redundant observables): said, with the remedy.
+    {
+      const p5 = await ctx.newPage();
+      watch(p5);
+      await p5.goto(`${BASE}index.html?scenario=walls&T=2&M=3&eps=0.1&N=2000&seed=1`, { waitUntil: 'load' });
+      await p5.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: LONG });
+      const s = await statusText(p5);
+      log('warning →', s);
+      if (!/LQR ok/.test(s) || !/note: .*singular/.test(s) || !/fewer observables/.test(s)) throw new Error(`warning: unexpected status ${s}`);
+      await p5.close();
+    }
 
     if (BACKEND === 'webgpu') {
       // The embedding example: two independent labs.

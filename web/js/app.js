@@ -4,6 +4,7 @@
 import init, { Lab, create_renderer } from '../pkg/cck_lab.js';
 import { DEFAULTS, LIMITS, SCENARIOS, METHODS, PRESETS, parseConfig, toQuery, trainConfig, fmt } from './config.js';
 import { drawSeries, drawEigen, drawPrediction } from './plots.js';
+import { SearchPanel } from './search.js';
 
 let wasmReady = null;
 export function loadWasm() {
@@ -13,6 +14,14 @@ export function loadWasm() {
 
 const DT = 0.01;
 const PRED_STEPS = 200;
+// Retrains: a change waits DEBOUNCE_MS for the next one, but a long drag still retrains at
+// least every MAX_WAIT_MS. At most one job runs and one waits (the debounced request).
+const DEBOUNCE_MS = 250;
+const MAX_WAIT_MS = 1000;
+// A worker that sends nothing for this long while it trains is taken for dead. The longest
+// stage at the largest setting the page accepts (N = 400 000, M = 40: the fit) takes about 5 s
+// on a 2-core Xeon; a slow device gets ample margin.
+const WATCHDOG_MS = 60_000;
 
 function el(tag, attrs = {}, ...children) {
   const e = document.createElement(tag);
@@ -66,7 +75,18 @@ export class LabApp {
     this.rtfWin = [];
     this.lastFrame = 0;
     this.predT = -1;
-    this.divergedShownAt = 0;
+    this.divergedShown = false;
+    this.hiddenPaused = false; // paused because the tab was hidden (resumes when visible)
+    // Retrain bookkeeping, read by the tests (reliability()).
+    this.jobs = { requested: 0, coalesced: 0, started: 0, cancelled: 0, done: 0, failed: 0, workerLost: 0, retried: 0, maxQueued: 0 };
+    this.watchdogMs = WATCHDOG_MS;
+    this.pendingSince = 0;
+    this.workerMemBytes = 0;
+    this.renderRecoveries = [];
+    this.webgpuRetries = 3; // device losses WebGPU is re-created after; then WebGL2 takes over
+    this.framesDrawn = 0;
+    this.turbo = 0; // debug: steps per frame instead of real time (soak test)
+    this.simSteps = 0;
     this.build();
   }
 
@@ -81,6 +101,11 @@ export class LabApp {
     this.staleBadge = el('span', { class: 'cck-stale-badge', hidden: true });
     this.hud.append(this.hudT, this.hudRtf, this.backendEl, this.staleBadge);
     this.banner = el('div', { class: 'cck-banner', hidden: true });
+    // A diverged run pauses; this says when and why and offers the reset.
+    this.divText = el('span', { 'data-testid': 'diverged-text' });
+    this.divBanner = el('div', { class: 'cck-banner cck-diverged', 'data-testid': 'diverged', role: 'alert', hidden: true },
+      this.divText, ' ',
+      el('button', { type: 'button', 'data-testid': 'diverged-reset', onclick: () => this.reset(), text: 'reset' }));
     this.help = el('div', { class: 'cck-help', hidden: true },
       el('h3', { text: 'Keyboard' }),
       el('dl', {},
@@ -92,7 +117,7 @@ export class LabApp {
         el('dt', { text: 'h or ?' }), el('dd', { text: 'this help' })),
       el('p', { text: 'Drag the cart with the mouse or a finger to perturb it.' }),
       el('button', { type: 'button', onclick: () => this.toggleHelp(false), text: 'close' }));
-    this.stage = el('div', { class: 'cck-stage' }, this.canvas, this.hud, this.banner, this.help);
+    this.stage = el('div', { class: 'cck-stage' }, this.canvas, this.hud, this.banner, this.divBanner, this.help);
 
     this.status = el('div', { class: 'cck-status', 'data-testid': 'model-status', 'data-model-version': '0', role: 'status', text: 'loading the wasm core…' });
     this.progress = el('div', { class: 'cck-progress' });
@@ -180,13 +205,14 @@ export class LabApp {
     else plots.append(this.plotStates);
 
     this.root.replaceChildren(el('div', { class: 'cck-main' }, this.stage, controls), plots);
+    if (full) this.search = new SearchPanel(this, this.root); // the (M, ε) search, below the plots
     this.bindInput();
   }
 
   // ---------- start ----------
   async start() {
     try {
-      await loadWasm();
+      this.wasm = await loadWasm();
     } catch (e) {
       this.status.textContent = `The wasm core did not load: ${e}`;
       return;
@@ -210,6 +236,7 @@ export class LabApp {
       this.note(this.warnings.join('; '));
     }
     new ResizeObserver(() => { this.resizeCanvas(); this.drawnInfo = undefined; this.predT = -1; }).observe(this.root);
+    document.addEventListener('visibilitychange', () => this.onVisibility());
     this.lastFrame = performance.now();
     requestAnimationFrame((t) => this.frame(t));
     if (this.cfg.preset) await this.onPreset(this.cfg.preset, true);
@@ -237,44 +264,108 @@ export class LabApp {
     this.onSetting('scenario', s);
   }
 
-  scheduleRetrain(delay = 250) {
-    clearTimeout(this.debounce);
+  // The one pending request: a newer change replaces it (coalesced), it fires after `delay`
+  // without changes or MAX_WAIT_MS after it was first queued, whichever comes first.
+  scheduleRetrain(delay = DEBOUNCE_MS) {
+    const now = performance.now();
+    this.jobs.requested++;
+    if (this.debounce) { clearTimeout(this.debounce); this.jobs.coalesced++; } else this.pendingSince = now;
+    const wait = Math.max(0, Math.min(delay, this.pendingSince + MAX_WAIT_MS - now));
     this.progress.textContent = 'retrain queued…';
-    this.debounce = setTimeout(() => this.retrain(), delay);
+    this.debounce = setTimeout(() => { this.debounce = null; this.retrain(); }, wait);
+    this.countQueued();
+  }
+
+  countQueued() {
+    const queued = (this.busy ? 1 : 0) + (this.debounce ? 1 : 0);
+    this.jobs.maxQueued = Math.max(this.jobs.maxQueued, queued);
+  }
+
+  // Drops the pending request and the running job (a preset or imported model replaces them).
+  cancelRetrains() {
+    clearTimeout(this.debounce); this.debounce = null;
+    clearTimeout(this.watchdog);
+    if (this.busy && this.worker) { this.worker.terminate(); this.worker = null; this.jobs.cancelled++; }
+    this.busy = false;
   }
 
   spawnWorker() {
     const w = new Worker(new URL('./worker.js', import.meta.url), { type: 'module' });
-    w.onmessage = (ev) => this.onWorkerMessage(ev.data);
+    // Events of a worker already replaced (terminated as stale or dead) are ignored.
+    w.onmessage = (ev) => { if (w === this.worker) this.onWorkerMessage(ev.data); };
     w.onerror = (ev) => {
       ev.preventDefault?.();
-      this.onWorkerMessage(JSON.stringify({ type: 'failed', id: this.jobId, stage: 'worker', message: ev.message || 'the worker could not start' }));
-      this.worker?.terminate(); this.worker = null;
+      if (w === this.worker) this.workerLost(`crashed (${ev.message || 'it could not start'})`);
     };
+    w.onmessageerror = () => { if (w === this.worker) this.workerLost('sent a message the page could not read'); };
     return w;
   }
 
   retrain() {
-    if (this.busy && this.worker) { this.worker.terminate(); this.worker = null; } // cancel the stale job
+    if (this.busy && this.worker) { this.worker.terminate(); this.worker = null; this.jobs.cancelled++; } // cancel the stale job
+    this.startJob(this.cfg);
+  }
+
+  startJob(cfg, retried = false) {
     if (!this.worker) this.worker = this.spawnWorker();
     const id = ++this.jobId;
     this.busy = true;
-    this.job = { id, cfg: { ...this.cfg }, start: performance.now(), stages: {}, last: performance.now() };
+    this.jobs.started++;
+    this.job = { id, cfg: { ...cfg }, retried, start: performance.now() };
     this.progress.textContent = 'retraining: starting the worker…';
-    this.worker.postMessage(JSON.stringify({ type: 'train', id, config: trainConfig(this.cfg) }));
+    const req = { type: 'train', id, config: trainConfig(cfg) };
+    if (this.debugCrashNext) { this.debugCrashNext = false; req.debug = 'crash'; }
+    this.worker.postMessage(JSON.stringify(req));
+    this.armWatchdog();
+    this.countQueued();
+  }
+
+  // Reset by every message of the running job; fires when the worker has gone silent (killed
+  // by the browser, hung): a terminated worker sends no event at all.
+  armWatchdog() {
+    clearTimeout(this.watchdog);
+    const job = this.job;
+    this.watchdog = setTimeout(() => {
+      if (this.busy && this.worker && this.job === job) this.workerLost(`stopped answering (nothing for ${Math.round(this.watchdogMs / 1000)} s)`);
+    }, this.watchdogMs);
+  }
+
+  // The worker died mid-retrain: a fresh one retries the job once; the controller keeps running.
+  workerLost(what) {
+    clearTimeout(this.watchdog);
+    this.worker?.terminate();
+    this.worker = null;
+    this.jobs.workerLost++;
+    const job = this.job;
+    if (!this.busy || !job) return; // nothing in flight: the next retrain starts a fresh worker
+    this.busy = false;
+    if (!job.retried) {
+      this.jobs.retried++;
+      const keep = this.lastGood ? ` — still running the last good controller (${this.lastGood})` : ' — no controller yet: the cart runs open loop';
+      this.setStatus(`${describe(job.cfg)} · the retrain worker ${what}; restarted it and retrying once${keep}`, true);
+      this.startJob(job.cfg, true);
+    } else {
+      this.jobs.failed++;
+      this.fail(job.cfg, 'worker', `the retrain worker ${what}, again after a restart; change a setting to try again`);
+    }
   }
 
   onWorkerMessage(text) {
     let msg;
     try { msg = JSON.parse(text); } catch (_) { return; }
     if (msg.type === 'hello') return;
-    if (!this.job || msg.id !== this.job.id) return; // a stale job
+    if (msg.type === 'memory') { this.workerMemBytes = msg.bytes; return; }
+    if (!this.job || msg.id !== this.job.id || !this.busy) return; // a stale job
+    this.armWatchdog();
     if (msg.type === 'progress') {
       this.progress.textContent = `retraining: ${msg.stage}…`;
       return;
     }
+    if (msg.type === 'failed' && msg.stage === 'worker') { this.workerLost(`failed (${msg.message})`); return; }
+    clearTimeout(this.watchdog);
     this.busy = false;
     const cfg = this.job.cfg;
+    if (msg.type === 'trained') this.jobs.done++; else this.jobs.failed++;
     if (msg.type === 'trained') {
       try {
         this.lab.set_model_json(msg.model);
@@ -282,14 +373,15 @@ export class LabApp {
         this.lastGood = describe(cfg);
         this.failedMsg = '';
         this.trainMs = t.total_ms;
-        this.setStatus(`${describe(cfg)} · trained in ${Math.round(t.total_ms)} ms · LQR ok`, false);
+        const warn = Array.isArray(msg.warnings) && msg.warnings.length ? ` · note: ${msg.warnings.join('; ')}` : '';
+        this.setStatus(`${describe(cfg)} · trained in ${Math.round(t.total_ms)} ms · LQR ok${warn}`, false);
+        this.status.setAttribute('data-warnings', String(msg.warnings?.length ?? 0));
         this.progress.textContent = `data ${Math.round(t.data_ms)} ms · centres ${Math.round(t.centers_ms)} ms · fit ${Math.round(t.fit_ms)} ms · DARE ${Math.round(t.lqr_ms)} ms · worker round trip ${Math.round(performance.now() - this.job.start)} ms · ρ(A−BK) = ${fmt(msg.radius, 4)}`;
         this.modelChanged();
       } catch (e) {
         this.fail(cfg, 'worker', e?.message ?? String(e));
       }
     } else {
-      if (msg.stage === 'worker') { this.worker?.terminate(); this.worker = null; }
       this.fail(cfg, msg.stage, msg.message);
     }
   }
@@ -335,8 +427,7 @@ export class LabApp {
       const res = await fetch(new URL(`../models/${p.file}`, import.meta.url));
       if (!res.ok) throw new Error(`${p.file} is not on this server (HTTP ${res.status}); \`cargo xtask serve\` copies the authors' models`);
       const text = await res.text();
-      clearTimeout(this.debounce);
-      if (this.busy && this.worker) { this.worker.terminate(); this.worker = null; this.busy = false; }
+      this.cancelRetrains();
       this.cfg.scenario = p.scenario;
       if (this.scenarioSel) this.scenarioSel.value = p.scenario;
       this.lab.set_scenario(p.scenario);
@@ -367,7 +458,7 @@ export class LabApp {
     try {
       if (file.size > 5e6) throw new Error('the file is larger than 5 MB; a model file is a few kB');
       const text = await file.text();
-      clearTimeout(this.debounce);
+      this.cancelRetrains();
       this.cfg.preset = '';
       if (this.presetSel) this.presetSel.value = '';
       this.loadModelText(text, `"${file.name}"`);
@@ -396,16 +487,95 @@ export class LabApp {
   }
 
   // ---------- simulation ----------
-  setPlaying(p) { this.playing = p; this.playBtn.textContent = p ? 'pause' : 'play'; }
+  setPlaying(p) {
+    if (p && this.divergedShown) { this.reset(); return; } // play on a diverged run starts it again
+    this.playing = p;
+    this.hiddenPaused = false;
+    this.playBtn.textContent = p ? 'pause' : 'play';
+  }
   singleStep() { this.setPlaying(false); this.lab?.advance(1); }
-  reset() { this.lab?.reset(this.cfg.seed); this.banner.hidden = true; this.divergedShownAt = 0; this.predT = -1; }
+  reset() {
+    const resume = this.divergedShown; // the pause was the divergence's, not the user's
+    this.lab?.reset(this.cfg.seed);
+    this.banner.hidden = true;
+    this.hideDivergence();
+    this.predT = -1;
+    if (resume) this.setPlaying(true);
+  }
+  hideDivergence() {
+    this.divergedShown = false;
+    this.divBanner.hidden = true;
+    this.root.removeAttribute('data-diverged');
+  }
   kick(dv, dw) { this.lab?.kick(dv, dw); }
   toggleHelp(show) { this.help.hidden = show === undefined ? !this.help.hidden : !show; }
 
+  // A hidden tab pauses the run (the browser would throttle it anyway) and resumes it when visible.
+  onVisibility() {
+    if (document.visibilityState === 'hidden') {
+      if (this.playing) { this.setPlaying(false); this.hiddenPaused = true; }
+    } else if (this.hiddenPaused) {
+      this.lastFrame = performance.now();
+      this.setPlaying(true);
+    }
+    this.root.toggleAttribute('data-hidden-paused', this.hiddenPaused);
+  }
+
+  // The graphics device went away (WebGPU device loss, WebGL context loss): a new device on the
+  // same canvas for WebGPU, a fresh canvas on WebGL2 otherwise or after repeated losses. The
+  // simulation keeps running meanwhile; the user is told what happened.
+  async recoverRenderer(why) {
+    if (this.recovering) return;
+    this.recovering = true;
+    const was = this.backendEl.textContent;
+    const old = this.renderer;
+    this.renderer = null;
+    try { old?.free(); } catch (_) { /* already gone */ }
+    let how = '';
+    if (was === 'WebGPU' && this.renderRecoveries.length < this.webgpuRetries) {
+      try {
+        this.renderer = await create_renderer(this.canvas, false);
+        how = `re-created on ${this.renderer.backend()}`;
+      } catch (_) { this.renderer = null; }
+    }
+    if (!this.renderer) {
+      try {
+        this.replaceCanvas(); // a canvas that had a WebGPU (or lost WebGL) context cannot get a new WebGL2 one
+        this.renderer = await create_renderer(this.canvas, true);
+        how = `switched to ${this.renderer.backend()}`;
+      } catch (e) {
+        this.renderer = null;
+        how = `not re-created (${e?.message ?? e}); the simulation and plots keep running without the picture`;
+      }
+    }
+    this.backendEl.textContent = this.renderer ? this.renderer.backend() : 'none';
+    this.renderRecoveries.push({ why, was, now: this.backendEl.textContent });
+    this.root.setAttribute('data-render-recoveries', String(this.renderRecoveries.length));
+    this.note(`The graphics device was lost (${why}); the picture was ${how}.`);
+    this.recovering = false;
+  }
+
+  replaceCanvas() {
+    const c = el('canvas', { class: 'cck-canvas', 'data-testid': 'sim-canvas', tabindex: '0', 'aria-label': 'cart-pole simulation; drag the cart' });
+    this.canvas.replaceWith(c);
+    this.canvas = c;
+    this.bindCanvas(c);
+    this.resizeCanvas();
+  }
+
   bindInput() {
-    const c = this.canvas;
+    this.bindCanvas(this.canvas);
+    this.bindKeys();
+  }
+
+  bindCanvas(c) {
+    c.addEventListener('webglcontextlost', (e) => {
+      e.preventDefault();
+      if (c === this.canvas && this.renderer) this.recoverRenderer('the WebGL2 context was lost');
+    });
     c.addEventListener('pointerdown', (e) => {
       if (!this.lab || !this.renderer) return;
+      if (this.divergedShown) this.reset(); // grabbing the cart of a lost run starts it again
       c.setPointerCapture(e.pointerId);
       this.dragging = true;
       this.dragTo(e);
@@ -416,6 +586,9 @@ export class LabApp {
     c.addEventListener('pointerup', end);
     c.addEventListener('pointercancel', end);
     c.addEventListener('lostpointercapture', end);
+  }
+
+  bindKeys() {
     const target = this.mode === 'full' ? window : this.root;
     if (this.mode !== 'full') this.root.tabIndex = 0;
     target.addEventListener('keydown', (e) => {
@@ -459,9 +632,12 @@ export class LabApp {
     const lab = this.lab;
     if (this.playing && lab) {
       this.simAcc += dtReal * this.cfg.speed;
-      const n = Math.floor(this.simAcc / DT + 1e-9);
+      let n = Math.floor(this.simAcc / DT + 1e-9);
       this.simAcc -= n * DT;
-      if (n > 0) lab.advance(n);
+      if (this.turbo > 0) n = this.turbo;
+      const t0 = lab.t();
+      for (let left = n; left > 0 && lab.advance(Math.min(left, 2000)); left -= 2000) { /* advance caps a call at 2000 steps */ }
+      this.simSteps += Math.round((lab.t() - t0) / DT);
       this.rtfWin.push([now, n * DT, dtReal]);
     } else {
       this.rtfWin.push([now, 0, dtReal]);
@@ -469,17 +645,22 @@ export class LabApp {
     while (this.rtfWin.length && now - this.rtfWin[0][0] > 1000) this.rtfWin.shift();
     if (lab) {
       const div = lab.diverged_at();
-      if (Number.isFinite(div)) {
-        if (!this.divergedShownAt) {
-          this.divergedShownAt = now;
-          this.banner.textContent = `The run left the finite range at t = ${div.toFixed(2)} s: this controller could not hold the pole from here. Press r (or reset) to start again.`;
-          this.banner.hidden = false;
-        } else if (this.playing && now - this.divergedShownAt > 4000) {
-          this.reset();
-        }
+      if (Number.isFinite(div) && !this.divergedShown) {
+        this.divergedShown = true;
+        this.playing = false;
+        this.playBtn.textContent = 'play';
+        this.divText.textContent = `Paused: the run diverged at t = ${div.toFixed(2)} s — ${lab.divergence() || 'the state left the finite range'}. This controller could not hold the pole from there; reset (r, play or grabbing the cart) starts again from the seeded initial state.`;
+        this.divBanner.hidden = false;
+        this.root.setAttribute('data-diverged', div.toFixed(2));
+      } else if (!Number.isFinite(div) && this.divergedShown) {
+        this.hideDivergence(); // the state was set anew
       }
-      if (this.renderer) {
-        try { this.renderer.draw(lab, this.canvas.width, this.canvas.height); } catch (e) { console.warn('draw', e); }
+      if (this.renderer && !this.recovering) {
+        const lost = this.renderer.lost();
+        if (lost) this.recoverRenderer(lost);
+        else {
+          try { this.renderer.draw(lab, this.canvas.width, this.canvas.height); this.framesDrawn++; } catch (e) { console.warn('draw', e); }
+        }
       }
       const st = lab.state();
       const sim = this.rtfWin.reduce((a, r) => a + r[1], 0), wall = this.rtfWin.reduce((a, r) => a + r[2], 0);
@@ -506,6 +687,30 @@ export class LabApp {
       this.predT = t;
       drawPrediction(this.plotPred, this.pred, PRED_STEPS, t);
     }
+  }
+
+  // ---------- test hooks ----------
+  // Kills the retrain worker mid-retrain. 'terminate': silently, as the browser would (only the
+  // watchdog can notice); 'crash': the next job's worker throws an uncaught error instead.
+  debugKillWorker(mode = 'terminate') {
+    if (mode === 'crash') { this.debugCrashNext = true; return; }
+    this.worker?.terminate(); // the page is not told: its bookkeeping still has the job running
+  }
+
+  // Loses the graphics device: WebGPU's device.destroy(), WebGL2's WEBGL_lose_context.
+  debugLoseDevice() {
+    if (this.backendEl.textContent === 'WebGPU') this.renderer?.debug_destroy_device();
+    else this.canvas.getContext('webgl2')?.getExtension('WEBGL_lose_context')?.loseContext();
+  }
+
+  // Steps per frame instead of real time (0: real time), for the soak test.
+  debugTurbo(steps) { this.turbo = Math.max(0, Math.floor(steps)); }
+
+  reliability() {
+    return { jobs: { ...this.jobs }, busy: this.busy, pending: !!this.debounce, maxWaitMs: MAX_WAIT_MS, workerMemBytes: this.workerMemBytes,
+             wasmMemBytes: this.wasm?.memory?.buffer?.byteLength ?? 0, simSteps: this.simSteps,
+             renderRecoveries: this.renderRecoveries.slice(), framesDrawn: this.framesDrawn, hiddenPaused: this.hiddenPaused, playing: this.playing,
+             diverged: this.divergedShown };
   }
 
   stats() {

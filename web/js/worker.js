@@ -3,15 +3,27 @@
 //   worker → page  {"type":"progress","id":n,"stage":"data|centres|fit|lqr","t":ms}
 //                  {"type":"trained","id":n,"model":"<model JSON>","times":{…},"radius":ρ,…}
 //                  {"type":"failed","id":n,"stage":"config|centres|fit|lqr|worker","message":"…"}
+//                  {"type":"memory","bytes":n}  (after each job: the worker's wasm memory, for the soak test)
+//   The search panel (search.js) sends {"type":"score","id":n,"config":{…},"trials":k} to a pool of
+//   these workers → {"type":"scored","id":n,"row":{…search row},"model":"<model JSON>"|null,"ms":t}.
 // A stale job is cancelled by terminating the worker (the page starts a fresh one).
 import init, { handle_request } from '../pkg/cck_lab.js';
 
-const ready = init().then(() => true, (e) => String(e));
+let wasm = null;
+const ready = init().then((w) => { wasm = w; return true; }, (e) => String(e));
 
 self.onmessage = async (ev) => {
   const text = typeof ev.data === 'string' ? ev.data : JSON.stringify(ev.data);
-  let id = 0;
-  try { id = JSON.parse(text).id ?? 0; } catch (_) { /* handle_request reports it */ }
+  let id = 0, debug;
+  try { const r = JSON.parse(text); id = r?.id ?? 0; debug = r?.debug; } catch (_) { /* handle_request reports it */ }
+  // Test hook (the page's debugKillWorker('crash')): die as a crashing worker does, with an
+  // uncaught error that reaches the page as the Worker's 'error' event.
+  if (debug === 'crash') { setTimeout(() => { throw new Error('the worker crashed (a test asked it to)'); }); return; }
+  await work(text, id);
+  if (wasm) self.postMessage(JSON.stringify({ type: 'memory', bytes: wasm.memory.buffer.byteLength }));
+};
+
+async function work(text, id) {
   const ok = await ready;
   if (ok !== true) {
     self.postMessage(JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the wasm core did not load in the worker: ${ok}` }));
@@ -25,5 +37,5 @@ self.onmessage = async (ev) => {
   } catch (e) {
     self.postMessage(JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the retrain stopped: ${e}` }));
   }
-};
+}
 self.postMessage(JSON.stringify({ type: 'hello' }));
