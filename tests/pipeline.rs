@@ -215,3 +215,21 @@ fn a_singular_gram_matrix_is_reported_with_its_remedy() {
     let ok = train(&TrainConfig::paper(Scenario::WallsSpring, 2.0, 9, 1.1, 20_000, 1), &|| 0.0, &mut |_| {}).unwrap();
     assert!(ok.warnings.is_empty(), "{:?}", ok.warnings);
 }
+
+#[test]
+fn empty_clusters_are_reseeded_counted_and_never_nan() {
+    use cck_lab::kmeans::{kmeans, Assignment, KMeansConfig};
+    // Three distinct points, each 10 times, and four centres: some cluster must come up empty.
+    let mut flat = Vec::new();
+    for p in [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]] {
+        for _ in 0..10 {
+            flat.extend_from_slice(&p);
+        }
+    }
+    for a in [Assignment::Naive, Assignment::Hamerly] {
+        let mut rng = cck_lab::rng::MatlabRng::new(3);
+        let r = kmeans(&flat, 2, &KMeansConfig { k: 4, max_iter: 100, assignment: a }, &mut rng).unwrap();
+        assert!(r.rows().iter().flatten().all(|v| v.is_finite()), "{:?}", r.rows());
+        assert!(r.reseeds > 0, "an empty cluster must be re-seeded and counted");
+    }
+}
