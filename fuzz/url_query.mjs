@@ -22,10 +22,10 @@ const pick = (xs) => xs[Math.floor(rand() * xs.length)];
 
 const corpusDir = join(here, 'corpus', 'url_query');
 const corpus = readdirSync(corpusDir).map((f) => readFileSync(join(corpusDir, f), 'utf8'));
-const KEYS = ['scenario', 'T', 'tau', 'M', 'observables', 'eps', 'dilation', 'epsilon', 'N', 'samples', 'seed', 'method', 'preset', 'speed', 'backend', 'autoplay'];
+const KEYS = ['scenario', 'T', 'tau', 'M', 'observables', 'eps', 'dilation', 'epsilon', 'N', 'samples', 'seed', 'method', 'preset', 'speed', 'scale', 'backend', 'autoplay'];
 const VALUES = ['', '0', '-0', '1', '2', '0.01', '0.009', '10', '10.0001', '40', '41', '1e308', '1e400', '-1e400', '5e-324', 'NaN', 'Infinity',
   '-Infinity', '0x10', '0b1', '1_000', ' 5', '5 ', '\u0663', '1,5', '2.5', '4294967295', '4294967296', '-1', 'walls', 'canonical', 'walls-spring',
-  'cck', 'DMDc', 'A', 'aware', 'toString', '__proto__', 'constructor', 'hasOwnProperty', '<img src=x onerror=alert(1)>', '%', '%zz', '%00', '\u{1F600}', '\ud800'];
+  'cck', 'DMDc', 'A', 'aware', 'true', 'off', 'YES', 'toString', '__proto__', 'constructor', 'hasOwnProperty', '<img src=x onerror=alert(1)>', '%', '%zz', '%00', '\u{1F600}', '\ud800'];
 const CHARS = ['&', '=', '%', '+', '#', '?', ';', ' ', '.', '-', 'e', '0', '9', '\n', '\u0000', 'é', '\u202e'];
 
 function mutate(s) {
@@ -52,6 +52,7 @@ function check(config, warnings) {
   if (!SCENARIOS.some(([id]) => id === config.scenario)) problems.push(`scenario ${config.scenario}`);
   if (!METHODS.some(([id]) => id === config.method)) problems.push(`method ${config.method}`);
   if (config.preset !== '' && !Object.prototype.hasOwnProperty.call(PRESETS, config.preset)) problems.push(`preset ${config.preset}`);
+  if (typeof config.scale !== 'boolean') problems.push(`scale ${config.scale}`);
   for (const [k, lim] of Object.entries(LIMITS)) {
     const v = config[k];
     if (typeof v !== 'number' || !Number.isFinite(v) || v < lim.min || v > lim.max) problems.push(`${k} = ${v} outside ${lim.min}…${lim.max}`);

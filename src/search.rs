@@ -142,7 +142,16 @@ impl Grid {
             samples: cfg.samples,
             method: cfg.method,
             trials,
-            options: Options::default(),
+            // The options a TrainConfig can carry back into a grid (the data ranges stay the paper's).
+            options: Options {
+                kernel: cfg.kernel,
+                ridge: cfg.fit.ridge,
+                centers_from: cfg.centers_from,
+                kmeans_sample: cfg.kmeans_sample,
+                centered: cfg.centered,
+                scale_states: cfg.scale_states,
+                ..Options::default()
+            },
         }
     }
 }

@@ -44,6 +44,9 @@ pub struct WebConfig {
     pub seed: u32,
     #[serde(default = "default_method")]
     pub method: String,
+    /// Scale the states before clustering and lifting (beyond the paper; off by default).
+    #[serde(default)]
+    pub scale_states: bool,
 }
 
 fn default_method() -> String {
@@ -85,6 +88,7 @@ impl WebConfig {
             self.seed,
         );
         cfg.method = method;
+        cfg.scale_states = self.scale_states;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -372,6 +376,7 @@ impl Lab {
             "eig_a": pairs(&eigenvalues(&a)),
             "eig_cl": pairs(&eigenvalues(&acl)),
             "k_max": m.k.iter().fold(0.0f64, |acc, v| acc.max(v.abs())),
+            "scaled": !m.state_scale.is_empty(),
         })
         .to_string()
     }

@@ -160,6 +160,19 @@ async function main() {
       if (!/no stabilizing solution/.test(s) || !/cannot reach/.test(s)) throw new Error(`LQR failure: unexpected status ${s}`);
       await p4.close();
     }
+    // State scaling (beyond the paper) from the URL: the walls-spring controller of docs/results.md.
+    {
+      const p6 = await ctx.newPage();
+      watch(p6);
+      await p6.goto(`${BASE}index.html?scenario=walls-spring&T=2&M=9&eps=0.5&N=50000&seed=2&scale=1`, { waitUntil: 'load' });
+      await p6.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: LONG });
+      const s = await statusText(p6);
+      const info = await p6.evaluate(() => JSON.parse(document.querySelector('cck-lab').app.lab.model_info()));
+      const box = await p6.isChecked('[data-testid=scale-states]');
+      log('scaled states →', s, info.scaled, box);
+      if (!/LQR ok/.test(s) || info.scaled !== true || !box) throw new Error(`scale=1: unexpected ${s} / scaled ${info.scaled} / checkbox ${box}`);
+      await p6.close();
+    }
     // A model that trains but with a warning (redundant observables): said, with the remedy.
     {
       const p5 = await ctx.newPage();

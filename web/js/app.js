@@ -36,7 +36,7 @@ function el(tag, attrs = {}, ...children) {
 }
 
 function describe(cfg) {
-  return `T=${fmt(cfg.tau)} s · M=${cfg.observables} · ε=${fmt(cfg.dilation)}`;
+  return `T=${fmt(cfg.tau)} s · M=${cfg.observables} · ε=${fmt(cfg.dilation)}${cfg.scale ? ' · scaled states' : ''}`;
 }
 
 // Student-readable explanation of a failed retrain.
@@ -160,6 +160,9 @@ export class LabApp {
       for (const [id, label] of METHODS) this.methodSel.append(el('option', { value: id, text: label }));
       this.methodSel.value = this.cfg.method;
       this.methodSel.addEventListener('change', () => this.onSetting('method', this.methodSel.value));
+      this.scaleIn = el('input', { type: 'checkbox', 'data-testid': 'scale-states', 'aria-label': 'scale the states' });
+      this.scaleIn.checked = !!this.cfg.scale;
+      this.scaleIn.addEventListener('change', () => this.onSetting('scale', this.scaleIn.checked));
       const numIn = (key, label) => {
         const lim = LIMITS[key];
         const input = el('input', { type: 'number', min: lim.min, max: lim.max, step: lim.step, value: this.cfg[key], 'aria-label': label, 'data-testid': `input-${key}` });
@@ -186,6 +189,8 @@ export class LabApp {
         sliders,
         el('div', { class: 'cck-row' }, numIn('samples', 'samples N'), numIn('seed', 'seed')),
         el('label', { class: 'cck-field' }, el('span', { text: 'fit method' }), this.methodSel),
+        el('label', { class: 'cck-check', title: 'divide each state by its spread in the data before clustering and lifting, so that ε weighs x, θ, ẋ, θ̇ and F alike (not in the paper; docs/results.md)' },
+          this.scaleIn, el('span', { text: 'scale the states (beyond the paper)' })),
         el('label', { class: 'cck-slider' }, el('span', { text: 'speed' }), this.speedIn, this.speedOut),
         transport,
         el('div', { class: 'cck-row' },
@@ -448,6 +453,8 @@ export class LabApp {
     }
     this.cfg.method = info.method;
     if (this.methodSel) this.methodSel.value = info.method;
+    this.cfg.scale = !!info.scaled;
+    if (this.scaleIn) this.scaleIn.checked = this.cfg.scale;
     this.lastGood = describe(this.cfg);
     this.setStatus(`${describe(this.cfg)} · loaded ${source} · LQR ok (stored K)`, false);
     this.progress.textContent = '';

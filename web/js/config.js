@@ -11,6 +11,7 @@ export const DEFAULTS = Object.freeze({
   method: 'cck',
   preset: '',
   speed: 1,
+  scale: false,
 });
 
 export const LIMITS = Object.freeze({
@@ -60,6 +61,7 @@ const KEYS = {
   method: ['method'],
   preset: ['preset'],
   speed: ['speed'],
+  scale: ['scale'],
 };
 
 function num(name, key, raw, lim, integer, warnings) {
@@ -104,6 +106,13 @@ export function parseConfig(get, base = DEFAULTS) {
     if (ml === 'cck' || ml === 'dmdc') config.method = ml;
     else warnings.push(`method=${m} is unknown (allowed: cck, dmdc); using ${config.method}`);
   }
+  const sc = raw('scale');
+  if (sc !== null) {
+    const v = sc.toLowerCase();
+    if (['1', 'true', 'yes', 'on'].includes(v)) config.scale = true;
+    else if (['0', 'false', 'no', 'off'].includes(v)) config.scale = false;
+    else warnings.push(`scale=${sc} is unknown (allowed: 1 or 0); using ${config.scale ? 1 : 0}`);
+  }
   const p = raw('preset');
   if (p !== null && p !== '') {
     if (Object.hasOwn(PRESETS, p)) config.preset = p; // not PRESETS[p]: "constructor" is on every object
@@ -127,6 +136,7 @@ export function toQuery(config) {
   for (const [k, key] of Object.entries(short)) {
     if (config[k] !== DEFAULTS[k] && config[k] !== '' && config[k] !== undefined) q.set(key, String(config[k]));
   }
+  if (config.scale) q.set('scale', '1');
   return q.toString();
 }
 
@@ -140,6 +150,7 @@ export function trainConfig(config) {
     samples: config.samples,
     seed: config.seed,
     method: config.method,
+    scale_states: !!config.scale,
   };
 }
 

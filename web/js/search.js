@@ -170,7 +170,7 @@ export class SearchPanel {
     const c = this.app.cfg;
     const g = this.grid;
     const now = `at T = ${fmt(c.tau)} s · ${label(SCENARIOS, c.scenario)} · ${label(METHODS, c.method)}`;
-    this.forLine.textContent = g && (g.tau !== c.tau || g.scenario !== c.scenario || g.method !== c.method)
+    this.forLine.textContent = g && (g.tau !== c.tau || g.scenario !== c.scenario || g.method !== c.method || !!g.scale !== !!c.scale)
       ? `${now} (the heatmap below is for T = ${fmt(g.tau)} s · ${label(SCENARIOS, g.scenario)} · ${label(METHODS, g.method)})`
       : now;
   }
@@ -189,7 +189,7 @@ export class SearchPanel {
     this.startBtn.disabled = errors.length > 0 || this.state === 'running';
     if (errors.length) return { errors };
     const c = this.app.cfg;
-    return { grid: { scenario: c.scenario, tau: c.tau, method: c.method, ms: m.values, eps: e.values, samples: n.value, seed: s.value, trials: t.value } };
+    return { grid: { scenario: c.scenario, tau: c.tau, method: c.method, scale: !!c.scale, ms: m.values, eps: e.values, samples: n.value, seed: s.value, trials: t.value } };
   }
 
   // ---------- the worker pool ----------
@@ -244,7 +244,7 @@ export class SearchPanel {
     c.state = 'running';
     c.worker = slot.index;
     slot.job = { id: this.nextId++, cell: k };
-    const config = { scenario: g.scenario, tau: g.tau, observables: c.m, dilation: c.e, samples: g.samples, seed: g.seed, method: g.method };
+    const config = { scenario: g.scenario, tau: g.tau, observables: c.m, dilation: c.e, samples: g.samples, seed: g.seed, method: g.method, scale_states: !!g.scale };
     slot.worker.postMessage(JSON.stringify({ type: 'score', id: slot.job.id, config, trials: g.trials }));
   }
 
@@ -322,6 +322,7 @@ export class SearchPanel {
     if (c.tau !== g.tau) what.push(`T changed to ${fmt(c.tau)} s`);
     if (c.scenario !== g.scenario) what.push(`the scenario changed to ${c.scenario}`);
     if (c.method !== g.method) what.push(`the fit changed to ${c.method}`);
+    if (!!c.scale !== !!g.scale) what.push(c.scale ? 'state scaling was switched on' : 'state scaling was switched off');
     if (what.length) this.stop('cancelled', `${what.join(', ')}; the grid was for T = ${fmt(g.tau)} s, ${g.scenario}, ${g.method}. Start again for the new setting.`);
   }
 
