@@ -20,10 +20,35 @@ use wasm_bindgen::prelude::*;
 #[cfg(test)]
 mod tests;
 
-/// Installs the panic hook (panics show in the console with a message, never silently).
+thread_local! {
+    /// The message of the last panic, for the page to show (the console gets it too).
+    static LAST_PANIC: std::cell::RefCell<String> = const { std::cell::RefCell::new(String::new()) };
+}
+
+/// Installs the panic hook: a panic shows in the console with its message and location
+/// (console_error_panic_hook) and is kept for [`last_panic`], so that the page can say what
+/// happened instead of stopping silently.
 #[wasm_bindgen(start)]
 pub fn start() {
-    console_error_panic_hook::set_once();
+    std::panic::set_hook(Box::new(|info| {
+        console_error_panic_hook::hook(info);
+        let msg = info.to_string();
+        LAST_PANIC.with(|p| *p.borrow_mut() = msg);
+    }));
+}
+
+/// The message of the last panic in this wasm instance ("" if none). After a panic the
+/// instance's objects may be left borrowed: the page stops using them and says so.
+#[wasm_bindgen]
+pub fn last_panic() -> String {
+    LAST_PANIC.with(|p| p.borrow().clone())
+}
+
+/// Panics on purpose: lets the reliability test check that a panic reaches the user as a
+/// readable message and the page does not freeze.
+#[wasm_bindgen]
+pub fn debug_panic() {
+    panic!("debug panic requested by the page (a test of the error path)");
 }
 
 /// Samples kept for the plots (10 s).
@@ -54,7 +79,7 @@ fn default_method() -> String {
 }
 
 /// Largest N the page accepts (memory and time in a browser tab).
-pub const MAX_SAMPLES: usize = 400_000;
+pub const MAX_SAMPLES: usize = 500_000;
 /// Largest M the page accepts.
 pub const MAX_OBSERVABLES: usize = 60;
 /// Most evaluation trials a `score` request may ask for (the authors' protocol uses 1000).

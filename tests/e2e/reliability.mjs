@@ -105,7 +105,8 @@ async function main() {
   const ctx = await chromium.launchPersistentContext(dir, { executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium', headless: true, args, viewport: { width: 1360, height: 900 } });
   const errors = [];
   // Console errors the checks provoke on purpose: the refused eval, the worker told to crash.
-  const expected = [/unsafe-eval|Refused to evaluate|Refused to execute inline script/, /the worker crashed \(a test asked it to\)/];
+  const expected = [/unsafe-eval|Refused to evaluate|Refused to execute inline script/, /the worker crashed \(a test asked it to\)/,
+    /debug panic requested by the page/];
   const requests = [];
   ctx.on('request', (r) => requests.push(r.url()));
   const watch = (page) => {
@@ -404,6 +405,22 @@ async function main() {
       const fromUrl = await q.getAttribute('cck-lab', 'data-warnings');
       check(fromUrl === warned, `attributes and URL warn differently:\n${warned}\n${fromUrl}`);
       await q.close();
+      await p.close();
+    }
+
+    // ---------- a panic inside wasm: a readable message, not a frozen page ----------
+    {
+      const p = await newPage();
+      await p.goto(`${BASE}index.html?N=2000`, { waitUntil: 'load' });
+      await p.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: LONG });
+      await p.evaluate(() => document.querySelector('cck-lab').app.debugPanic());
+      await p.waitForSelector('[data-testid=internal-error]:not([hidden])', { timeout: LONG });
+      const text = await p.textContent('[data-testid=internal-error-text]');
+      check(/internal error: panicked at .*debug panic requested by the page/.test(text) && /Reload the page/.test(text), `panic: unexpected message ${text}`);
+      // The page still answers: a control still works and the status line still updates.
+      await p.locator('[data-testid=slider-observables]').fill('4');
+      await p.waitForFunction(() => /M=4\b/.test(document.querySelector('[data-testid=model-status]').textContent), null, { timeout: LONG });
+      log('panic →', text);
       await p.close();
     }
 

@@ -1,7 +1,7 @@
 // One lab: canvas, controls, plots, retrain worker. Used by the <cck-lab> element (cck-lab.js),
 // in full mode on index.html and in compact mode when embedded. Data flows one way:
 // controls → worker (retrain) → model → simulation (wasm) → renderer and plots.
-import init, { Lab, create_renderer } from '../pkg/cck_lab.js';
+import init, { Lab, create_renderer, last_panic, debug_panic } from '../pkg/cck_lab.js';
 import { DEFAULTS, LIMITS, SCENARIOS, METHODS, PRESETS, parseConfig, toQuery, trainConfig, fmt } from './config.js';
 import { drawSeries, drawEigen, drawPrediction } from './plots.js';
 import { SearchPanel } from './search.js';
@@ -117,7 +117,11 @@ export class LabApp {
         el('dt', { text: 'h or ?' }), el('dd', { text: 'this help' })),
       el('p', { text: 'Drag the cart with the mouse or a finger to perturb it.' }),
       el('button', { type: 'button', onclick: () => this.toggleHelp(false), text: 'close' }));
-    this.stage = el('div', { class: 'cck-stage' }, this.canvas, this.hud, this.banner, this.divBanner, this.help);
+    this.errText = el('span', { 'data-testid': 'internal-error-text' });
+    this.errBanner = el('div', { class: 'cck-banner cck-diverged', 'data-testid': 'internal-error', role: 'alert', hidden: true },
+      this.errText, ' ',
+      el('button', { type: 'button', onclick: () => location.reload(), text: 'reload' }));
+    this.stage = el('div', { class: 'cck-stage' }, this.canvas, this.hud, this.banner, this.divBanner, this.errBanner, this.help);
 
     this.status = el('div', { class: 'cck-status', 'data-testid': 'model-status', 'data-model-version': '0', role: 'status', text: 'loading the wasm core…' });
     this.progress = el('div', { class: 'cck-progress' });
@@ -630,7 +634,32 @@ export class LabApp {
     if (Number.isFinite(x)) this.lab.drag_to(x);
   }
 
+  // One animation frame. An exception here (a wasm panic, or a bug) must not leave a silently
+  // frozen canvas: the simulation stops and the page says why; the controls keep working.
   frame(now) {
+    if (this.debugPanicNext) { this.debugPanicNext = false; try { debug_panic(); } catch (e) { this.internalError(e); return; } }
+    try {
+      this.frameBody(now);
+    } catch (e) {
+      this.internalError(e);
+      return;
+    }
+    requestAnimationFrame((t) => this.frame(t));
+  }
+
+  internalError(e) {
+    let why = e?.message ?? String(e);
+    try { const p = last_panic(); if (p) why = p.replace(/\s+/g, " "); } catch (_) { /* keep e */ }
+    this.lab = null; // after a wasm panic its objects may be left borrowed: stop using them
+    this.playing = false;
+    this.playBtn.textContent = 'play';
+    this.errText.textContent = `The simulation stopped because of an internal error: ${why}. Reload the page to start again (the settings are in the URL); please report this.`;
+    this.errBanner.hidden = false;
+    this.root.setAttribute('data-internal-error', '1');
+    console.warn('cck-lab: internal error', e);
+  }
+
+  frameBody(now) {
     const work0 = performance.now();
     const dtReal = Math.min(0.1, Math.max(0, (now - this.lastFrame) / 1000));
     this.frameTimes.push(now - this.lastFrame);
@@ -678,7 +707,6 @@ export class LabApp {
     }
     this.workTimes.push(performance.now() - work0);
     if (this.workTimes.length > 600) this.workTimes.shift();
-    requestAnimationFrame((t) => this.frame(t));
   }
 
   drawPlots(lab, st) {
@@ -697,6 +725,8 @@ export class LabApp {
   }
 
   // ---------- test hooks ----------
+  // Makes the next frame panic inside wasm (the internal-error path).
+  debugPanic() { this.debugPanicNext = true; }
   // Kills the retrain worker mid-retrain. 'terminate': silently, as the browser would (only the
   // watchdog can notice); 'crash': the next job's worker throws an uncaught error instead.
   debugKillWorker(mode = 'terminate') {

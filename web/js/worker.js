@@ -7,7 +7,7 @@
 //   The search panel (search.js) sends {"type":"score","id":n,"config":{…},"trials":k} to a pool of
 //   these workers → {"type":"scored","id":n,"row":{…search row},"model":"<model JSON>"|null,"ms":t}.
 // A stale job is cancelled by terminating the worker (the page starts a fresh one).
-import init, { handle_request } from '../pkg/cck_lab.js';
+import init, { handle_request, last_panic } from '../pkg/cck_lab.js';
 
 let wasm = null;
 const ready = init().then((w) => { wasm = w; return true; }, (e) => String(e));
@@ -35,7 +35,9 @@ async function work(text, id) {
     });
     self.postMessage(out);
   } catch (e) {
-    self.postMessage(JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the retrain stopped: ${e}` }));
+    let why = String(e);
+    try { const p = last_panic(); if (p) why = `${p.replace(/\s+/g, " ")} (${e})`; } catch (_) { /* the instance is unusable: keep e */ }
+    self.postMessage(JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the retrain stopped: ${why}` }));
   }
 }
 self.postMessage(JSON.stringify({ type: 'hello' }));
