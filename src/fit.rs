@@ -116,18 +116,35 @@ impl StreamQr {
                 *vb = x / v0;
             }
             self.r[j * p + j] = beta;
-            for c in j + 1..p + q {
-                let top = if c < p {
-                    &mut self.r[j * p + c]
+            // Four columns at a time share the loads of v; each column's arithmetic is that of
+            // one `dot` and one update, so the bits do not depend on the grouping.
+            let mut c = j + 1;
+            while c < p + q {
+                let g = (p + q - c).min(4);
+                let mut dots = [0.0f64; 4];
+                if g == 4 {
+                    let cols = &self.block[c * BLOCK..(c + 4) * BLOCK];
+                    dots = dot4(&v[..nb], [&cols[..nb], &cols[BLOCK..BLOCK + nb], &cols[2 * BLOCK..2 * BLOCK + nb], &cols[3 * BLOCK..3 * BLOCK + nb]]);
                 } else {
-                    &mut self.w[j * q + (c - p)]
-                };
-                let colc = &mut self.block[c * BLOCK..c * BLOCK + nb];
-                let t = tau * (*top + dot(&v[..nb], colc));
-                *top -= t;
-                for (vb, x) in v[..nb].iter().zip(colc.iter_mut()) {
-                    *x -= t * vb;
+                    for (i, dt) in dots.iter_mut().enumerate().take(g) {
+                        *dt = dot(&v[..nb], &self.block[(c + i) * BLOCK..(c + i) * BLOCK + nb]);
+                    }
                 }
+                for (i, &dt) in dots.iter().enumerate().take(g) {
+                    let cc = c + i;
+                    let top = if cc < p {
+                        &mut self.r[j * p + cc]
+                    } else {
+                        &mut self.w[j * q + (cc - p)]
+                    };
+                    let t = tau * (*top + dt);
+                    *top -= t;
+                    let colc = &mut self.block[cc * BLOCK..cc * BLOCK + nb];
+                    for (vb, x) in v[..nb].iter().zip(colc.iter_mut()) {
+                        *x -= t * vb;
+                    }
+                }
+                c += g;
             }
         }
         self.filled = 0;
@@ -247,6 +264,34 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
         tail += x * y;
     }
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+/// Four [`dot`]s of `a` with the columns `b`, each with exactly `dot`'s operations and order.
+#[inline(always)]
+fn dot4(a: &[f64], b: [&[f64]; 4]) -> [f64; 4] {
+    let n = a.len();
+    let m = n - n % 8;
+    let mut acc = [[0.0f64; 8]; 4];
+    let mut i = 0;
+    while i < m {
+        let x = &a[i..i + 8];
+        for (acc, col) in acc.iter_mut().zip(&b) {
+            let y = &col[i..i + 8];
+            for l in 0..8 {
+                acc[l] += x[l] * y[l];
+            }
+        }
+        i += 8;
+    }
+    let mut out = [0.0; 4];
+    for ((o, acc), col) in out.iter_mut().zip(&acc).zip(&b) {
+        let mut tail = 0.0;
+        for (x, y) in a[m..].iter().zip(&col[m..n]) {
+            tail += x * y;
+        }
+        *o = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail;
+    }
+    out
 }
 
 /// How the least-squares problem was solved.
@@ -407,4 +452,73 @@ fn embed(nox: bool, n: usize, x: &DMatrix<f64>, dt: f64) -> DMatrix<f64> {
     a[(0, 2)] = dt;
     a.view_mut((1, 1), (n - 1, n - 1)).copy_from(x);
     a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The straightforward block update: one column at a time, one `dot` each (the update
+    /// before columns were grouped by four).
+    fn flush_plain(st: &mut StreamQr) {
+        let (p, q, nb) = (st.p, st.q, st.filled);
+        let mut v = [0.0f64; BLOCK];
+        for j in 0..p {
+            let col = &st.block[j * BLOCK..j * BLOCK + nb];
+            let sigma = dot(col, col);
+            if sigma == 0.0 {
+                continue;
+            }
+            let alpha = st.r[j * p + j];
+            let norm = (alpha * alpha + sigma).sqrt();
+            let beta = if alpha > 0.0 { -norm } else { norm };
+            let v0 = alpha - beta;
+            let tau = (beta - alpha) / beta;
+            for (vb, x) in v[..nb].iter_mut().zip(col) {
+                *vb = x / v0;
+            }
+            st.r[j * p + j] = beta;
+            for c in j + 1..p + q {
+                let top = if c < p { &mut st.r[j * p + c] } else { &mut st.w[j * q + (c - p)] };
+                let colc = &mut st.block[c * BLOCK..c * BLOCK + nb];
+                let t = tau * (*top + dot(&v[..nb], colc));
+                *top -= t;
+                for (vb, x) in v[..nb].iter().zip(colc.iter_mut()) {
+                    *x -= t * vb;
+                }
+            }
+        }
+        st.filled = 0;
+    }
+
+    #[test]
+    fn grouped_block_update_equals_the_column_by_column_one() {
+        // p + q not a multiple of 4, a last block not a multiple of 8 rows.
+        for (p, q, n) in [(14, 14, 1000), (8, 7, 333), (55, 55, 700), (3, 1, 67)] {
+            let mut rng = crate::rng::MatlabRng::new(p as u32);
+            let rows: Vec<(Vec<f64>, Vec<f64>)> =
+                (0..n).map(|_| ((0..p).map(|_| rng.uniform(-1.0, 1.0)).collect(), (0..q).map(|_| rng.uniform(-1.0, 1.0)).collect())).collect();
+            let (mut a, mut b) = (StreamQr::new(p, q), StreamQr::new(p, q));
+            for (w, y) in &rows {
+                a.push(w, y);
+                // The reference: fill b's block by hand and flush it the plain way.
+                let k = b.filled;
+                for (j, &x) in w.iter().enumerate() {
+                    b.block[j * BLOCK + k] = x;
+                }
+                for (j, &x) in y.iter().enumerate() {
+                    b.block[(p + j) * BLOCK + k] = x;
+                }
+                b.filled += 1;
+                b.samples += 1;
+                if b.filled == BLOCK {
+                    flush_plain(&mut b);
+                }
+            }
+            a.flush();
+            flush_plain(&mut b);
+            assert_eq!(a.r, b.r, "p = {p}, q = {q}");
+            assert_eq!(a.w, b.w, "p = {p}, q = {q}");
+        }
+    }
 }

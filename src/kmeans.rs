@@ -3,8 +3,9 @@
 //! an empty cluster re-seeded with the point farthest from its centroid.
 //!
 //! Two assignment steps give the same clustering: the straightforward one (every point against
-//! every centre) and Hamerly's bounds (skip a point whose assigned centre is provably the
-//! nearest). Hamerly is the default; `tests/kmeans_equivalence.rs` checks they agree.
+//! every centre) and distance bounds (skip a point whose assigned centre is provably the
+//! nearest; Hamerly's idea with Elkan-style per-centre drift, see [`kmeans`]). The bounds are
+//! the default; `tests/kmeans_equivalence.rs` checks the two agree bit for bit.
 //! Written here because the crates (linfa-clustering and others) bring ndarray and their own
 //! RNG, and the pipeline needs the seeded MATLAB stream and bit-identical native/wasm results.
 
@@ -15,7 +16,8 @@ use crate::rng::MatlabRng;
 pub enum Assignment {
     /// Every point against every centre.
     Naive,
-    /// Hamerly (2010): one upper and one lower bound per point.
+    /// Bounds (Hamerly 2010, with per-centre drift as in Elkan 2003): per point an upper bound
+    /// on the distance to its centre and lower bounds on the second- and third-nearest.
     #[default]
     Hamerly,
 }
@@ -63,32 +65,45 @@ fn sqdist_n<const D: usize>(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
-/// Nearest and second-nearest centre (squared distances); the first minimum wins ties.
-#[inline]
-fn nearest_two<const D: usize>(x: &[f64], centers: &[f64], d: usize) -> (usize, f64, f64) {
-    let (mut best, mut b1, mut b2) = (0usize, f64::INFINITY, f64::INFINITY);
+/// The three nearest centres of x: (nearest, second nearest, the three smallest squared
+/// distances). The first minimum wins ties, as in a plain scan; with fewer centres the missing
+/// distances are infinite. (Branches: after the first few centres they are well predicted,
+/// which measured faster than selects.)
+#[inline(always)]
+fn nearest_three<const D: usize>(x: &[f64], centers: &[f64], d: usize) -> (usize, usize, f64, f64, f64) {
+    let (mut i1, mut i2) = (0usize, 0usize);
+    let (mut b1, mut b2, mut b3) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+    let d = if D == 0 { d } else { D };
     for (j, c) in centers.chunks_exact(d).enumerate() {
         let s = sqdist_n::<D>(x, c);
-        if s < b1 {
-            b2 = b1;
-            b1 = s;
-            best = j;
-        } else if s < b2 {
-            b2 = s;
+        if s < b3 {
+            if s < b2 {
+                b3 = b2;
+                if s < b1 {
+                    (b2, i2, b1, i1) = (b1, i1, s, j);
+                } else {
+                    (b2, i2) = (s, j);
+                }
+            } else {
+                b3 = s;
+            }
         }
     }
-    (best, b1, b2)
+    (i1, i2, b1, b2, b3)
 }
 
+/// Points per parallel task of the seeding's distance update.
+const SEED_CHUNK: usize = 16384;
+
 /// k-means++ seeding: first centre uniform, then each with probability ∝ D².
-fn seed_pp(data: &[f64], d: usize, k: usize, rng: &mut MatlabRng) -> Vec<f64> {
+fn seed_pp<const D: usize>(data: &[f64], d: usize, k: usize, rng: &mut MatlabRng) -> Vec<f64> {
     let n = data.len() / d;
     let mut centers = Vec::with_capacity(k * d);
     let first = rng.index(n);
     centers.extend_from_slice(&data[first * d..(first + 1) * d]);
     let mut d2: Vec<f64> = data
         .chunks_exact(d)
-        .map(|x| sqdist(x, &centers[..d]))
+        .map(|x| sqdist_n::<D>(x, &centers[..d]))
         .collect();
     for _ in 1..k {
         let total: f64 = d2.iter().sum();
@@ -108,42 +123,67 @@ fn seed_pp(data: &[f64], d: usize, k: usize, rng: &mut MatlabRng) -> Vec<f64> {
             rng.index(n) // all points coincide with a centre already
         };
         let c = data[pick * d..(pick + 1) * d].to_vec();
-        for (x, w) in data.chunks_exact(d).zip(d2.iter_mut()) {
-            *w = w.min(sqdist(x, &c));
-        }
+        // Element-wise minima: exact, so the chunks may run in parallel.
+        crate::par::map_mut(&mut d2.chunks_mut(SEED_CHUNK).collect::<Vec<_>>(), |ci, w| {
+            let xs = &data[ci * SEED_CHUNK * d..];
+            for (x, w) in xs.chunks_exact(d).zip(w.iter_mut()) {
+                *w = w.min(sqdist_n::<D>(x, &c));
+            }
+        });
         centers.extend_from_slice(&c);
     }
     centers
 }
 
-/// Per-point state of the Lloyd iterations: assigned centre, Hamerly's bounds (distances, not
-/// squared) to the assigned and to the second-nearest centre, and the cumulative largest
-/// centre drift when the lower bound was set (it is updated lazily, see `kmeans`).
-#[derive(Clone, Copy)]
-struct Point {
-    a: u32,
-    upper: f64,
-    lower: f64,
-    snap_max: f64,
-}
-
 const UNASSIGNED: u32 = u32::MAX;
 
-/// Points per parallel chunk; sums are kept per chunk and combined in chunk order, so the
-/// result does not depend on the number of threads.
+/// Points per chunk. Cluster sums are kept per chunk (updated incrementally when a point
+/// changes cluster, in index order) and combined in chunk order, so the result does not depend
+/// on the number of threads or on which points the bounds let the iteration skip.
 const CHUNK: usize = 2048;
 
-/// Per-chunk cluster sums (updated incrementally when a point changes cluster) and, per point,
-/// the drift G at which its bounds may stop proving its assignment (a flat array: scanning it
-/// is much cheaper than a priority queue).
+/// One chunk of points: the cluster sums of its points and, per point (structure of arrays),
+/// its centre a, the centre b that was second nearest at its last search, and the two clock
+/// readings at which its bounds may stop proving the assignment (see [`kmeans`]).
 #[derive(Clone)]
 struct Chunk {
     sums: Vec<f64>,
     counts: Vec<usize>,
-    expiry: Vec<f64>,
+    assign: Vec<u32>,
+    second: Vec<u32>,
+    /// Due when D_a + D_b reaches it (a against b).
+    due_ab: Vec<f64>,
+    /// Due when D_a + D_max reaches it (a against every other centre).
+    due_rest: Vec<f64>,
+    /// Lower bound on the third-nearest distance plus D_max at the time it was set.
+    l3_ref: Vec<f64>,
+    /// When 2·D_max may first reach the point's expiry (a coarse bound: any expiry clock
+    /// advances by at most 2·(largest drift) per iteration).
+    wake: Vec<f64>,
+    /// The points whose `wake` is within the current horizon (see [`kmeans`]).
+    cand: Vec<u32>,
+    /// Scratch: the points due this iteration, and the moves (index, from, to).
+    due: Vec<u32>,
+    moves: Vec<(u32, u32, u32)>,
 }
 
 impl Chunk {
+    fn new(len: usize, k: usize, d: usize) -> Chunk {
+        Chunk {
+            sums: vec![0.0; k * d],
+            counts: vec![0; k],
+            assign: vec![UNASSIGNED; len],
+            second: vec![0; len],
+            due_ab: vec![0.0; len],
+            due_rest: vec![0.0; len],
+            l3_ref: vec![0.0; len],
+            wake: vec![0.0; len],
+            cand: Vec::new(),
+            due: Vec::new(),
+            moves: Vec::new(),
+        }
+    }
+
     fn add(&mut self, c: usize, x: &[f64], sign: f64) {
         let d = x.len();
         for j in 0..d {
@@ -155,40 +195,188 @@ impl Chunk {
             self.counts[c] -= 1;
         }
     }
-
-    /// Point `j` is looked at again once the global drift G exceeds `at` (at the latest next
-    /// iteration when `at` is not above the current G).
-    fn schedule(&mut self, j: usize, at: f64) {
-        self.expiry[j] = at;
-    }
 }
+
+/// What every chunk reads during one assignment pass.
+struct Pass<'a> {
+    data: &'a [f64],
+    d: usize,
+    centers: &'a [f64],
+    /// D_c: cumulative drift of centre c.
+    drift: &'a [f64],
+    /// D_max: cumulative largest drift of any centre.
+    drift_max: f64,
+    /// Every point gets the exact search (first pass, after a re-seed, naive assignment).
+    full: bool,
+    /// Some(h): rebuild the candidate lists with the points whose `wake` is at most h.
+    rebuild: Option<f64>,
+}
+
+/// Absolute slack of the coarse wake times (the clocks' rounding is ~1e-13 at most).
+const WAKE_SLACK: f64 = 1e-9;
+
+/// The candidate horizon, in multiples of the last iteration's advance of 2·D_max.
+const HORIZON: f64 = 8.0;
 
 /// Relative and absolute slack so that rounding in the bounds never skips a point whose
 /// nearest centre is in doubt; such points get the exact search of the naive path.
 const SLACK: f64 = 1e-9;
 const SLACK_ABS: f64 = 1e-12;
 
-/// Clusters `data` (row-major, n × d) into `cfg.k` centres.
-///
-/// Hamerly's bounds, updated lazily. A point is correctly assigned while its distance u to
-/// its centre is below m = max(s_a, l), with s_a half the distance from its centre to the
-/// nearest other one and l the lower bound on the second-nearest distance. Per iteration u
-/// grows by at most the largest centre drift, and s_a and l shrink by at most as much, so the
-/// gap m − u shrinks by at most 2·(largest drift). With G = Σ 2·(largest drift), a point whose gap at time t₀
-/// was g is provably still correctly assigned while G − G(t₀) < g:  it is not touched
-/// until then (a scan of one number per point). After the first iterations only a few percent
-/// of the points are visited per iteration, which is what makes k-means on 50 000 samples
-/// take milliseconds. The naive path visits every point; both give the same assignments.
-pub fn kmeans(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng) -> Result<KMeansResult, String> {
-    // The RBF inputs are 4- or 5-dimensional: fix those at compile time.
-    match d {
-        4 => kmeans_n::<4>(data, d, cfg, rng),
-        5 => kmeans_n::<5>(data, d, cfg, rng),
-        _ => kmeans_n::<0>(data, d, cfg, rng),
+impl Pass<'_> {
+    #[inline(always)]
+    fn point(&self, i: usize) -> &[f64] {
+        &self.data[i * self.d..(i + 1) * self.d]
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn schedule(&self, ch: &mut Chunk, j: usize, a: usize, b: usize, u: f64, l2: f64, l3: f64) {
+        ch.due_ab[j] = (self.drift[a] + self.drift[b]) + (l2 - u);
+        ch.due_rest[j] = (self.drift[a] + self.drift_max) + (l3 - u);
+        ch.wake[j] = 2.0 * self.drift_max + (l2.min(l3) - u) - WAKE_SLACK;
+    }
+
+    /// Exact search for point j of a chunk starting at `base`: fresh bounds; records a move.
+    #[inline(always)]
+    fn search<const D: usize>(&self, base: usize, j: usize, ch: &mut Chunk) {
+        let (a, b, b1, b2, b3) = nearest_three::<D>(self.point(base + j), self.centers, self.d);
+        let u = b1.sqrt() * (1.0 + SLACK) + SLACK_ABS;
+        let l3 = b3.sqrt();
+        self.schedule(ch, j, a, b, u, b2.sqrt(), l3);
+        ch.second[j] = b as u32;
+        ch.l3_ref[j] = l3 + self.drift_max;
+        let old = ch.assign[j];
+        if old != a as u32 {
+            ch.moves.push((j as u32, old, a as u32));
+            ch.assign[j] = a as u32;
+        }
+    }
+
+    /// One assignment pass over a chunk; returns how many of its points changed cluster. Uses
+    /// the AVX2 build where the CPU has it (`wide`); both builds give the same bits (nothing is
+    /// fused or reassociated; tested).
+    fn run<const D: usize>(&self, ci: usize, ch: &mut Chunk, wide: bool) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if wide && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.run_avx2::<D>(ci, ch) };
+        }
+        let _ = wide;
+        self.run_body::<D>(ci, ch)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2<const D: usize>(&self, ci: usize, ch: &mut Chunk) -> usize {
+        self.run_body::<D>(ci, ch)
+    }
+
+    #[inline(always)]
+    fn run_body<const D: usize>(&self, ci: usize, ch: &mut Chunk) -> usize {
+        let base = ci * CHUNK;
+        let len = ch.assign.len();
+        let d = self.d;
+        ch.moves.clear();
+        if self.full {
+            for j in 0..len {
+                self.search::<D>(base, j, ch);
+            }
+        } else {
+            // Candidates: the points that may be due before the horizon (all others provably
+            // are not); then, among them, the points whose bounds may have expired. Both
+            // collected without branches.
+            ch.due.resize(len, 0);
+            if let Some(h) = self.rebuild {
+                // Fresh coarse wake times from the exact expiry slack of every point.
+                let (drift, drift_max, g) = (self.drift, self.drift_max, 2.0 * self.drift_max);
+                ch.cand.resize(len, 0);
+                let mut n = 0;
+                let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
+                for (j, w) in ch.wake.iter_mut().enumerate() {
+                    let da = drift[assign[j] as usize];
+                    let slack = (due_ab[j] - (da + drift[second[j] as usize])).min(due_rest[j] - (da + drift_max));
+                    *w = g + slack - WAKE_SLACK;
+                    ch.cand[n.min(len - 1)] = j as u32;
+                    n += usize::from(*w <= h);
+                }
+                ch.cand.truncate(n);
+            }
+            let mut n_due = 0;
+            {
+                let (drift, drift_max) = (self.drift, self.drift_max);
+                let due = &mut ch.due[..len];
+                let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
+                for &j in &ch.cand {
+                    let j = j as usize;
+                    let (da, db) = (drift[assign[j] as usize], drift[second[j] as usize]);
+                    due[n_due.min(len - 1)] = j as u32;
+                    n_due += usize::from((da + db >= due_ab[j]) | (da + drift_max >= due_rest[j]));
+                }
+            }
+            for t in 0..n_due {
+                let j = ch.due[t] as usize;
+                let (a, b) = (ch.assign[j] as usize, ch.second[j] as usize);
+                let x = self.point(base + j);
+                // Exact distances to a and b; the other centres are at least l3 away.
+                let u = sqdist_n::<D>(x, &self.centers[a * d..(a + 1) * d]).sqrt() * (1.0 + SLACK) + SLACK_ABS;
+                let l2 = sqdist_n::<D>(x, &self.centers[b * d..(b + 1) * d]).sqrt();
+                let l3 = ch.l3_ref[j] - self.drift_max;
+                // Still a, and the bound on the rest keeps some margin: reschedule. Otherwise
+                // the exact search (which also refreshes the third-nearest bound).
+                if u < l2 && (l3 - u) > 0.5 * (l2 - u) {
+                    self.schedule(ch, j, a, b, u, l2, l3);
+                } else {
+                    self.search::<D>(base, j, ch);
+                }
+            }
+        }
+        // Moves are in index order: the sums' rounding does not depend on what was skipped.
+        let moves = std::mem::take(&mut ch.moves);
+        for &(j, from, to) in &moves {
+            let x = self.point(base + j as usize);
+            if from != UNASSIGNED {
+                ch.add(from as usize, x, -1.0);
+            }
+            ch.add(to as usize, x, 1.0);
+        }
+        ch.moves = moves;
+        ch.moves.len()
     }
 }
 
-fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng) -> Result<KMeansResult, String> {
+/// Clusters `data` (row-major, n × d) into `cfg.k` centres.
+///
+/// Bounds in the spirit of Hamerly and Elkan, kept lazily. At its last exact search a point
+/// had distance u to its centre a, l₂ to the second-nearest centre b and l₃ to the third.
+/// Since then each centre c has drifted by at most ΔD_c (D_c: the centre's cumulative drift)
+/// and every centre by at most ΔD_max. So its distance to a is at most u + ΔD_a, to b at
+/// least l₂ − ΔD_b, to any other centre at least l₃ − ΔD_max: a is still the nearest while
+/// ΔD_a + ΔD_b < l₂ − u and ΔD_a + ΔD_max < l₃ − u. Each point stores the two clock readings
+/// at which that may stop; a pass compares them (no arithmetic per skipped point). A due point
+/// gets its distances to a and b recomputed exactly; only if that does not settle it are all
+/// centres searched. A pass need not even look at most points: any clock advances by at most
+/// 2·ΔD_max, so a point whose slack was s when 2·D_max read G cannot be due before 2·D_max
+/// reaches G + s (its `wake`). Each chunk keeps the list of points that wake before a horizon
+/// a few iterations ahead (rebuilt, with fresh wake times, when 2·D_max passes it) and checks
+/// only those. The naive path searches every point every iteration; both give the same
+/// assignments, hence the same centres bit for bit (`tests/kmeans_equivalence.rs`).
+pub fn kmeans(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng) -> Result<KMeansResult, String> {
+    kmeans_with(data, d, cfg, rng, true)
+}
+
+/// As [`kmeans`]; `wide` allows the AVX2 build of the assignment pass where the CPU has it.
+/// Both builds give the same bits (tested).
+pub fn kmeans_with(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng, wide: bool) -> Result<KMeansResult, String> {
+    // The RBF inputs are 4- or 5-dimensional: fix those at compile time.
+    match d {
+        4 => kmeans_n::<4>(data, d, cfg, rng, wide),
+        5 => kmeans_n::<5>(data, d, cfg, rng, wide),
+        _ => kmeans_n::<0>(data, d, cfg, rng, wide),
+    }
+}
+
+fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng, wide: bool) -> Result<KMeansResult, String> {
     if d == 0 || !data.len().is_multiple_of(d) {
         return Err("k-means: data must have a positive number of columns".into());
     }
@@ -204,95 +392,31 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
         return Err("k-means: the data contain NaN or infinite values".into());
     }
     let hamerly = cfg.assignment == Assignment::Hamerly;
-    let mut centers = seed_pp(data, d, k, rng);
-    let mut pts = vec![Point { a: UNASSIGNED, upper: 0.0, lower: 0.0, snap_max: 0.0 }; n];
-    let mut chunks = (0..n.div_ceil(CHUNK))
-        .map(|c| Chunk { sums: vec![0.0; k * d], counts: vec![0; k], expiry: vec![0.0; CHUNK.min(n - c * CHUNK)] })
-        .collect::<Vec<_>>();
-    // Cumulative largest drift of any centre, and G = Σ 2·(largest drift).
-    let (mut drift_max, mut g) = (0.0f64, 0.0f64);
-    let mut half_sep = vec![0.0; k];
+    let mut centers = seed_pp::<D>(data, d, k, rng);
+    let mut chunks = (0..n.div_ceil(CHUNK)).map(|c| Chunk::new(CHUNK.min(n - c * CHUNK), k, d)).collect::<Vec<_>>();
+    let (mut drift, mut drift_max) = (vec![0.0f64; k], 0.0f64);
+    let (mut horizon, mut g_last) = (f64::NEG_INFINITY, 0.0f64);
     let mut full_search = true;
     let (mut iterations, mut reseeds, mut converged) = (0, 0, false);
     while iterations < cfg.max_iter {
         iterations += 1;
-        if hamerly {
-            for (a, c) in centers.chunks_exact(d).enumerate() {
-                let mut m = f64::INFINITY;
-                for (b, c2) in centers.chunks_exact(d).enumerate() {
-                    if a != b {
-                        m = m.min(sqdist(c, c2));
-                    }
-                }
-                half_sep[a] = 0.5 * m.sqrt();
-            }
+        let full = !hamerly || full_search;
+        let g = 2.0 * drift_max;
+        // A new horizon when the clock passed it, or when the drift has slowed down so much
+        // that the old one holds far more candidates than needed.
+        let width = HORIZON * (g - g_last);
+        let rebuild = if !full && (g > horizon || horizon - g > 2.0 * width) {
+            horizon = g + width;
+            Some(horizon)
+        } else {
+            None
+        };
+        if full {
+            horizon = f64::NEG_INFINITY; // rebuild the candidates at the next lazy pass
         }
-        let (centers_ref, half_ref) = (&centers, &half_sep);
-        let changed: usize = crate::par::zip_chunks_mut(&mut pts, CHUNK, &mut chunks, |ci, chunk_pts, ch| {
-            // Points that change cluster, applied to the sums in index order afterwards so that
-            // the rounding of the sums does not depend on the visiting order.
-            let mut moves: Vec<(u32, u32, u32)> = Vec::new();
-            // Exact search for one point; refreshes its bounds and queue entry.
-            let search = |j: usize, st: &mut Point, ch: &mut Chunk, moves: &mut Vec<(u32, u32, u32)>| {
-                let i = ci * CHUNK + j;
-                let x = &data[i * d..(i + 1) * d];
-                let (a, b1, b2) = nearest_two::<D>(x, centers_ref, d);
-                st.upper = b1.sqrt();
-                st.lower = b2.sqrt();
-                st.snap_max = drift_max;
-                if st.a != a as u32 {
-                    moves.push((j as u32, st.a, a as u32));
-                    st.a = a as u32;
-                }
-                if hamerly {
-                    let gap = half_ref[a].max(st.lower) - st.upper * (1.0 + SLACK) - SLACK_ABS;
-                    ch.schedule(j, g + gap);
-                }
-            };
-            let apply = |moves: &mut Vec<(u32, u32, u32)>, ch: &mut Chunk| {
-                moves.sort_unstable();
-                for &(j, from, to) in moves.iter() {
-                    let i = ci * CHUNK + j as usize;
-                    let x = &data[i * d..(i + 1) * d];
-                    if from != UNASSIGNED {
-                        ch.add(from as usize, x, -1.0);
-                    }
-                    ch.add(to as usize, x, 1.0);
-                }
-                moves.len()
-            };
-            if !hamerly || full_search {
-                for (j, st) in chunk_pts.iter_mut().enumerate() {
-                    search(j, st, ch, &mut moves);
-                }
-                return apply(&mut moves, ch);
-            }
-            for j in 0..chunk_pts.len() {
-                // Strictly below: a point scheduled at the current G is due now.
-                if g < ch.expiry[j] {
-                    continue;
-                }
-                let st = &mut chunk_pts[j];
-                let a = st.a as usize;
-                // The lazy lower bound, brought up to date; the distance is recomputed exactly.
-                let lower = st.lower - (drift_max - st.snap_max);
-                let m = half_ref[a].max(lower);
-                let i = ci * CHUNK + j;
-                let x = &data[i * d..(i + 1) * d];
-                let exact = sqdist_n::<D>(x, &centers_ref[a * d..(a + 1) * d]).sqrt();
-                if exact * (1.0 + SLACK) + SLACK_ABS < m {
-                    st.upper = exact;
-                    st.lower = lower;
-                    st.snap_max = drift_max;
-                    ch.schedule(j, g + (m - exact * (1.0 + SLACK) - SLACK_ABS));
-                    continue;
-                }
-                search(j, st, ch, &mut moves);
-            }
-            apply(&mut moves, ch)
-        })
-        .into_iter()
-        .sum();
+        g_last = g;
+        let pass = Pass { data, d, centers: &centers, drift: &drift, drift_max, full, rebuild };
+        let changed: usize = crate::par::map_mut(&mut chunks, |ci, ch| pass.run::<D>(ci, ch, wide)).into_iter().sum();
         if changed == 0 {
             converged = true;
             break;
@@ -322,7 +446,7 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
                 let mut far = None;
                 let mut best = -1.0;
                 for (i, x) in data.chunks_exact(d).enumerate() {
-                    let a = pts[i].a as usize;
+                    let a = chunks[i / CHUNK].assign[i % CHUNK] as usize;
                     if counts[a] < 2 {
                         continue;
                     }
@@ -334,23 +458,25 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
                 }
                 let Some(i) = far else { continue };
                 let x = &data[i * d..(i + 1) * d];
-                let a = pts[i].a as usize;
-                chunks[i / CHUNK].add(a, x, -1.0);
-                chunks[i / CHUNK].add(c, x, 1.0);
+                let ch = &mut chunks[i / CHUNK];
+                let a = ch.assign[i % CHUNK] as usize;
+                ch.add(a, x, -1.0);
+                ch.add(c, x, 1.0);
+                ch.assign[i % CHUNK] = c as u32;
                 counts[a] -= 1;
                 counts[c] = 1;
-                pts[i].a = c as u32;
                 centers[c * d..(c + 1) * d].copy_from_slice(x);
                 reseeds += 1;
                 full_search = true; // the bounds no longer hold
             }
         }
-        let mut m1 = 0.0f64;
-        for (o, c) in old.chunks_exact(d).zip(centers.chunks_exact(d)) {
-            m1 = m1.max(sqdist(o, c).sqrt());
+        let mut largest = 0.0f64;
+        for (c, (o, nw)) in old.chunks_exact(d).zip(centers.chunks_exact(d)).enumerate() {
+            let m = sqdist(o, nw).sqrt();
+            drift[c] += m;
+            largest = largest.max(m);
         }
-        drift_max += m1;
-        g += 2.0 * m1;
+        drift_max += largest;
     }
     Ok(KMeansResult { centers, d, iterations, converged, reseeds })
 }

@@ -12,25 +12,14 @@ pub fn map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync + Send) -> 
     items.iter().map(f).collect()
 }
 
-/// Runs `f(chunk_index, chunk_of_a, b[chunk_index])` over `a` split into `chunk`-sized pieces
-/// (`b.len() == a.len().div_ceil(chunk)`), in parallel natively; results in chunk order.
+/// Runs `f(index, item)` on every item, in parallel natively; results in item order.
 #[cfg(not(target_arch = "wasm32"))]
-pub fn zip_chunks_mut<A: Send, B: Send, R: Send>(
-    a: &mut [A],
-    chunk: usize,
-    b: &mut [B],
-    f: impl Fn(usize, &mut [A], &mut B) -> R + Sync + Send,
-) -> Vec<R> {
+pub fn map_mut<T: Send, R: Send>(items: &mut [T], f: impl Fn(usize, &mut T) -> R + Sync + Send) -> Vec<R> {
     use rayon::prelude::*;
-    a.par_chunks_mut(chunk).zip(b.par_iter_mut()).enumerate().map(|(i, (x, y))| f(i, x, y)).collect()
+    items.par_iter_mut().enumerate().map(|(i, x)| f(i, x)).collect()
 }
 
 #[cfg(target_arch = "wasm32")]
-pub fn zip_chunks_mut<A: Send, B: Send, R: Send>(
-    a: &mut [A],
-    chunk: usize,
-    b: &mut [B],
-    f: impl Fn(usize, &mut [A], &mut B) -> R + Sync + Send,
-) -> Vec<R> {
-    a.chunks_mut(chunk).zip(b.iter_mut()).enumerate().map(|(i, (x, y))| f(i, x, y)).collect()
+pub fn map_mut<T: Send, R: Send>(items: &mut [T], f: impl Fn(usize, &mut T) -> R + Sync + Send) -> Vec<R> {
+    items.iter_mut().enumerate().map(|(i, x)| f(i, x)).collect()
 }

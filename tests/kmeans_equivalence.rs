@@ -1,7 +1,7 @@
 //! The accelerated k-means (Hamerly's bounds) gives exactly the clustering of the
 //! straightforward assignment: same centres bit for bit, same iteration count.
 
-use cck_lab::kmeans::{kmeans, Assignment, KMeansConfig};
+use cck_lab::kmeans::{kmeans, kmeans_with, Assignment, KMeansConfig};
 use cck_lab::rng::MatlabRng;
 
 fn data(n: usize, d: usize, seed: u32, clustered: bool) -> Vec<f64> {
@@ -68,4 +68,40 @@ fn bad_inputs_are_named() {
     assert!(kmeans(&[0.0; 10], 5, &cfg(3), &mut MatlabRng::new(1)).unwrap_err().contains("at least 3 samples"));
     assert!(kmeans(&[0.0; 10], 5, &cfg(0), &mut MatlabRng::new(1)).is_err());
     assert!(kmeans(&[f64::NAN; 10], 5, &cfg(1), &mut MatlabRng::new(1)).unwrap_err().contains("NaN"));
+}
+
+#[test]
+fn bounds_equal_naive_on_the_papers_data_with_many_centres() {
+    // The pipeline's clustering input (next states of walls-spring, 5-D; canonical, 4-D) at
+    // the page's largest M: many points near several centres exercise the third-nearest bound
+    // and the candidate horizon.
+    use cck_lab::pipeline::{training_data, TrainConfig};
+    use cck_lab::plant::Scenario;
+    for (scenario, m, n) in [(Scenario::WallsSpring, 50, 30_000), (Scenario::WallsSpring, 9, 50_000), (Scenario::Canonical, 25, 20_000)] {
+        let cfg = TrainConfig::paper(scenario, 2.0, m, 1.1, n, 3);
+        let mut rng = MatlabRng::new(3);
+        let pairs = training_data(&cfg, &mut rng);
+        let skip = usize::from(cfg.nox);
+        let d = 5 - skip;
+        let flat: Vec<f64> = pairs.x_tp1.iter().flat_map(|z| z[skip..].to_vec()).collect();
+        let run = |assignment, wide| {
+            kmeans_with(&flat, d, &KMeansConfig { k: m, max_iter: 100, assignment }, &mut rng.clone(), wide).unwrap()
+        };
+        let naive = run(Assignment::Naive, false);
+        for wide in [false, true] {
+            let fast = run(Assignment::Hamerly, wide);
+            assert_eq!(naive.iterations, fast.iterations, "{scenario:?} M = {m}, wide {wide}");
+            assert_eq!(naive.centers, fast.centers, "{scenario:?} M = {m}, wide {wide}");
+        }
+    }
+}
+
+#[test]
+fn wide_build_equals_portable_build() {
+    // The AVX2 build of the assignment pass (where the CPU has it) against the portable one.
+    for (k, seed) in [(3, 5), (9, 6), (40, 7)] {
+        let v = data(15_000, 5, seed, false);
+        let run = |wide| kmeans_with(&v, 5, &KMeansConfig { k, max_iter: 100, assignment: Assignment::Hamerly }, &mut MatlabRng::new(seed), wide).unwrap();
+        assert_eq!(run(false), run(true), "k = {k}");
+    }
 }

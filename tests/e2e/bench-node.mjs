@@ -1,13 +1,29 @@
 // The wasm core's retrain in Node (one thread, nothing else on it), for docs/web-benchmarks.md:
-//   node tests/e2e/bench-node.mjs   (after `cargo xtask build-web`)
+//   node tests/e2e/bench-node.mjs [--large]   (after `cargo xtask build-web`)
+// Seeds 2…6 at the paper's settings (stage times measured inside the core, as in the worker);
+// with --large also N = 500 000, M = 50 (the DARE finds no stabilizing gain there: the progress
+// callback's stage starts give the stages before it). Ends with the wasm memory size, which is
+// the peak (wasm memory never shrinks).
 import { readFileSync } from 'node:fs';
 import { initSync, handle_request } from '../../web/pkg/cck_lab.js';
 
-initSync({ module: readFileSync(new URL('../../web/pkg/cck_lab_bg.wasm', import.meta.url)) });
+const wasm = initSync({ module: readFileSync(new URL('../../web/pkg/cck_lab_bg.wasm', import.meta.url)) });
+const mib = () => (wasm.memory.buffer.byteLength / 2 ** 20).toFixed(1);
 for (const seed of [2, 3, 4, 5, 6]) {
   const req = JSON.stringify({ type: 'train', id: seed, config: { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 50000, seed, method: 'cck' } });
   const out = JSON.parse(handle_request(req, () => performance.now(), () => {}));
   if (out.type !== 'trained') throw new Error(out.message);
   const t = out.times;
   console.log(`seed=${seed} data ${t.data_ms.toFixed(1)} ms · k-means++ ${t.centers_ms.toFixed(1)} ms (${out.kmeans_iterations} iterations) · fit ${t.fit_ms.toFixed(1)} ms · DARE ${t.lqr_ms.toFixed(1)} ms · total ${t.total_ms.toFixed(1)} ms`);
+}
+console.log(`wasm memory after the paper's settings: ${mib()} MiB`);
+if (process.argv.includes('--large')) {
+  for (const seed of [1, 2]) {
+    const req = JSON.stringify({ type: 'train', id: seed, config: { scenario: 'walls-spring', tau: 2, observables: 50, dilation: 1.1, samples: 500000, seed, method: 'cck' } });
+    const at = {};
+    const t0 = performance.now();
+    const out = JSON.parse(handle_request(req, () => performance.now(), (stage) => { at[stage] = performance.now(); }));
+    const end = performance.now();
+    console.log(`N=500000 M=50 seed=${seed}: data ${(at.centres - at.data).toFixed(0)} ms · k-means++ ${(at.fit - at.centres).toFixed(0)} ms · fit ${(at.lqr - at.fit).toFixed(0)} ms · DARE ${(end - at.lqr).toFixed(0)} ms · total ${(end - t0).toFixed(0)} ms (${out.type}${out.type === 'failed' ? ` at ${out.stage}` : ''}); wasm memory ${mib()} MiB`);
+  }
 }

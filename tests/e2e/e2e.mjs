@@ -146,7 +146,7 @@ async function main() {
       const note = await p3.getAttribute('cck-lab', 'data-warnings');
       log('bad URL →', note);
       if (!/T=abc is not a number/.test(note) || !/scenario=moon is unknown/.test(note)) throw new Error(`bad URL: unexpected note ${note}`);
-      if (!/M=40\b/.test(await statusText(p3))) throw new Error(`bad URL: M not clamped: ${await statusText(p3)}`);
+      if (!/M=60\b/.test(await statusText(p3))) throw new Error(`bad URL: M not clamped: ${await statusText(p3)}`);
       await p3.close();
     }
     // A model without a stabilizing LQR solution: the page says so and why.

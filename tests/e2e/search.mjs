@@ -116,7 +116,7 @@ async function main() {
     await setGrid(page, { m: '3, x', eps: '1.1, 99', n: 2000, trials: 0 });
     const msg = await page.textContent('[data-testid=search-errors]');
     log('bad inputs →', msg);
-    for (const want of [/"x" is not a number/, /allowed: whole numbers 1…40/, /99 is outside 0\.1…20/, /trials per cell: "0" is not allowed \(allowed: a whole number 1…1000\)/]) {
+    for (const want of [/"x" is not a number/, /allowed: whole numbers 1…60/, /99 is outside 0\.1…20/, /trials per cell: "0" is not allowed \(allowed: a whole number 1…1000\)/]) {
       if (!want.test(msg)) throw new Error(`input checks: ${want} not in "${msg}"`);
     }
     if (!(await page.isDisabled('[data-testid=search-start]'))) throw new Error('start is enabled with bad inputs');

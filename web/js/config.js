@@ -16,9 +16,9 @@ export const DEFAULTS = Object.freeze({
 
 export const LIMITS = Object.freeze({
   tau: { min: 0.01, max: 10, step: 0.01 },
-  observables: { min: 1, max: 40, step: 1 },
+  observables: { min: 1, max: 60, step: 1 },
   dilation: { min: 0.1, max: 20, step: 0.1 },
-  samples: { min: 100, max: 400000, step: 100 },
+  samples: { min: 100, max: 500000, step: 100 },
   seed: { min: 0, max: 4294967295, step: 1 },
   speed: { min: 0.1, max: 4, step: 0.1 },
 });

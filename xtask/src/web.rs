@@ -119,6 +119,7 @@ pub fn build() -> Result<(), String> {
                 "--enable-mutable-globals",
                 "--enable-reference-types",
                 "--enable-multivalue",
+                "--enable-simd",
                 out.to_str().unwrap(),
                 "-o",
                 tmp.to_str().unwrap(),

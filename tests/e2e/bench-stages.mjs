@@ -1,0 +1,76 @@
+// Per-stage retrain times in the page's worker (web/js/worker.js, the wasm core the page uses), for
+// the README's native-vs-wasm table and docs/web-benchmarks.md. Not part of `cargo xtask test`.
+//   cargo xtask serve --port 8793 &   then   BASE_URL=http://127.0.0.1:8793/ node tests/e2e/bench-stages.mjs
+// It opens index.html (same origin, so a module Worker of js/worker.js may start), starts its own
+// worker beside the page's and sends it the worker protocol's {"type":"train",…} requests:
+// the paper's settings (walls-spring, T = 2, M = 9, ε = 1.1, N = 50 000) REPS times, then N = 500 000
+// with M = 50 (where the DARE finds no stabilizing gain: the worker's progress stamps give the
+// stages before it). It prints, per setting, the median of the stage times the worker measures with
+// performance.now around pipeline::train (data, k-means++, fit, DARE, total), the round trip seen
+// by the page (post → reply), and the worker's wasm memory after the job (its peak: wasm memory
+// never shrinks), plus the page's JS heap (performance.memory, Chromium).
+import { chromium } from 'playwright-core';
+import { mkdtempSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+
+const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
+const REPS = Number(process.env.REPS ?? 5);
+const args = ['--no-sandbox', '--disable-background-networking', '--disable-component-update', '--disable-sync',
+  '--no-first-run', '--disable-quic', '--disable-dev-shm-usage', '--hide-scrollbars', '--use-angle=swiftshader'];
+const paper = { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 50000, seed: 1, method: 'cck' };
+const settings = [
+  { name: 'paper (N = 50 000, M = 9)', config: paper, reps: REPS },
+  { name: 'N = 500 000, M = 50', config: { ...paper, samples: 500000, observables: 50 }, reps: 2 },
+];
+
+const dir = mkdtempSync(join(tmpdir(), 'cck-bench-stages-'));
+const ctx = await chromium.launchPersistentContext(dir, { executablePath: '/usr/bin/chromium', headless: true, args, viewport: { width: 1200, height: 800 } });
+try {
+  const page = ctx.pages()[0] ?? await ctx.newPage();
+  await page.goto(`${BASE}index.html`, { waitUntil: 'load' });
+  // Let the page's own first retrain finish so that the two workers do not share the CPU.
+  await page.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: 300000 });
+  const results = await page.evaluate(async (settings) => {
+    const worker = new Worker('js/worker.js', { type: 'module' });
+    let id = 0;
+    const job = (config) => new Promise((resolve) => {
+      const my = ++id;
+      const t0 = performance.now();
+      let reply = null;
+      const stamps = {};
+      worker.onmessage = (ev) => {
+        const m = JSON.parse(ev.data);
+        if (m.type === 'progress' && m.id === my) stamps[m.stage] = m.t;
+        if ((m.type === 'trained' || m.type === 'failed') && m.id === my) {
+          // A failed job has no times: the stage starts (worker clock) still give data, k-means, fit.
+          const st = m.times ?? { data_ms: stamps.centres - stamps.data, centers_ms: stamps.fit - stamps.centres, fit_ms: stamps.lqr - stamps.fit };
+          reply = { ...m, model: undefined, times: st, roundtrip_ms: performance.now() - t0 };
+        }
+        if (m.type === 'memory' && reply) resolve({ ...reply, wasm_bytes: m.bytes });
+      };
+      worker.postMessage(JSON.stringify({ type: 'train', id: my, config }));
+    });
+    const out = [];
+    for (const s of settings) {
+      const runs = [];
+      for (let r = 0; r < s.reps; r++) runs.push(await job(s.config));
+      out.push({ name: s.name, runs });
+    }
+    worker.terminate();
+    const heap = performance.memory ? performance.memory.usedJSHeapSize : null;
+    return { out, heap };
+  }, settings);
+  const med = (v) => { const s = v.filter((x) => typeof x === 'number').sort((a, b) => a - b); return s.length ? s[(s.length - 1) >> 1] : NaN; };
+  for (const { name, runs } of results.out) {
+    const t = (k) => med(runs.map((r) => r.times?.[k])).toFixed(1);
+    const kinds = [...new Set(runs.map((r) => r.type + (r.type === 'failed' ? ` at ${r.stage}: ${r.message}` : '')))].join('; ');
+    console.log(`${name}: data ${t('data_ms')} · k-means++ ${t('centers_ms')} · fit ${t('fit_ms')} · DARE ${t('lqr_ms')} · total ${t('total_ms')} ms`
+      + ` · round trip ${med(runs.map((r) => r.roundtrip_ms)).toFixed(1)} ms · worker wasm memory ${(Math.max(...runs.map((r) => r.wasm_bytes)) / 2 ** 20).toFixed(1)} MiB`
+      + ` (median of ${runs.length}; ${kinds})`);
+  }
+  if (results.heap !== null) console.log(`page JS heap: ${(results.heap / 2 ** 20).toFixed(1)} MiB`);
+} finally {
+  await ctx.close();
+  rmSync(dir, { recursive: true, force: true });
+}
