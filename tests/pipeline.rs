@@ -233,3 +233,48 @@ fn empty_clusters_are_reseeded_counted_and_never_nan() {
         assert!(r.reseeds > 0, "an empty cluster must be re-seeded and counted");
     }
 }
+
+/// The options beyond the paper, each doing what it says (each is off by default: the paper's
+/// settings stay reproducible, see `TrainConfig::paper`).
+#[test]
+fn options_beyond_the_paper_do_what_they_say() {
+    use cck_lab::observables::Kernel;
+    use cck_lab::pipeline::CentersFrom;
+    let base = TrainConfig::paper(Scenario::Walls, 2.0, 5, 1.5, 5_000, 3);
+    assert_eq!((base.kernel, base.fit.ridge, base.centers_from, base.scale_states, base.centered),
+               (Kernel::Authors, 0.0, CentersFrom::NextStates, false, false));
+    let plain = trained(&base);
+    // Tikhonov: the fitted A shrinks as the ridge weight grows (ridge regression's norm is
+    // non-increasing in λ), and λ = 0 is the paper's least squares.
+    let norm = |m: &Model| m.a.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
+    let mut last = norm(&plain);
+    for lambda in [1e1, 1e3, 1e5] {
+        let mut c = base.clone();
+        c.fit.ridge = lambda;
+        let n = norm(&train(&c, &|| 0.0, &mut |_| {}).map(|t| t.model).unwrap_or_else(|e| panic!("λ = {lambda}: {e}")));
+        assert!(n < last, "‖A‖ = {n} at λ = {lambda}, {last} before");
+        last = n;
+    }
+    // Centres on the sampled states X_t instead of the next states: other centres, recorded.
+    let mut c = base.clone();
+    c.centers_from = CentersFrom::States;
+    let on_states = trained(&c);
+    assert_ne!(on_states.centers, plain.centers);
+    assert_eq!(on_states.training.as_ref().unwrap().centers_from, "states");
+    // Wider data: the ranges in the model file are the paper's scaled about their centres.
+    let mut c = base.clone();
+    c.ranges = c.ranges.widened(2.0);
+    let wide = trained(&c);
+    for (w, p) in wide.training.as_ref().unwrap().ranges.iter().zip(plain.training.as_ref().unwrap().ranges.iter()) {
+        assert!(((w.1 - w.0) - 2.0 * (p.1 - p.0)).abs() < 1e-12 && ((w.0 + w.1) - (p.0 + p.1)).abs() < 1e-12, "{w:?} vs {p:?}");
+    }
+    // The Gaussian kernel: a model that says so and lifts with exp(−r²/ε²).
+    let mut c = base.clone();
+    c.kernel = Kernel::Gaussian;
+    let g = trained(&c);
+    assert_eq!(g.kernel, Kernel::Gaussian);
+    let obs = g.observables();
+    let z = [0.01, 0.1, 0.0, 0.0, 1.0];
+    let r2: f64 = g.centers[0].iter().zip(&z).map(|(c, v)| (v - c) * (v - c)).sum();
+    assert!((obs.lift(&z)[5] - (-r2 / (1.5 * 1.5)).exp()).abs() < 1e-12);
+}
