@@ -24,7 +24,7 @@ import { mkdtempSync, rmSync, mkdirSync, readFileSync, readdirSync } from 'node:
 import { tmpdir } from 'node:os';
 import { join, dirname } from 'node:path';
 import { fileURLToPath } from 'node:url';
-import { inflateSync } from 'node:zlib';
+import { chromiumArgs, decodePng } from './common.mjs';
 
 const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
 const ORIGIN = new URL(BASE).origin;
@@ -35,39 +35,12 @@ const WEB = join(dirname(fileURLToPath(import.meta.url)), '..', '..', 'web');
 const LONG = 120_000;
 mkdirSync(ART, { recursive: true });
 
-const args = ['--no-sandbox', '--disable-background-networking', '--disable-component-update', '--disable-sync',
-  '--no-first-run', '--disable-quic', '--disable-dev-shm-usage', '--hide-scrollbars'];
-if (BACKEND === 'webgpu') args.push('--enable-unsafe-webgpu', '--enable-features=Vulkan', '--use-vulkan=swiftshader', '--use-angle=swiftshader');
+const args = chromiumArgs(BACKEND);
 
 const t0 = Date.now();
 function log(...a) { console.log(`[reliability ${BACKEND} ${((Date.now() - t0) / 1000).toFixed(1)} s]`, ...a); }
 function check(ok, what) { if (!ok) throw new Error(what); }
 
-// Minimal PNG decoder (8-bit RGB/RGBA, non-interlaced), as in e2e.mjs.
-function decodePng(buf) {
-  let pos = 8, w = 0, h = 0, ct = 0; const idat = [];
-  while (pos < buf.length) {
-    const len = buf.readUInt32BE(pos); const type = buf.toString('ascii', pos + 4, pos + 8);
-    const data = buf.subarray(pos + 8, pos + 8 + len);
-    if (type === 'IHDR') { w = data.readUInt32BE(0); h = data.readUInt32BE(4); ct = data[9]; if (data[8] !== 8 || data[12] !== 0) throw new Error('unsupported PNG'); }
-    else if (type === 'IDAT') idat.push(data);
-    else if (type === 'IEND') break;
-    pos += 12 + len;
-  }
-  const bpp = ct === 6 ? 4 : ct === 2 ? 3 : (() => { throw new Error(`PNG colour type ${ct}`); })();
-  const raw = inflateSync(Buffer.concat(idat)); const stride = w * bpp; const out = Buffer.alloc(h * stride);
-  for (let y = 0; y < h; y++) {
-    const f = raw[y * (stride + 1)]; const line = raw.subarray(y * (stride + 1) + 1, (y + 1) * (stride + 1));
-    for (let x = 0; x < stride; x++) {
-      const a = x >= bpp ? out[y * stride + x - bpp] : 0; const b = y > 0 ? out[(y - 1) * stride + x] : 0;
-      const c = x >= bpp && y > 0 ? out[(y - 1) * stride + x - bpp] : 0; let v = line[x];
-      if (f === 1) v += a; else if (f === 2) v += b; else if (f === 3) v += (a + b) >> 1;
-      else if (f === 4) { const p = a + b - c; const pa = Math.abs(p - a), pb = Math.abs(p - b), pc = Math.abs(p - c); v += pa <= pb && pa <= pc ? a : pb <= pc ? b : c; }
-      out[y * stride + x] = v & 255;
-    }
-  }
-  return { w, h, bpp, px: out };
-}
 
 // The picture is not blank: many pixels differ from the corner (sky) colour, in several colours.
 function checkNotBlank(png, name) {

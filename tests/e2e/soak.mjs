@@ -8,6 +8,7 @@ import { chromium } from 'playwright-core';
 import { mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
+import { chromiumArgs } from './common.mjs';
 
 const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
 const BACKEND = process.env.BACKEND ?? 'webgpu';
@@ -23,9 +24,7 @@ const MEM_SLACK = 1 << 20; // bytes, page and worker each
 const HEAP_SLACK = 8 << 20; // bytes of JS heap after a forced GC
 const FRAME_FACTOR = 1.5, FRAME_SLACK_MS = 2; // end median ≤ 1.5 × start + 2 ms
 
-const args = ['--no-sandbox', '--disable-background-networking', '--disable-component-update', '--disable-sync',
-  '--no-first-run', '--disable-quic', '--disable-dev-shm-usage', '--hide-scrollbars'];
-if (BACKEND === 'webgpu') args.push('--enable-unsafe-webgpu', '--enable-features=Vulkan', '--use-vulkan=swiftshader', '--use-angle=swiftshader');
+const args = chromiumArgs(BACKEND);
 
 const t0 = Date.now();
 const wall = () => (Date.now() - t0) / 1000;

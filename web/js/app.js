@@ -5,6 +5,7 @@ import init, { Lab, create_renderer, last_panic, debug_panic } from '../pkg/cck_
 import { DEFAULTS, LIMITS, SCENARIOS, METHODS, PRESETS, parseConfig, toQuery, trainConfig, fmt } from './config.js';
 import { drawSeries, drawEigen, drawPrediction } from './plots.js';
 import { SearchPanel } from './search.js';
+import { el } from './dom.js';
 
 let wasmReady = null;
 export function loadWasm() {
@@ -23,17 +24,6 @@ const MAX_WAIT_MS = 1000;
 // on a 2-core Xeon; a slow device gets ample margin.
 const WATCHDOG_MS = 60_000;
 
-function el(tag, attrs = {}, ...children) {
-  const e = document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs)) {
-    if (k === 'class') e.className = v;
-    else if (k === 'text') e.textContent = v;
-    else if (k.startsWith('on')) e.addEventListener(k.slice(2), v);
-    else if (v !== false && v !== undefined && v !== null) e.setAttribute(k, v === true ? '' : String(v));
-  }
-  for (const c of children) if (c) e.append(c);
-  return e;
-}
 
 function describe(cfg) {
   return `T=${fmt(cfg.tau)} s · M=${cfg.observables} · ε=${fmt(cfg.dilation)}${cfg.scale ? ' · scaled states' : ''}`;

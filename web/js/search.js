@@ -10,6 +10,7 @@
 // Changing T, the scenario or the fit method in the lab cancels a running grid (its heatmap is
 // for one T, scenario and method); stop and cancel terminate the workers.
 import { LIMITS, SCENARIOS, METHODS, fmt } from './config.js';
+import { el } from './dom.js';
 
 export const SEARCH_LIMITS = Object.freeze({
   observables: { min: LIMITS.observables.min, max: LIMITS.observables.max },
@@ -79,17 +80,6 @@ function colour(t) {
   return { css: `rgb(${c[0]},${c[1]},${c[2]})`, dark: 0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2] < 140 };
 }
 
-function el(tag, attrs = {}, ...children) {
-  const e = document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs)) {
-    if (k === 'class') e.className = v;
-    else if (k === 'text') e.textContent = v;
-    else if (k.startsWith('on')) e.addEventListener(k.slice(2), v);
-    else if (v !== false && v !== undefined && v !== null) e.setAttribute(k, v === true ? '' : String(v));
-  }
-  for (const c of children) if (c) e.append(c);
-  return e;
-}
 
 // The authors' loss of a failed candidate (search::FAILED_LOSS).
 const FAILED_LOSS = 1000;
