@@ -41,7 +41,7 @@ impl std::fmt::Display for FitMethod {
 }
 
 /// Block length of the streamed QR update (rows of the block, stored column-major).
-const BLOCK: usize = 64;
+const BLOCK: usize = crate::observables::LIFT_BLOCK;
 
 /// Streamed least squares `min ‖D·Xᵀ − E‖` with D = [w_sᵀ] (N × p) and E = [y_sᵀ] (N × q),
 /// by a Householder QR updated block by block: it keeps R (p × p, upper triangular, with
@@ -357,19 +357,28 @@ pub fn accumulate_with(obs: &Observables, pairs: &Pairs, with_u: bool, wide: boo
     total
 }
 
-/// Lift and QR-update samples `lo..hi` (one chunk).
+/// Lift and QR-update samples `lo..hi` (one chunk): each block of rows is lifted straight into
+/// the QR block, a column (one lifted component over the block's samples) at a time.
 #[inline(always)]
 fn chunk(obs: &Observables, pairs: &Pairs, lo: usize, hi: usize, p: usize, q: usize) -> StreamQr {
-    let n = obs.lifted_dim();
     let off = usize::from(obs.nox);
+    let with_u = p > q;
     let mut st = StreamQr::new(p, q);
-    let mut psi0 = vec![0.0; n + 1];
-    let mut psi1 = vec![0.0; n];
-    for s in lo..hi {
-        obs.lift_into(&pairs.x_t[s], &mut psi0[..n]);
-        obs.lift_into(&pairs.x_tp1[s], &mut psi1);
-        psi0[n] = pairs.u[s];
-        st.push(&psi0[off..off + p], &psi1[off..]);
+    let mut s = lo;
+    while s < hi {
+        let nb = (hi - s).min(BLOCK);
+        debug_assert_eq!(st.filled, 0);
+        obs.lift_columns(&pairs.x_t[s..s + nb], off, &mut st.block, BLOCK);
+        if with_u {
+            st.block[q * BLOCK..q * BLOCK + nb].copy_from_slice(&pairs.u[s..s + nb]);
+        }
+        obs.lift_columns(&pairs.x_tp1[s..s + nb], off, &mut st.block[p * BLOCK..], BLOCK);
+        st.filled = nb;
+        st.samples += nb;
+        if nb == BLOCK {
+            st.flush();
+        }
+        s += nb;
     }
     st
 }
@@ -489,6 +498,48 @@ mod tests {
             }
         }
         st.filled = 0;
+    }
+
+    /// The chunk loop lifts whole blocks into the QR block; pushing the samples one at a time
+    /// through `lift_into` must give the same factors bit for bit (CCK and DMDc, nox or not).
+    #[test]
+    fn block_lift_equals_sample_by_sample_pushes() {
+        use crate::observables::Kernel;
+        for (nox, with_u, m, n) in [(true, false, 3, 1000), (false, false, 9, 4096 + 130), (false, true, 20, 777), (true, true, 1, 64)] {
+            let mut rng = crate::rng::MatlabRng::new(m as u32);
+            let mut pairs = Pairs { x_t: Vec::new(), x_tp1: Vec::new(), u: Vec::new() };
+            for _ in 0..n {
+                let z: [f64; 5] = std::array::from_fn(|_| rng.uniform(-2.0, 2.0));
+                pairs.x_tp1.push(z.map(|v| v * 0.9 + 0.01));
+                pairs.x_t.push(z);
+                pairs.u.push(if with_u { rng.uniform(-5.0, 5.0) } else { 0.0 });
+            }
+            let d = if nox { 4 } else { 5 };
+            let centers: Vec<Vec<f64>> = (0..m).map(|_| (0..d).map(|_| rng.uniform(-2.0, 2.0)).collect()).collect();
+            for obs in [
+                Observables::new(Kernel::Authors, 1.3, nox, &centers).unwrap(),
+                Observables::new(Kernel::Gaussian, 0.7, nox, &centers).unwrap().centered(),
+                Observables::new(Kernel::Authors, 0.9, nox, &centers).unwrap().with_scale(&vec![0.5; d]).unwrap(),
+            ] {
+                let mut fast = accumulate(&obs, &pairs, with_u);
+                let nl = obs.lifted_dim();
+                let off = usize::from(nox);
+                let (p, q) = (nl - off + usize::from(with_u), nl - off);
+                let mut slow = StreamQr::new(p, q);
+                let mut part = StreamQr::new(p, q);
+                let (mut psi0, mut psi1) = (vec![0.0; nl + 1], vec![0.0; nl]);
+                for s in 0..n {
+                    obs.lift_into(&pairs.x_t[s], &mut psi0[..nl]);
+                    obs.lift_into(&pairs.x_tp1[s], &mut psi1);
+                    psi0[nl] = pairs.u[s];
+                    part.push(&psi0[off..off + p], &psi1[off..]);
+                    if (s + 1) % CHUNK == 0 || s + 1 == n {
+                        slow.merge(std::mem::replace(&mut part, StreamQr::new(p, q)));
+                    }
+                }
+                assert_eq!(fast.factors(), slow.factors(), "nox {nox}, u {with_u}, M {m}");
+            }
+        }
     }
 
     #[test]

@@ -10,6 +10,9 @@ use serde::{Deserialize, Serialize};
 /// Number of raw plant-plus-filter states at the head of the lifted vector.
 pub const N_STATE: usize = 5;
 
+/// Most states [`Observables::lift_columns`] lifts in one call.
+pub const LIFT_BLOCK: usize = 64;
+
 /// The radial function of the observables.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -227,6 +230,63 @@ impl Observables {
         }
     }
 
+    /// Lifts a block of states at once, column by column: lifted component `skip + k` of
+    /// `zs[s]` goes to `out[k·stride + s]` (`zs.len() ≤ LIFT_BLOCK ≤ stride`). The same
+    /// arithmetic as [`lift_into`](Self::lift_into), element by element and in the same order,
+    /// so ψ is the same bits; but the loops run over the samples, so every step (the
+    /// distances, √, the division by ε², the exponential) vectorises over samples instead of
+    /// over the few centres. The fit's hot path: it lifts straight into the QR block.
+    #[inline(always)]
+    pub fn lift_columns(&self, zs: &[State], skip: usize, out: &mut [f64], stride: usize) {
+        let nb = zs.len();
+        assert!(nb <= LIFT_BLOCK && nb <= stride && skip <= N_STATE);
+        assert!(out.len() >= (self.lifted_dim() - skip - 1) * stride + nb);
+        for k in skip..N_STATE {
+            let col = &mut out[(k - skip) * stride..(k - skip) * stride + nb];
+            for (o, z) in col.iter_mut().zip(zs) {
+                *o = z[k];
+            }
+        }
+        // The RBF input, one array per coordinate (scaled as in `lift_into`).
+        let d = self.dim();
+        let first = N_STATE - d;
+        let mut v = [[0.0f64; LIFT_BLOCK]; N_STATE];
+        for (j, vj) in v.iter_mut().enumerate().take(d) {
+            let vj = &mut vj[..nb];
+            if self.scale.is_empty() {
+                for (o, z) in vj.iter_mut().zip(zs) {
+                    *o = z[first + j];
+                }
+            } else {
+                let s = self.scale[j];
+                for (o, z) in vj.iter_mut().zip(zs) {
+                    *o = z[first + j] / s;
+                }
+            }
+        }
+        let base = N_STATE - skip;
+        for i in 0..self.m {
+            let c = &self.centers[i * d..(i + 1) * d];
+            let g = &mut out[(base + i) * stride..(base + i) * stride + nb];
+            g.iter_mut().for_each(|x| *x = 0.0);
+            for (j, vj) in v.iter().enumerate().take(d) {
+                let cj = c[j];
+                for (gi, &x) in g.iter_mut().zip(&vj[..nb]) {
+                    let e = x - cj;
+                    *gi += e * e;
+                }
+            }
+            match self.kernel {
+                Kernel::Authors => g.iter_mut().for_each(|x| *x = -x.sqrt() / self.eps2),
+                Kernel::Gaussian => g.iter_mut().for_each(|x| *x = -*x / self.eps2),
+            }
+            crate::math::exp_in_place(g);
+            if let Some(&o) = self.offset.get(i) {
+                g.iter_mut().for_each(|x| *x -= o);
+            }
+        }
+    }
+
     /// The argument of the exponential of observable i at z, times ε²: ‖v − c_i‖ for the
     /// authors' kernel, ‖v − c_i‖² for the Gaussian (in scaled units when the states are
     /// scaled). g_i(z) underflows to 0 once this exceeds about 745·ε².
@@ -278,6 +338,35 @@ mod tests {
         assert!(plain.lift(&z)[5] < 1e-2);
         assert!(Observables::new(Kernel::Authors, 1.5, true, &c).unwrap().with_scale(&[1.0; 5]).is_err());
         assert!(Observables::new(Kernel::Authors, 1.5, true, &c).unwrap().with_scale(&[1.0, 0.0, 1.0, 1.0]).is_err());
+    }
+
+    #[test]
+    fn block_lift_is_the_pointwise_lift_bit_for_bit() {
+        let mut rng = crate::rng::MatlabRng::new(7);
+        for (nox, m) in [(true, 3), (false, 9), (false, 25), (true, 60)] {
+            let d = Observables::input_dim(nox);
+            let c: Vec<Vec<f64>> = (0..m).map(|_| (0..d).map(|_| rng.uniform(-3.0, 3.0)).collect()).collect();
+            let zs: Vec<State> = (0..LIFT_BLOCK - 3).map(|_| std::array::from_fn(|_| rng.uniform(-3.0, 3.0))).collect();
+            let variants = [
+                Observables::new(Kernel::Authors, 1.1, nox, &c).unwrap(),
+                Observables::new(Kernel::Gaussian, 0.4, nox, &c).unwrap(),
+                Observables::new(Kernel::Authors, 0.05, nox, &c).unwrap(), // underflowing exponentials
+                Observables::new(Kernel::Authors, 2.0, nox, &c).unwrap().with_scale(&vec![0.3; d]).unwrap().centered(),
+            ];
+            for obs in variants {
+                for skip in [0, 1] {
+                    let stride = LIFT_BLOCK + 5;
+                    let mut out = vec![f64::NAN; (obs.lifted_dim() - skip) * stride];
+                    obs.lift_columns(&zs, skip, &mut out, stride);
+                    for (s, z) in zs.iter().enumerate() {
+                        let psi = obs.lift(z);
+                        for k in skip..obs.lifted_dim() {
+                            assert_eq!(out[(k - skip) * stride + s].to_bits(), psi[k].to_bits(), "sample {s}, component {k}");
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]
