@@ -92,6 +92,144 @@ fn nearest_three<const D: usize>(x: &[f64], centers: &[f64], d: usize) -> (usize
     (i1, i2, b1, b2, b3)
 }
 
+/// Lanes of [`nearest_three_x`]: points searched together (two AVX2 vectors, four wasm ones:
+/// independent chains, so the compare-and-blend latency overlaps).
+const LANES: usize = 8;
+
+/// The exact search's result for a group of points, lane by lane: nearest centre a, second
+/// nearest b (as f64), the inflated distance u to a, and the distances l2 to b and l3 to the
+/// third nearest.
+struct Found {
+    a: [f64; LANES],
+    b: [f64; LANES],
+    u: [f64; LANES],
+    l2: [f64; LANES],
+    l3: [f64; LANES],
+}
+
+/// The inflated upper bound on a point's distance to its centre, from the squared distance.
+#[inline(always)]
+fn upper(b1: f64) -> f64 {
+    b1.sqrt() * (1.0 + SLACK) + SLACK_ABS
+}
+
+/// [`nearest_three`] for `LANES` points at once (`xs[j][l]`: coordinate j of lane l's point),
+/// then the bounds of [`Pass::settle`]: each centre's distance to all lanes in one vector, and
+/// branch-free updates of the three smallest (selects instead of the scalar version's
+/// branches, which mispredict on a fresh point). Per lane the same arithmetic in the same
+/// order and the same comparisons as the scalar search, so the same result bit for bit. AVX2
+/// or wasm simd128 where available (LLVM does not vectorise the select chains by itself),
+/// otherwise lane by lane.
+#[inline(always)]
+fn nearest_three_x<const D: usize>(xs: &[[f64; LANES]; 5], centers: &[f64], d: usize, wide: bool) -> Found {
+    #[cfg(target_arch = "x86_64")]
+    if wide && std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { simd::nearest_three_avx2::<D>(xs, centers, d) };
+    }
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    if wide {
+        return simd::nearest_three_wasm::<D>(xs, centers, d);
+    }
+    let _ = wide;
+    let mut f = Found { a: [0.0; LANES], b: [0.0; LANES], u: [0.0; LANES], l2: [0.0; LANES], l3: [0.0; LANES] };
+    for l in 0..LANES {
+        let (a, b, b1, b2, b3) = nearest_three::<D>(&[xs[0][l], xs[1][l], xs[2][l], xs[3][l], xs[4][l]][..d], centers, d);
+        (f.a[l], f.b[l], f.u[l], f.l2[l], f.l3[l]) = (a as f64, b as f64, upper(b1), b2.sqrt(), b3.sqrt());
+    }
+    f
+}
+
+/// The vector builds of [`nearest_three_x`]. Indices are carried as f64 (exact for any
+/// realistic M) so that one blend moves a distance and its index alike.
+mod simd {
+    use super::{Found, LANES, SLACK, SLACK_ABS};
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn nearest_three_avx2<const D: usize>(xs: &[[f64; LANES]; 5], centers: &[f64], d: usize) -> Found {
+        use std::arch::x86_64::*;
+        const V: usize = LANES / 4;
+        let d = if D == 0 { d } else { D };
+        let x: [[__m256d; V]; 5] = std::array::from_fn(|j| std::array::from_fn(|h| _mm256_loadu_pd(xs[j][4 * h..].as_ptr())));
+        let inf = _mm256_set1_pd(f64::INFINITY);
+        let (mut b1, mut b2, mut b3) = ([inf; V], [inf; V], [inf; V]);
+        let (mut i1, mut i2) = ([_mm256_setzero_pd(); V], [_mm256_setzero_pd(); V]);
+        for (c, cen) in centers.chunks_exact(d).enumerate() {
+            let cf = _mm256_set1_pd(c as f64);
+            for h in 0..V {
+                let mut s = _mm256_setzero_pd();
+                for j in 0..d {
+                    let e = _mm256_sub_pd(x[j][h], _mm256_set1_pd(cen[j]));
+                    s = _mm256_add_pd(s, _mm256_mul_pd(e, e));
+                }
+                let lt1 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, b1[h]);
+                let lt2 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, b2[h]);
+                let lt3 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, b3[h]);
+                // blendv(a, b, m) = m ? b : a.
+                b3[h] = _mm256_blendv_pd(_mm256_blendv_pd(b3[h], s, lt3), b2[h], lt2);
+                b2[h] = _mm256_blendv_pd(_mm256_blendv_pd(b2[h], s, lt2), b1[h], lt1);
+                i2[h] = _mm256_blendv_pd(_mm256_blendv_pd(i2[h], cf, lt2), i1[h], lt1);
+                b1[h] = _mm256_blendv_pd(b1[h], s, lt1);
+                i1[h] = _mm256_blendv_pd(i1[h], cf, lt1);
+            }
+        }
+        let mut f = Found { a: [0.0; LANES], b: [0.0; LANES], u: [0.0; LANES], l2: [0.0; LANES], l3: [0.0; LANES] };
+        let (one, abs) = (_mm256_set1_pd(1.0 + SLACK), _mm256_set1_pd(SLACK_ABS));
+        for h in 0..V {
+            let o = 4 * h;
+            _mm256_storeu_pd(f.a[o..].as_mut_ptr(), i1[h]);
+            _mm256_storeu_pd(f.b[o..].as_mut_ptr(), i2[h]);
+            _mm256_storeu_pd(f.u[o..].as_mut_ptr(), _mm256_add_pd(_mm256_mul_pd(_mm256_sqrt_pd(b1[h]), one), abs));
+            _mm256_storeu_pd(f.l2[o..].as_mut_ptr(), _mm256_sqrt_pd(b2[h]));
+            _mm256_storeu_pd(f.l3[o..].as_mut_ptr(), _mm256_sqrt_pd(b3[h]));
+        }
+        f
+    }
+
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    pub(super) fn nearest_three_wasm<const D: usize>(xs: &[[f64; LANES]; 5], centers: &[f64], d: usize) -> Found {
+        use std::arch::wasm32::*;
+        const V: usize = LANES / 2;
+        let d = if D == 0 { d } else { D };
+        let x: [[v128; V]; 5] = std::array::from_fn(|j| std::array::from_fn(|h| f64x2(xs[j][2 * h], xs[j][2 * h + 1])));
+        let inf = f64x2_splat(f64::INFINITY);
+        let (mut b1, mut b2, mut b3) = ([inf; V], [inf; V], [inf; V]);
+        let (mut i1, mut i2) = ([f64x2_splat(0.0); V], [f64x2_splat(0.0); V]);
+        for (c, cen) in centers.chunks_exact(d).enumerate() {
+            let cf = f64x2_splat(c as f64);
+            for h in 0..V {
+                let mut s = f64x2_splat(0.0);
+                for j in 0..d {
+                    let e = f64x2_sub(x[j][h], f64x2_splat(cen[j]));
+                    s = f64x2_add(s, f64x2_mul(e, e));
+                }
+                let (lt1, lt2, lt3) = (f64x2_lt(s, b1[h]), f64x2_lt(s, b2[h]), f64x2_lt(s, b3[h]));
+                // bitselect(a, b, m) = m ? a : b.
+                b3[h] = v128_bitselect(b2[h], v128_bitselect(s, b3[h], lt3), lt2);
+                b2[h] = v128_bitselect(b1[h], v128_bitselect(s, b2[h], lt2), lt1);
+                i2[h] = v128_bitselect(i1[h], v128_bitselect(cf, i2[h], lt2), lt1);
+                b1[h] = v128_bitselect(s, b1[h], lt1);
+                i1[h] = v128_bitselect(cf, i1[h], lt1);
+            }
+        }
+        let mut f = Found { a: [0.0; LANES], b: [0.0; LANES], u: [0.0; LANES], l2: [0.0; LANES], l3: [0.0; LANES] };
+        let (one, abs) = (f64x2_splat(1.0 + SLACK), f64x2_splat(SLACK_ABS));
+        let put = |o: &mut [f64; LANES], h: usize, v: v128| {
+            o[2 * h] = f64x2_extract_lane::<0>(v);
+            o[2 * h + 1] = f64x2_extract_lane::<1>(v);
+        };
+        for h in 0..V {
+            put(&mut f.a, h, i1[h]);
+            put(&mut f.b, h, i2[h]);
+            put(&mut f.u, h, f64x2_add(f64x2_mul(f64x2_sqrt(b1[h]), one), abs));
+            put(&mut f.l2, h, f64x2_sqrt(b2[h]));
+            put(&mut f.l3, h, f64x2_sqrt(b3[h]));
+        }
+        f
+    }
+}
+
 /// Points per parallel task of the seeding's distance update.
 const SEED_CHUNK: usize = 16384;
 
@@ -164,6 +302,8 @@ struct Chunk {
     cand: Vec<u32>,
     /// Scratch: the points due this iteration, and the moves (index, from, to).
     due: Vec<u32>,
+    /// Scratch: the points that need the exact search this pass, in index order.
+    pending: Vec<u32>,
     moves: Vec<(u32, u32, u32)>,
 }
 
@@ -180,6 +320,7 @@ impl Chunk {
             wake: vec![0.0; len],
             cand: Vec::new(),
             due: Vec::new(),
+            pending: Vec::new(),
             moves: Vec::new(),
         }
     }
@@ -210,6 +351,11 @@ struct Pass<'a> {
     full: bool,
     /// Some(h): rebuild the candidate lists with the points whose `wake` is at most h.
     rebuild: Option<f64>,
+    /// Exact searches `LANES` points at a time (the bounds path); the naive path keeps the
+    /// scalar search, so the equivalence tests compare the two.
+    batch: bool,
+    /// Vector builds where the CPU has them (see [`kmeans_with`]).
+    wide: bool,
 }
 
 /// Absolute slack of the coarse wake times (the clocks' rounding is ~1e-13 at most).
@@ -241,9 +387,38 @@ impl Pass<'_> {
     #[inline(always)]
     fn search<const D: usize>(&self, base: usize, j: usize, ch: &mut Chunk) {
         let (a, b, b1, b2, b3) = nearest_three::<D>(self.point(base + j), self.centers, self.d);
-        let u = b1.sqrt() * (1.0 + SLACK) + SLACK_ABS;
-        let l3 = b3.sqrt();
-        self.schedule(ch, j, a, b, u, b2.sqrt(), l3);
+        self.settle(j, a, b, upper(b1), b2.sqrt(), b3.sqrt(), ch);
+    }
+
+    /// The exact searches of the points in `ch.pending`, `LANES` at a time (a short last group
+    /// repeats its last point); bookkeeping in index order, as [`search`](Self::search).
+    #[inline(always)]
+    fn search_pending<const D: usize>(&self, base: usize, ch: &mut Chunk) {
+        let pending = std::mem::take(&mut ch.pending);
+        let d = self.d;
+        for group in pending.chunks(LANES) {
+            let mut xs = [[0.0f64; LANES]; 5];
+            for l in 0..LANES {
+                let x = self.point(base + group[l.min(group.len() - 1)] as usize);
+                for j in 0..d.min(5) {
+                    xs[j][l] = x[j];
+                }
+            }
+            let f = nearest_three_x::<D>(&xs, self.centers, d, self.wide);
+            for (l, &j) in group.iter().enumerate() {
+                self.settle(j as usize, f.a[l] as usize, f.b[l] as usize, f.u[l], f.l2[l], f.l3[l], ch);
+            }
+        }
+        ch.pending = pending;
+        ch.pending.clear();
+    }
+
+    /// Fresh bounds for point j from its nearest centre a (inflated distance u), the second
+    /// nearest b (distance l2) and the third-nearest distance l3; records a move.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn settle(&self, j: usize, a: usize, b: usize, u: f64, l2: f64, l3: f64, ch: &mut Chunk) {
+        self.schedule(ch, j, a, b, u, l2, l3);
         ch.second[j] = b as u32;
         ch.l3_ref[j] = l3 + self.drift_max;
         let old = ch.assign[j];
@@ -278,7 +453,14 @@ impl Pass<'_> {
         let len = ch.assign.len();
         let d = self.d;
         ch.moves.clear();
-        if self.full {
+        ch.pending.clear();
+        // The batched search needs the coordinates in 5 lanes' arrays: only for d ≤ 5 (the RBF
+        // inputs); other dimensions take the scalar search.
+        let batch = self.batch && d <= 5;
+        if self.full && batch {
+            ch.pending.extend(0..len as u32);
+            self.search_pending::<D>(base, ch);
+        } else if self.full {
             for j in 0..len {
                 self.search::<D>(base, j, ch);
             }
@@ -314,21 +496,25 @@ impl Pass<'_> {
                     n_due += usize::from((da + db >= due_ab[j]) | (da + drift_max >= due_rest[j]));
                 }
             }
+            if batch {
+                ch.pending.extend_from_slice(&ch.due[..n_due]);
+            } else {
             for t in 0..n_due {
                 let j = ch.due[t] as usize;
                 let (a, b) = (ch.assign[j] as usize, ch.second[j] as usize);
                 let x = self.point(base + j);
-                // Exact distances to a and b; the other centres are at least l3 away.
-                let u = sqdist_n::<D>(x, &self.centers[a * d..(a + 1) * d]).sqrt() * (1.0 + SLACK) + SLACK_ABS;
+                let u = upper(sqdist_n::<D>(x, &self.centers[a * d..(a + 1) * d]));
                 let l2 = sqdist_n::<D>(x, &self.centers[b * d..(b + 1) * d]).sqrt();
                 let l3 = ch.l3_ref[j] - self.drift_max;
-                // Still a, and the bound on the rest keeps some margin: reschedule. Otherwise
-                // the exact search (which also refreshes the third-nearest bound).
                 if u < l2 && (l3 - u) > 0.5 * (l2 - u) {
                     self.schedule(ch, j, a, b, u, l2, l3);
                 } else {
                     self.search::<D>(base, j, ch);
                 }
+            }
+            }
+            if batch {
+                self.search_pending::<D>(base, ch);
             }
         }
         // Moves are in index order: the sums' rounding does not depend on what was skipped.
@@ -415,7 +601,7 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
             horizon = f64::NEG_INFINITY; // rebuild the candidates at the next lazy pass
         }
         g_last = g;
-        let pass = Pass { data, d, centers: &centers, drift: &drift, drift_max, full, rebuild };
+        let pass = Pass { data, d, centers: &centers, drift: &drift, drift_max, full, rebuild, batch: hamerly, wide };
         let changed: usize = crate::par::map_mut(&mut chunks, |ci, ch| pass.run::<D>(ci, ch, wide)).into_iter().sum();
         if changed == 0 {
             converged = true;
