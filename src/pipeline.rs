@@ -171,6 +171,8 @@ pub struct Trained {
     /// What the user should know although the retrain succeeded (observables that vanish on
     /// every sample, re-seeded empty clusters), each with its remedy.
     pub warnings: Vec<String>,
+    /// The stages taken over from the previous retrain (all false for [`train`]).
+    pub reused: Reused,
 }
 
 /// A retrain that stopped, with the stage that stopped it.
@@ -338,6 +340,55 @@ pub fn identify(cfg: &TrainConfig, obs: &Observables, pairs: &Pairs) -> Result<F
     }
 }
 
+/// What a retrain may take over from the previous one, so that a slider that only changes the
+/// observables or the fit does not redo the stages before them: the training data (kept while
+/// the plant, the data ranges, N, the seed and the method stay) and the centres (kept while M
+/// and the clustering settings stay too). Moving ε, the kernel, the ridge or the centring
+/// then costs the fit and the DARE only. The reused stages are exactly what a fresh run
+/// computes (the same settings give the same bits), so the model is the same either way
+/// (`tests/pipeline.rs`).
+#[derive(Clone, Default)]
+pub struct Reuse {
+    data: Option<(TrainConfig, Pairs, MatlabRng)>,
+    centers: Option<(TrainConfig, KMeansResult)>,
+}
+
+impl Reuse {
+    /// The settings the training data depend on (everything else set to fixed values).
+    fn data_key(cfg: &TrainConfig) -> TrainConfig {
+        let mut k = Self::centers_key(cfg);
+        k.observables = 0;
+        k.nox = false;
+        k.kmeans_max_iter = 0;
+        k.kmeans_sample = 0;
+        k.centers_from = CentersFrom::NextStates;
+        k.scale_states = false;
+        k
+    }
+
+    /// The settings the centres depend on.
+    fn centers_key(cfg: &TrainConfig) -> TrainConfig {
+        let mut k = cfg.clone();
+        k.dilation = 1.0;
+        k.kernel = Kernel::Authors;
+        k.fit = FitOptions::default();
+        k.centered = false;
+        k
+    }
+
+    /// Forgets everything (frees the training data).
+    pub fn clear(&mut self) {
+        *self = Reuse::default();
+    }
+}
+
+/// Which stages a retrain took over from the previous one ([`Reuse`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Reused {
+    pub data: bool,
+    pub centers: bool,
+}
+
 /// Runs the whole pipeline. `clock` returns milliseconds (any origin) for the stage timings;
 /// `progress` is told when each stage starts.
 pub fn train(
@@ -345,16 +396,63 @@ pub fn train(
     clock: &dyn Fn() -> f64,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<Trained, TrainError> {
+    train_reusing(cfg, &mut Reuse::default(), clock, progress)
+}
+
+/// [`train`], taking over the data and centres from `reuse` where the settings allow, and
+/// leaving this run's there for the next.
+pub fn train_reusing(
+    cfg: &TrainConfig,
+    reuse: &mut Reuse,
+    clock: &dyn Fn() -> f64,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<Trained, TrainError> {
     cfg.validate().map_err(TrainError::Config)?;
     let t0 = clock();
-    let mut rng = MatlabRng::new(cfg.seed);
     progress(Stage::Data);
-    let pairs = training_data(cfg, &mut rng);
+    let data_key = Reuse::data_key(cfg);
+    let mut reused = Reused::default();
+    if reuse.data.as_ref().is_some_and(|(k, _, _)| *k == data_key) {
+        reused.data = true;
+    } else {
+        reuse.centers = None;
+        reuse.data = None; // free the old data before making the new
+        let mut rng = MatlabRng::new(cfg.seed);
+        let pairs = training_data(cfg, &mut rng);
+        reuse.data = Some((data_key, pairs, rng));
+    }
+    let Some((_, pairs, rng_after_data)) = reuse.data.as_ref() else { unreachable!() };
     let t1 = clock();
     progress(Stage::Centers);
-    let km = centers(cfg, &pairs, &mut rng, Assignment::Hamerly).map_err(TrainError::Centers)?;
+    let centers_key = Reuse::centers_key(cfg);
+    let km = match &reuse.centers {
+        Some((k, km)) if *k == centers_key => {
+            reused.centers = true;
+            km.clone()
+        }
+        _ => {
+            let km = centers(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly).map_err(TrainError::Centers)?;
+            reuse.centers = Some((centers_key, km.clone()));
+            km
+        }
+    };
+    train_rest(cfg, pairs, km, reused, t0, t1, clock, progress)
+}
+
+/// Stages 3–4 and the model, after the data and the centres.
+#[allow(clippy::too_many_arguments)]
+fn train_rest(
+    cfg: &TrainConfig,
+    pairs: &Pairs,
+    km: KMeansResult,
+    reused: Reused,
+    t0: f64,
+    t1: f64,
+    clock: &dyn Fn() -> f64,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<Trained, TrainError> {
     let clustered = if cfg.kmeans_sample > 0 { cfg.kmeans_sample.min(pairs.len()) } else { pairs.len() };
-    let scale = state_scale(cfg, &pairs);
+    let scale = state_scale(cfg, pairs);
     let mut obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows())
         .map_err(TrainError::Centers)?;
     if !scale.is_empty() {
@@ -362,7 +460,7 @@ pub fn train(
     }
     let obs = if cfg.centered { obs.centered() } else { obs };
     let mut warnings = Vec::new();
-    let vanish = vanishing_observables(&obs, &pairs);
+    let vanish = vanishing_observables(&obs, pairs);
     if !vanish.is_empty() {
         let msg = vanishing_message(cfg, &obs, &vanish);
         if vanish.len() == obs.m() {
@@ -378,7 +476,7 @@ pub fn train(
     }
     let t2 = clock();
     progress(Stage::Fit);
-    let fit = identify(cfg, &obs, &pairs).map_err(TrainError::Fit)?;
+    let fit = identify(cfg, &obs, pairs).map_err(TrainError::Fit)?;
     if !fit.a.iter().all(|v| v.is_finite()) {
         return Err(TrainError::Fit("the fitted A is not finite".into()));
     }
@@ -447,6 +545,7 @@ pub fn train(
         lqr,
         kmeans: km,
         warnings,
+        reused,
         times: StageTimes {
             data_ms: t1 - t0,
             centers_ms: t2 - t1,

@@ -278,3 +278,53 @@ fn options_beyond_the_paper_do_what_they_say() {
     let r2: f64 = g.centers[0].iter().zip(&z).map(|(c, v)| (v - c) * (v - c)).sum();
     assert!((obs.lift(&z)[5] - (-r2 / (1.5 * 1.5)).exp()).abs() < 1e-12);
 }
+
+#[test]
+fn a_retrain_that_reuses_data_and_centres_gives_the_fresh_model() {
+    use cck_lab::observables::Kernel;
+    use cck_lab::pipeline::{train_reusing, Reuse, Reused};
+    let base = TrainConfig::paper(Scenario::Walls, 2.0, 5, 1.5, 3_000, 4);
+    let with = |f: &dyn Fn(&mut TrainConfig)| {
+        let mut c = base.clone();
+        f(&mut c);
+        c
+    };
+    let no = Reused { data: false, centers: false };
+    let data = Reused { data: true, centers: false };
+    let both = Reused { data: true, centers: true };
+    // A slider session: each step and what it may take over from the step before.
+    let steps: Vec<(TrainConfig, Reused)> = vec![
+        (base.clone(), no),
+        (with(&|c| c.dilation = 0.9), both),
+        (with(&|c| {
+            c.dilation = 0.9;
+            c.kernel = Kernel::Gaussian;
+            c.centered = true;
+            c.fit.ridge = 1e-6;
+        }), both),
+        (with(&|c| c.observables = 7), data),
+        (with(&|c| c.observables = 7), both),
+        (with(&|c| {
+            c.observables = 7;
+            c.scale_states = true;
+        }), data),
+        (with(&|c| c.kmeans_sample = 1000), data),
+        (with(&|c| c.seed = 5), no),
+        (base.clone(), no),
+        (with(&|c| c.params = Params::scenario(Scenario::Walls, 3.0)), no),
+        (with(&|c| c.method = FitMethod::Dmdc), no),
+        (with(&|c| c.samples = 2_999), no),
+    ];
+    let mut reuse = Reuse::default();
+    for (i, (cfg, want)) in steps.iter().enumerate() {
+        let got = train_reusing(cfg, &mut reuse, &|| 0.0, &mut |_| {}).unwrap_or_else(|e| panic!("step {i}: {e}"));
+        assert_eq!(got.reused, *want, "step {i}");
+        assert_eq!(got.model, trained(cfg), "step {i}: the reused stages changed the model");
+    }
+    // A failing retrain keeps what it made, and the next one still gives the fresh model.
+    let bad = with(&|c| c.dilation = 1e-3);
+    assert!(train_reusing(&bad, &mut reuse, &|| 0.0, &mut |_| {}).is_err());
+    let got = train_reusing(&base, &mut reuse, &|| 0.0, &mut |_| {}).unwrap();
+    assert_eq!(got.reused, both);
+    assert_eq!(got.model, trained(&base));
+}

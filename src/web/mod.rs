@@ -6,7 +6,12 @@ use crate::closed_loop::Controller;
 use crate::fit::FitMethod;
 use crate::metrics::eigenvalues;
 use crate::model::Model;
-use crate::pipeline::{train, Stage, TrainConfig};
+use crate::pipeline::{train_reusing, Reuse, Stage, TrainConfig};
+
+thread_local! {
+    /// What the next retrain of this worker may take over (see [`Reuse`]).
+    static REUSE: std::cell::RefCell<Reuse> = std::cell::RefCell::new(Reuse::default());
+}
 use crate::plant::{contact, step, tip_x, Integrator, Params, Scenario, State, DT};
 use crate::render::scene::{self, SceneState, View};
 use crate::render::{backend_name, instance_descriptor, Gpu};
@@ -152,6 +157,9 @@ pub fn handle_request_with(
         id: u64,
         config: Option<WebConfig>,
         trials: Option<usize>,
+        /// Retrain every stage, ignoring (and then replacing) what the last retrain left.
+        #[serde(default)]
+        fresh: bool,
     }
     let fail = |id: u64, stage: &str, message: String| {
         json!({"type": "failed", "id": id, "stage": stage, "message": message}).to_string()
@@ -188,7 +196,16 @@ pub fn handle_request_with(
         .to_string();
     }
     let mut prog = |s: Stage| progress(stage_name(s));
-    match train(&cfg, clock, &mut prog) {
+    // The worker keeps the last retrain's data and centres: a slider that moves only ε (or the
+    // kernel, ridge, centring) retrains the fit and the DARE alone.
+    let result = REUSE.with(|r| {
+        let mut r = r.borrow_mut();
+        if req.fresh {
+            r.clear();
+        }
+        train_reusing(&cfg, &mut r, clock, &mut prog)
+    });
+    match result {
         Ok(t) => json!({
             "type": "trained",
             "id": req.id,
@@ -204,6 +221,7 @@ pub fn handle_request_with(
             "residual": t.lqr.residual,
             "kmeans_iterations": t.kmeans.iterations,
             "warnings": t.warnings,
+            "reused": t.reused,
         })
         .to_string(),
         Err(e) => {

@@ -84,6 +84,24 @@ fn worker_protocol_round_trips() {
 }
 
 #[wasm_bindgen_test]
+fn the_worker_keeps_data_and_centres_while_only_epsilon_moves() {
+    let cfg = |m: usize, eps: f64| {
+        format!(r#"{{"scenario":"walls","tau":2,"observables":{m},"dilation":{eps},"samples":3000,"seed":3,"method":"cck"}}"#)
+    };
+    let first = request(50, &cfg(5, 1.1));
+    assert_eq!(first["type"], "trained", "{first}");
+    let moved = request(51, &cfg(5, 1.4));
+    assert_eq!((moved["reused"]["data"].as_bool(), moved["reused"]["centers"].as_bool()), (Some(true), Some(true)), "{moved}");
+    let m_moved = request(52, &cfg(6, 1.4));
+    assert_eq!((m_moved["reused"]["data"].as_bool(), m_moved["reused"]["centers"].as_bool()), (Some(true), Some(false)));
+    // What a worker with nothing kept computes: the same model.
+    let fresh_text = format!(r#"{{"type":"train","id":53,"fresh":true,"config":{}}}"#, cfg(5, 1.4));
+    let fresh: Value = serde_json::from_str(&handle_request_with(&fresh_text, &|| 0.0, &mut |_| {})).unwrap();
+    assert_eq!(fresh["reused"]["data"], false);
+    assert_eq!(Model::from_json(moved["model"].as_str().unwrap()).unwrap(), Model::from_json(fresh["model"].as_str().unwrap()).unwrap());
+}
+
+#[wasm_bindgen_test]
 fn score_requests_give_the_search_row_and_the_model() {
     let cfg = r#"{"scenario":"walls","tau":2,"observables":4,"dilation":2,"samples":3000,"seed":1,"method":"cck"}"#;
     let text = format!(r#"{{"type":"score","id":7,"config":{cfg},"trials":5}}"#);

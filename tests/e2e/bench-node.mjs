@@ -10,16 +10,24 @@ import { initSync, handle_request } from '../../web/pkg/cck_lab.js';
 const wasm = initSync({ module: readFileSync(new URL('../../web/pkg/cck_lab_bg.wasm', import.meta.url)) });
 const mib = () => (wasm.memory.buffer.byteLength / 2 ** 20).toFixed(1);
 for (const seed of [2, 3, 4, 5, 6]) {
-  const req = JSON.stringify({ type: 'train', id: seed, config: { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 50000, seed, method: 'cck' } });
+  const req = JSON.stringify({ type: 'train', id: seed, fresh: true, config: { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 50000, seed, method: 'cck' } });
   const out = JSON.parse(handle_request(req, () => performance.now(), () => {}));
   if (out.type !== 'trained') throw new Error(out.message);
   const t = out.times;
   console.log(`seed=${seed} data ${t.data_ms.toFixed(1)} ms · k-means++ ${t.centers_ms.toFixed(1)} ms (${out.kmeans_iterations} iterations) · fit ${t.fit_ms.toFixed(1)} ms · DARE ${t.lqr_ms.toFixed(1)} ms · total ${t.total_ms.toFixed(1)} ms`);
 }
+// Moving ε alone: the core keeps the last job's data and centres (seed 6 above).
+for (const dilation of [1.0, 1.2, 1.3, 1.4, 1.5]) {
+  const req = JSON.stringify({ type: 'train', id: 100, config: { scenario: 'walls-spring', tau: 2, observables: 9, dilation, samples: 50000, seed: 6, method: 'cck' } });
+  const out = JSON.parse(handle_request(req, () => performance.now(), () => {}));
+  if (out.type !== 'trained') throw new Error(out.message);
+  const t = out.times;
+  console.log(`ε=${dilation} (data, centres kept: ${out.reused.data}, ${out.reused.centers}) fit ${t.fit_ms.toFixed(1)} ms · DARE ${t.lqr_ms.toFixed(1)} ms · total ${t.total_ms.toFixed(1)} ms`);
+}
 console.log(`wasm memory after the paper's settings: ${mib()} MiB`);
 if (process.argv.includes('--large')) {
   for (const seed of [1, 2]) {
-    const req = JSON.stringify({ type: 'train', id: seed, config: { scenario: 'walls-spring', tau: 2, observables: 50, dilation: 1.1, samples: 500000, seed, method: 'cck' } });
+    const req = JSON.stringify({ type: 'train', id: seed, fresh: true, config: { scenario: 'walls-spring', tau: 2, observables: 50, dilation: 1.1, samples: 500000, seed, method: 'cck' } });
     const at = {};
     const t0 = performance.now();
     const out = JSON.parse(handle_request(req, () => performance.now(), (stage) => { at[stage] = performance.now(); }));

@@ -3,7 +3,8 @@
 //   cargo xtask serve --port 8793 &   then   BASE_URL=http://127.0.0.1:8793/ node tests/e2e/bench-stages.mjs
 // It opens index.html (same origin, so a module Worker of js/worker.js may start), starts its own
 // worker beside the page's and sends it the worker protocol's {"type":"train",…} requests:
-// the paper's settings (walls-spring, T = 2, M = 9, ε = 1.1, N = 50 000) REPS times, then N = 500 000
+// the paper's settings (walls-spring, T = 2, M = 9, ε = 1.1, N = 50 000) REPS times, ε alone moved
+// seven times (the worker keeps data and centres), then N = 500 000
 // with M = 50 (where the DARE finds no stabilizing gain: the worker's progress stamps give the
 // stages before it). It prints, per setting, the median of the stage times the worker measures with
 // performance.now around pipeline::train (data, k-means++, fit, DARE, total), the round trip seen
@@ -19,9 +20,12 @@ const REPS = Number(process.env.REPS ?? 5);
 const args = ['--no-sandbox', '--disable-background-networking', '--disable-component-update', '--disable-sync',
   '--no-first-run', '--disable-quic', '--disable-dev-shm-usage', '--hide-scrollbars', '--use-angle=swiftshader'];
 const paper = { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 50000, seed: 1, method: 'cck' };
+// `fresh`: every stage recomputed (the whole retrain); without it the worker keeps the data and
+// centres of its last job, so the ε rows (moving the ε slider) cost the fit and the DARE only.
 const settings = [
-  { name: 'paper (N = 50 000, M = 9)', config: paper, reps: REPS },
-  { name: 'N = 500 000, M = 50', config: { ...paper, samples: 500000, observables: 50 }, reps: 2 },
+  { name: 'paper (N = 50 000, M = 9), whole retrain', config: paper, reps: REPS, fresh: true },
+  { name: 'paper, ε slider (data and centres kept)', configs: [1.0, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7].map((dilation) => ({ ...paper, dilation })), fresh: false },
+  { name: 'N = 500 000, M = 50, whole retrain', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true },
 ];
 
 const dir = mkdtempSync(join(tmpdir(), 'cck-bench-stages-'));
@@ -34,7 +38,7 @@ try {
   const results = await page.evaluate(async (settings) => {
     const worker = new Worker('js/worker.js', { type: 'module' });
     let id = 0;
-    const job = (config) => new Promise((resolve) => {
+    const job = (config, fresh) => new Promise((resolve) => {
       const my = ++id;
       const t0 = performance.now();
       let reply = null;
@@ -49,12 +53,14 @@ try {
         }
         if (m.type === 'memory' && reply) resolve({ ...reply, wasm_bytes: m.bytes });
       };
-      worker.postMessage(JSON.stringify({ type: 'train', id: my, config }));
+      worker.postMessage(JSON.stringify({ type: 'train', id: my, config, fresh }));
     });
     const out = [];
     for (const s of settings) {
       const runs = [];
-      for (let r = 0; r < s.reps; r++) runs.push(await job(s.config));
+      const configs = s.configs ?? Array.from({ length: s.reps }, () => s.config);
+      if (!s.fresh) await job(configs[0], true); // the job whose data and centres the row keeps
+      for (const c of configs) runs.push(await job(c, s.fresh));
       out.push({ name: s.name, runs });
     }
     worker.terminate();

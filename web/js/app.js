@@ -375,7 +375,8 @@ export class LabApp {
         const warn = Array.isArray(msg.warnings) && msg.warnings.length ? ` · note: ${msg.warnings.join('; ')}` : '';
         this.setStatus(`${describe(cfg)} · trained in ${Math.round(t.total_ms)} ms · LQR ok${warn}`, false);
         this.status.setAttribute('data-warnings', String(msg.warnings?.length ?? 0));
-        this.progress.textContent = `data ${Math.round(t.data_ms)} ms · centres ${Math.round(t.centers_ms)} ms · fit ${Math.round(t.fit_ms)} ms · DARE ${Math.round(t.lqr_ms)} ms · worker round trip ${Math.round(performance.now() - this.job.start)} ms · ρ(A−BK) = ${fmt(msg.radius, 4)}`;
+        const ms = (v, kept) => (kept ? 'kept' : `${Math.round(v)} ms`);
+        this.progress.textContent = `data ${ms(t.data_ms, msg.reused?.data)} · centres ${ms(t.centers_ms, msg.reused?.centers)} · fit ${Math.round(t.fit_ms)} ms · DARE ${Math.round(t.lqr_ms)} ms · worker round trip ${Math.round(performance.now() - this.job.start)} ms · ρ(A−BK) = ${fmt(msg.radius, 4)}`;
         this.modelChanged();
       } catch (e) {
         this.fail(cfg, 'worker', e?.message ?? String(e));

@@ -1,5 +1,7 @@
 // The retrain worker: the same wasm core as the page, one job at a time. Protocol (JSON strings):
-//   page → worker  {"type":"train","id":n,"config":{scenario,tau,observables,dilation,samples,seed,method}}
+//   page → worker  {"type":"train","id":n,"config":{scenario,tau,observables,dilation,samples,seed,method},"fresh":bool?}
+//                  (the worker keeps its last data and centres and reuses them when only ε, the kernel, the
+//                  ridge or the centring changed; "fresh": true recomputes every stage)
 //   worker → page  {"type":"progress","id":n,"stage":"data|centres|fit|lqr","t":ms}
 //                  {"type":"trained","id":n,"model":"<model JSON>","times":{…},"radius":ρ,…}
 //                  {"type":"failed","id":n,"stage":"config|centres|fit|lqr|worker","message":"…"}
