@@ -232,24 +232,73 @@ mod simd {
 
 /// Points per parallel task of the seeding's distance update.
 const SEED_CHUNK: usize = 16384;
+/// Points per partial sum of the seeding's D² weights (a multiple of 4, dividing SEED_CHUNK).
+const SEED_BLOCK: usize = 1024;
 
-/// k-means++ seeding: first centre uniform, then each with probability ∝ D².
+/// Lowers each D² weight to the squared distance to the new centre `c` (element-wise minima:
+/// exact, so the chunks may run in parallel) and returns the weights' sums per `SEED_BLOCK`
+/// points, each with four partial sums by index mod 4 (a fixed order: the same bits on every
+/// platform and thread count). The data come as columns so the loop vectorises over points.
+fn seed_update(cols: &[Vec<f64>], c: &[f64], d2: &mut [f64]) -> Vec<f64> {
+    let parts = crate::par::map_mut(&mut d2.chunks_mut(SEED_CHUNK).collect::<Vec<_>>(), |ci, w| {
+        let lo = ci * SEED_CHUNK;
+        for (b, wb) in w.chunks_mut(SEED_BLOCK).enumerate() {
+            let at = lo + b * SEED_BLOCK;
+            let mut buf = [0.0f64; SEED_BLOCK];
+            let s = &mut buf[..wb.len()];
+            for (j, col) in cols.iter().enumerate() {
+                let cj = c[j];
+                for (si, &x) in s.iter_mut().zip(&col[at..at + wb.len()]) {
+                    let e = x - cj;
+                    *si += e * e;
+                }
+            }
+            for (wi, si) in wb.iter_mut().zip(s.iter()) {
+                *wi = wi.min(*si);
+            }
+        }
+        w.chunks(SEED_BLOCK).map(block_sum).collect::<Vec<f64>>()
+    });
+    parts.concat()
+}
+
+/// The sum of a block of weights: four partial sums by index mod 4, then the tail.
+#[inline(always)]
+fn block_sum(w: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let quads = w.chunks_exact(4);
+    let tail: f64 = quads.remainder().iter().sum();
+    for q in quads {
+        for l in 0..4 {
+            acc[l] += q[l];
+        }
+    }
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + tail
+}
+
+/// k-means++ seeding: first centre uniform, then each with probability ∝ D². The pick walks
+/// the block sums to the block where the running total reaches the target, then that block's
+/// weights one by one.
 fn seed_pp<const D: usize>(data: &[f64], d: usize, k: usize, rng: &mut MatlabRng) -> Vec<f64> {
     let n = data.len() / d;
+    let cols: Vec<Vec<f64>> = (0..d).map(|j| data.iter().skip(j).step_by(d).copied().collect()).collect();
     let mut centers = Vec::with_capacity(k * d);
     let first = rng.index(n);
     centers.extend_from_slice(&data[first * d..(first + 1) * d]);
-    let mut d2: Vec<f64> = data
-        .chunks_exact(d)
-        .map(|x| sqdist_n::<D>(x, &centers[..d]))
-        .collect();
+    let mut d2 = vec![f64::INFINITY; n];
+    let mut sums = seed_update(&cols, &centers[..d], &mut d2);
     for _ in 1..k {
-        let total: f64 = d2.iter().sum();
+        let total: f64 = sums.iter().sum();
         let pick = if total > 0.0 {
             let target = rng.rand() * total;
             let mut acc = 0.0;
+            let mut b = 0;
+            while b + 1 < sums.len() && acc + sums[b] < target {
+                acc += sums[b];
+                b += 1;
+            }
             let mut pick = n - 1;
-            for (i, &w) in d2.iter().enumerate() {
+            for (i, &w) in d2.iter().enumerate().skip(b * SEED_BLOCK) {
                 acc += w;
                 if acc >= target && w > 0.0 {
                     pick = i;
@@ -261,15 +310,10 @@ fn seed_pp<const D: usize>(data: &[f64], d: usize, k: usize, rng: &mut MatlabRng
             rng.index(n) // all points coincide with a centre already
         };
         let c = data[pick * d..(pick + 1) * d].to_vec();
-        // Element-wise minima: exact, so the chunks may run in parallel.
-        crate::par::map_mut(&mut d2.chunks_mut(SEED_CHUNK).collect::<Vec<_>>(), |ci, w| {
-            let xs = &data[ci * SEED_CHUNK * d..];
-            for (x, w) in xs.chunks_exact(d).zip(w.iter_mut()) {
-                *w = w.min(sqdist_n::<D>(x, &c));
-            }
-        });
+        sums = seed_update(&cols, &c, &mut d2);
         centers.extend_from_slice(&c);
     }
+    let _ = D;
     centers
 }
 
