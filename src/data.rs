@@ -75,24 +75,46 @@ impl Pairs {
     }
 }
 
+/// Samples per block of the data stage: the draws of a block are made (in stream order) while
+/// earlier blocks are stepped on the other cores.
+const BLOCK: usize = 2048;
+
 /// N passive pairs: z0 drawn from `ranges`, `X_tp1 = z0 + Δt·f(z0, 0)` (SPEC §5.1).
 pub fn passive_pairs(p: &Params, integrator: Integrator, dt: f64, ranges: &DataRanges, n: usize, rng: &mut MatlabRng) -> Pairs {
-    // The draws are sequential (one RNG stream, as MATLAB's); the plant steps are independent.
-    let x_t: Vec<State> = (0..n).map(|_| ranges.sample(rng)).collect();
-    let x_tp1 = step_all(p, integrator, dt, &x_t, None);
+    // The draws are sequential (one RNG stream, as MATLAB's), straight into the rows; the
+    // plant steps are independent.
+    let mut x_t = vec![[0.0; 5]; n];
+    let mut x_tp1 = vec![[0.0; 5]; n];
+    let mut rows = x_t.chunks_mut(BLOCK).zip(x_tp1.chunks_mut(BLOCK));
+    crate::par::pipeline(
+        n.div_ceil(BLOCK),
+        |_| {
+            let (z, out) = rows.next().expect("one block per index");
+            rng.fill(z.as_flattened_mut());
+            z.iter_mut().for_each(|z| ranges.scale(z));
+            (&*z, out)
+        },
+        |_, (z, out)| step_rows(p, integrator, dt, z, None, out),
+    );
     Pairs { x_t, x_tp1, u: vec![0.0; n] }
 }
 
-/// One plant step from every state (in parallel chunks natively; the order of the results
-/// does not depend on the threads).
-fn step_all(p: &Params, integrator: Integrator, dt: f64, z: &[State], u: Option<&[f64]>) -> Vec<State> {
-    const CHUNK: usize = 8192;
-    let idx: Vec<usize> = (0..z.len().div_ceil(CHUNK)).collect();
-    crate::par::map(&idx, |&c| {
-        let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(z.len()));
-        (lo..hi).map(|i| step(p, &z[i], u.map_or(0.0, |u| u[i]), dt, integrator)).collect::<Vec<_>>()
-    })
-    .concat()
+/// `out[i]` = one step from `z[i]` with command `u[i]` (0 without `u`).
+#[inline]
+fn step_rows(p: &Params, integrator: Integrator, dt: f64, z: &[State], u: Option<&[f64]>, out: &mut [State]) {
+    for (i, (o, z)) in out.iter_mut().zip(z).enumerate() {
+        *o = step(p, z, u.map_or(0.0, |u| u[i]), dt, integrator);
+    }
+}
+
+impl DataRanges {
+    /// Maps five `rand` draws to a state, as [`sample`](Self::sample) does.
+    #[inline]
+    fn scale(&self, r: &mut State) {
+        for (v, (lo, hi)) in r.iter_mut().zip(self.0) {
+            *v = lo + (hi - lo) * *v;
+        }
+    }
 }
 
 /// Data for DMDc (SPEC §5.2): each z0 gives a passive pair (u = 0) and an actuated one with
@@ -106,19 +128,38 @@ pub fn actuated_pairs(
     n: usize,
     rng: &mut MatlabRng,
 ) -> Pairs {
-    let mut z = Vec::with_capacity(n);
-    let mut u = Vec::with_capacity(n);
-    for _ in 0..n {
-        z.push(ranges.sample(rng));
-        u.push(rng.uniform(u_range.0, u_range.1));
-    }
-    let mut x_tp1 = step_all(p, integrator, dt, &z, None);
-    x_tp1.extend(step_all(p, integrator, dt, &z, Some(&u)));
-    let mut x_t = z.clone();
-    x_t.extend(z);
-    let mut all_u = vec![0.0; n];
-    all_u.extend(u);
-    Pairs { x_t, x_tp1, u: all_u }
+    let mut x_t = vec![[0.0; 5]; 2 * n];
+    let mut x_tp1 = vec![[0.0; 5]; 2 * n];
+    let mut u = vec![0.0; 2 * n];
+    let (z0, z1) = x_t.split_at_mut(n);
+    let (x0, x1) = x_tp1.split_at_mut(n);
+    let mut rows = z0
+        .chunks_mut(BLOCK)
+        .zip(z1.chunks_mut(BLOCK))
+        .zip(x0.chunks_mut(BLOCK).zip(x1.chunks_mut(BLOCK)))
+        .zip(u[n..].chunks_mut(BLOCK));
+    // Six draws a sample: z0, then u.
+    let mut draws = vec![0.0; 6 * BLOCK];
+    crate::par::pipeline(
+        n.div_ceil(BLOCK),
+        |_| {
+            let (((z, copy), out), u) = rows.next().expect("one block per index");
+            let d = &mut draws[..6 * z.len()];
+            rng.fill(d);
+            for ((z, u), d) in z.iter_mut().zip(u.iter_mut()).zip(d.chunks_exact(6)) {
+                *z = [d[0], d[1], d[2], d[3], d[4]];
+                ranges.scale(z);
+                *u = u_range.0 + (u_range.1 - u_range.0) * d[5];
+            }
+            (&*z, copy, out, &*u)
+        },
+        |_, (z, copy, (passive, actuated), u)| {
+            copy.copy_from_slice(z);
+            step_rows(p, integrator, dt, z, None, passive);
+            step_rows(p, integrator, dt, z, Some(u), actuated);
+        },
+    );
+    Pairs { x_t, x_tp1, u }
 }
 
 /// Column names of a pairs CSV (as `regression_canonical_data.csv`).
@@ -234,6 +275,47 @@ mod tests {
         let c = DataRanges::paper(&Params::scenario(Scenario::Canonical, 2.0));
         let d = passive_pairs(&p, Integrator::Euler, DT, &c, 10, &mut MatlabRng::new(3));
         assert!(d.x_t.iter().all(|z| z[0] == 0.0));
+    }
+
+    /// The block-wise, pipelined generation equals the plain loop (draw z0 [and u], step) bit for
+    /// bit, across block and twist boundaries and for both integrators.
+    #[test]
+    fn pairs_equal_a_sequential_loop_bit_for_bit() {
+        let p = Params::scenario(Scenario::WallsSpring, 2.0);
+        let r = DataRanges::paper(&p);
+        let bits = |v: &[State]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for (n, integrator) in [(0, Integrator::Euler), (1, Integrator::Euler), (2049, Integrator::Rk4), (5000, Integrator::Euler)] {
+            let mut rng = MatlabRng::new(11);
+            let (mut z, mut z1, mut za, mut us) = (vec![], vec![], vec![], vec![]);
+            for _ in 0..n {
+                let s = r.sample(&mut rng);
+                z.push(s);
+                z1.push(step(&p, &s, 0.0, DT, integrator));
+            }
+            let d = passive_pairs(&p, integrator, DT, &r, n, &mut MatlabRng::new(11));
+            assert_eq!((bits(&d.x_t), bits(&d.x_tp1)), (bits(&z), bits(&z1)), "passive n = {n}");
+            assert_eq!(d.u, vec![0.0; n]);
+            let mut after = MatlabRng::new(11);
+            let _ = passive_pairs(&p, integrator, DT, &r, n, &mut after);
+            assert_eq!(after.rand(), rng.rand(), "the stream continues where the loop's does");
+
+            let mut rng = MatlabRng::new(11);
+            let (mut z, mut z1) = (vec![], vec![]);
+            for _ in 0..n {
+                let s = r.sample(&mut rng);
+                let u = rng.uniform(-5.0, 5.0);
+                z.push(s);
+                z1.push(step(&p, &s, 0.0, DT, integrator));
+                za.push(step(&p, &s, u, DT, integrator));
+                us.push(u);
+            }
+            let mut after = MatlabRng::new(11);
+            let d = actuated_pairs(&p, integrator, DT, &r, (-5.0, 5.0), n, &mut after);
+            assert_eq!(bits(&d.x_t), bits(&[z.clone(), z].concat()), "actuated n = {n}");
+            assert_eq!(bits(&d.x_tp1), bits(&[z1, za].concat()), "actuated n = {n}");
+            assert_eq!(d.u, [vec![0.0; n], us].concat());
+            assert_eq!(after.rand(), rng.rand());
+        }
     }
 
     #[test]

@@ -24,7 +24,8 @@ pub fn exp(x: f64) -> f64 {
 /// vectorises; otherwise it falls back to the scalar function.
 #[inline(always)]
 pub fn exp_in_place(v: &mut [f64]) {
-    if v.iter().all(|&x| x > -708.0 && x < 709.0) {
+    // A fold, not `all`: without the early exit the range test vectorises too.
+    if v.iter().fold(true, |ok, &x| ok & (x > -708.0) & (x < 709.0)) {
         v.iter_mut().for_each(|x| *x = exp_kernel(*x));
     } else {
         v.iter_mut().for_each(|x| *x = exp(*x));

@@ -23,3 +23,27 @@ pub fn map_mut<T: Send, R: Send>(items: &mut [T], f: impl Fn(usize, &mut T) -> R
 pub fn map_mut<T: Send, R: Send>(items: &mut [T], f: impl Fn(usize, &mut T) -> R + Sync + Send) -> Vec<R> {
     items.iter_mut().enumerate().map(|(i, x)| f(i, x)).collect()
 }
+
+/// Runs `produce(0)`, `produce(1)`, … `produce(n − 1)` in order on one thread and hands each
+/// result to `consume(index, item)`, which natively runs on the other cores while the next
+/// items are produced (rayon tasks); sequential in wasm. For a sequential source (one RNG
+/// stream) feeding independent work: the results cannot depend on the threads as long as
+/// `consume` only writes what its item owns.
+#[cfg(not(target_arch = "wasm32"))]
+pub fn pipeline<T: Send>(n: usize, mut produce: impl FnMut(usize) -> T + Send, consume: impl Fn(usize, T) + Sync) {
+    let consume = &consume;
+    rayon::scope(|s| {
+        for i in 0..n {
+            let item = produce(i);
+            s.spawn(move |_| consume(i, item));
+        }
+    });
+}
+
+#[cfg(target_arch = "wasm32")]
+pub fn pipeline<T: Send>(n: usize, mut produce: impl FnMut(usize) -> T + Send, consume: impl Fn(usize, T) + Sync) {
+    for i in 0..n {
+        let item = produce(i);
+        consume(i, item);
+    }
+}

@@ -308,6 +308,47 @@ mod tests {
         assert_eq!(z1[0], z[0] + DT * z[2]);
     }
 
+    /// The vector field takes sin θ and cos θ from one `libm::sincos`: it must give exactly
+    /// the bits of separate `libm::sin` and `libm::cos` (both are fdlibm's kernels after the
+    /// same reduction; for 2^-27·√2 ≤ |x| < 2^-26 sincos evaluates the kernel where sin
+    /// returns x, and the kernel rounds to x there).
+    #[test]
+    fn sincos_gives_the_bits_of_sin_and_cos() {
+        let check = |x: f64| {
+            let (s, c) = libm::sincos(x);
+            assert_eq!(s.to_bits(), libm::sin(x).to_bits(), "sin {x:e}");
+            assert_eq!(c.to_bits(), libm::cos(x).to_bits(), "cos {x:e}");
+        };
+        for i in -2_000_000..2_000_000 {
+            check(i as f64 * 5e-6);
+        }
+        // Random bit patterns: every exponent, so huge |x| (Payne–Hanek reduction) and tiny.
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..1_000_000 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            check(f64::from_bits(s));
+        }
+        // Where sincos and sin branch differently, and the reduction's boundaries.
+        let (lo, hi) = (f64::from_bits(0x3e46_a09e_0000_0000), f64::from_bits(0x3e50_0000_0000_0000));
+        for i in 0..=100_000 {
+            let x = lo + (hi - lo) * i as f64 / 1e5;
+            check(x);
+            check(-x);
+        }
+        for k in -1000..1000 {
+            let x = k as f64 * std::f64::consts::FRAC_PI_4;
+            for d in -4i64..=4 {
+                check(f64::from_bits((x.to_bits() as i64 + d) as u64));
+            }
+        }
+        for x in [0.0, -0.0, 5e-324, -5e-324, f64::MIN_POSITIVE, f64::MAX, f64::MIN, f64::INFINITY, f64::NEG_INFINITY] {
+            check(x);
+        }
+        assert!(libm::sincos(f64::NAN).0.is_nan() && libm::sincos(f64::NAN).1.is_nan());
+    }
+
     #[test]
     fn walls_push_the_tip_back() {
         let p = Params::scenario(Scenario::Walls, 2.0);

@@ -15,6 +15,24 @@ const MATRIX_A: u32 = 0x9908_b0df;
 const UPPER_MASK: u32 = 0x8000_0000;
 const LOWER_MASK: u32 = 0x7fff_ffff;
 
+/// MT19937's output tempering.
+#[inline(always)]
+fn temper(mut y: u32) -> u32 {
+    y ^= y >> 11;
+    y ^= (y << 7) & 0x9d2c_5680;
+    y ^= (y << 15) & 0xefc6_0000;
+    y ^ (y >> 18)
+}
+
+/// MATLAB's 53-bit double from two outputs. a·2^26 + b < 2^53 is exact, so the product by 2^-53
+/// equals the reference's division by 2^53.
+#[inline(always)]
+fn to_unit(a: u32, b: u32) -> f64 {
+    let a = (a >> 5) as f64;
+    let b = (b >> 6) as f64;
+    (a * 67_108_864.0 + b) * (1.0 / 9_007_199_254_740_992.0)
+}
+
 /// Mersenne Twister MT19937 with MATLAB's seeding and `rand` (SPEC §4).
 #[derive(Clone)]
 pub struct MatlabRng {
@@ -36,34 +54,72 @@ impl MatlabRng {
         MatlabRng { mt, mti: N }
     }
 
+    /// Regenerates the 624-word state. The reference's `(kk + 1) % N` loop split into its three
+    /// ranges, with the branch on the low bit made a mask: the same words, and the loops vectorise.
     fn twist(&mut self) {
-        let mag = |y: u32| if y & 1 == 0 { 0 } else { MATRIX_A };
-        for kk in 0..N {
-            let y = (self.mt[kk] & UPPER_MASK) | (self.mt[(kk + 1) % N] & LOWER_MASK);
-            self.mt[kk] = self.mt[(kk + M) % N] ^ (y >> 1) ^ mag(y);
+        #[inline(always)]
+        fn next(a: u32, b: u32, far: u32) -> u32 {
+            let y = (a & UPPER_MASK) | (b & LOWER_MASK);
+            far ^ (y >> 1) ^ ((y & 1).wrapping_neg() & MATRIX_A)
         }
+        let mt = &mut self.mt;
+        for kk in 0..N - M {
+            mt[kk] = next(mt[kk], mt[kk + 1], mt[kk + M]);
+        }
+        // mt[kk + M − N] was written 227 iterations earlier: a dependence distance the vectoriser allows.
+        for kk in N - M..N - 1 {
+            mt[kk] = next(mt[kk], mt[kk + 1], mt[kk + M - N]);
+        }
+        mt[N - 1] = next(mt[N - 1], mt[0], mt[M - 1]);
         self.mti = 0;
     }
 
     /// `genrand_int32`: the next tempered 32-bit output.
+    #[inline]
     pub fn next_u32(&mut self) -> u32 {
         if self.mti >= N {
             self.twist();
         }
-        let mut y = self.mt[self.mti];
+        let y = self.mt[self.mti];
         self.mti += 1;
-        y ^= y >> 11;
-        y ^= (y << 7) & 0x9d2c_5680;
-        y ^= (y << 15) & 0xefc6_0000;
-        y ^= y >> 18;
-        y
+        temper(y)
     }
 
     /// MATLAB `rand`: `(a·2^26 + b) / 2^53` with a = u32 >> 5, b = u32 >> 6, in (0, 1).
+    #[inline]
     pub fn rand(&mut self) -> f64 {
-        let a = (self.next_u32() >> 5) as f64;
-        let b = (self.next_u32() >> 6) as f64;
-        (a * 67_108_864.0 + b) / 9_007_199_254_740_992.0
+        let a = self.next_u32();
+        let b = self.next_u32();
+        to_unit(a, b)
+    }
+
+    /// Fills `out` with successive [`rand`](Self::rand) draws (the same values in the same order),
+    /// a state block at a time: the tempering and conversion loop vectorises.
+    pub fn fill(&mut self, out: &mut [f64]) {
+        let mut i = 0;
+        while i < out.len() {
+            if self.mti >= N {
+                self.twist();
+            }
+            let k = ((N - self.mti) / 2).min(out.len() - i);
+            if k == 0 {
+                // One word left before a twist (only after an odd number of `next_u32`).
+                out[i] = self.rand();
+                i += 1;
+                continue;
+            }
+            // Temper first (four lanes wide), then pair up: faster than tempering by pairs.
+            let mut t = [0u32; N];
+            let t = &mut t[..2 * k];
+            for (t, &w) in t.iter_mut().zip(&self.mt[self.mti..self.mti + 2 * k]) {
+                *t = temper(w);
+            }
+            for (o, w) in out[i..i + k].iter_mut().zip(t.chunks_exact(2)) {
+                *o = to_unit(w[0], w[1]);
+            }
+            self.mti += 2 * k;
+            i += k;
+        }
     }
 
     /// `lo + (hi − lo)·rand`, a uniform draw on (lo, hi); consumes one `rand` even when lo = hi.
@@ -196,6 +252,56 @@ mod tests {
             let mut r = MatlabRng::new(seed);
             for &w in want {
                 assert_eq!(r.rand(), w, "seed {seed}");
+            }
+        }
+    }
+
+    /// mt19937ar as published (modulo-indexed twist, tempering per output).
+    fn reference_u32s(seed: u32, count: usize) -> Vec<u32> {
+        let mut mt = MatlabRng::new(seed).mt;
+        let mut out = Vec::with_capacity(count);
+        let mut mti = N;
+        while out.len() < count {
+            if mti >= N {
+                for kk in 0..N {
+                    let y = (mt[kk] & UPPER_MASK) | (mt[(kk + 1) % N] & LOWER_MASK);
+                    mt[kk] = mt[(kk + M) % N] ^ (y >> 1) ^ if y & 1 == 0 { 0 } else { MATRIX_A };
+                }
+                mti = 0;
+            }
+            let mut y = mt[mti];
+            mti += 1;
+            y ^= y >> 11;
+            y ^= (y << 7) & 0x9d2c_5680;
+            y ^= (y << 15) & 0xefc6_0000;
+            y ^= y >> 18;
+            out.push(y);
+        }
+        out
+    }
+
+    #[test]
+    fn twist_and_fill_match_the_reference_generator() {
+        let want = reference_u32s(5489, 624 * 7 + 5);
+        let mut r = MatlabRng::new(0);
+        assert!(want.iter().all(|&w| r.next_u32() == w));
+        let unit = |a: u32, b: u32| ((a >> 5) as f64 * 67_108_864.0 + (b >> 6) as f64) / 9_007_199_254_740_992.0;
+        // fill = successive rand, whatever the slice lengths and an odd word offset (a block
+        // then straddles the twist).
+        for skip in [0, 1] {
+            let mut r = MatlabRng::new(0);
+            for _ in 0..skip {
+                r.next_u32();
+            }
+            let mut got = Vec::new();
+            for len in [0, 1, 311, 312, 313, 1000, 7] {
+                let mut v = vec![0.0; len];
+                r.fill(&mut v);
+                got.extend(v);
+            }
+            let w = &want[skip..];
+            for (i, g) in got.iter().enumerate() {
+                assert_eq!(g.to_bits(), unit(w[2 * i], w[2 * i + 1]).to_bits(), "skip {skip}, draw {i}");
             }
         }
     }
