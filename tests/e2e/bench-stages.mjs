@@ -35,8 +35,8 @@ try {
   await page.goto(`${BASE}index.html`, { waitUntil: 'load' });
   // Let the page's own first retrain finish so that the two workers do not share the CPU.
   await page.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: 300000 });
-  const results = await page.evaluate(async (settings) => {
-    const worker = new Worker('js/worker.js', { type: 'module' });
+  const results = await page.evaluate(async ({ settings, paper }) => {
+    let worker = new Worker('js/worker.js', { type: 'module' });
     let id = 0;
     const job = (config, fresh) => new Promise((resolve) => {
       const my = ++id;
@@ -64,9 +64,22 @@ try {
       out.push({ name: s.name, runs });
     }
     worker.terminate();
+    // The first job of a new worker (as after a cancelled stale job): compiling the core itself,
+    // or given the page's compiled core (js/wasm.js startWorker, what the page does).
+    const { startWorker } = await import('./js/wasm.js');
+    for (const [name, make] of [['first job of a new worker that compiles the core itself', () => new Worker('js/worker.js', { type: 'module' })],
+      ['first job of a new worker given the page\'s compiled core', () => startWorker()]]) {
+      const runs = [];
+      for (let r = 0; r < 3; r++) {
+        worker = make();
+        runs.push(await job(paper, true));
+        worker.terminate();
+      }
+      out.push({ name, runs });
+    }
     const heap = performance.memory ? performance.memory.usedJSHeapSize : null;
     return { out, heap };
-  }, settings);
+  }, { settings, paper });
   const med = (v) => { const s = v.filter((x) => typeof x === 'number').sort((a, b) => a - b); return s.length ? s[(s.length - 1) >> 1] : NaN; };
   for (const { name, runs } of results.out) {
     const t = (k) => med(runs.map((r) => r.times?.[k])).toFixed(1);

@@ -1,17 +1,14 @@
 // One lab: canvas, controls, plots, retrain worker. Used by the <cck-lab> element (cck-lab.js),
 // in full mode on index.html and in compact mode when embedded. Data flows one way:
 // controls → worker (retrain) → model → simulation (wasm) → renderer and plots.
-import init, { Lab, create_renderer, last_panic, debug_panic } from '../pkg/cck_lab.js';
+import { Lab, create_renderer, last_panic, debug_panic } from '../pkg/cck_lab.js';
 import { DEFAULTS, LIMITS, SCENARIOS, METHODS, PRESETS, parseConfig, toQuery, trainConfig, fmt } from './config.js';
 import { drawSeries, drawEigen, drawPrediction } from './plots.js';
 import { SearchPanel } from './search.js';
 import { el } from './dom.js';
+import { loadWasm, startWorker } from './wasm.js';
 
-let wasmReady = null;
-export function loadWasm() {
-  if (!wasmReady) wasmReady = init();
-  return wasmReady;
-}
+export { loadWasm };
 
 const DT = 0.01;
 const PRED_STEPS = 200;
@@ -289,7 +286,7 @@ export class LabApp {
   }
 
   spawnWorker() {
-    const w = new Worker(new URL('./worker.js', import.meta.url), { type: 'module' });
+    const w = startWorker();
     // Events of a worker already replaced (terminated as stale or dead) are ignored.
     w.onmessage = (ev) => { if (w === this.worker) this.onWorkerMessage(ev.data); };
     w.onerror = (ev) => {

@@ -11,6 +11,7 @@
 // for one T, scenario and method); stop and cancel terminate the workers.
 import { LIMITS, SCENARIOS, METHODS, fmt } from './config.js';
 import { el } from './dom.js';
+import { startWorker } from './wasm.js';
 
 export const SEARCH_LIMITS = Object.freeze({
   observables: { min: LIMITS.observables.min, max: LIMITS.observables.max },
@@ -218,7 +219,7 @@ export class SearchPanel {
 
   spawn(index) {
     const slot = { index, worker: null, job: null };
-    const w = new Worker(new URL('./worker.js', import.meta.url), { type: 'module' });
+    const w = startWorker();
     w.onmessage = (ev) => this.onMessage(slot, ev.data);
     w.onerror = (ev) => { ev.preventDefault?.(); this.onWorkerDied(slot, ev.message || 'the worker could not start'); };
     slot.worker = w;

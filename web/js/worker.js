@@ -1,5 +1,6 @@
 // The retrain worker: the same wasm core as the page, one job at a time. Protocol (JSON strings):
-//   page → worker  {"type":"train","id":n,"config":{scenario,tau,observables,dilation,samples,seed,method},"fresh":bool?}
+//   page → worker  {type: 'module', module: WebAssembly.Module}  (first, not JSON: the page's compiled core)
+//                  {"type":"train","id":n,"config":{scenario,tau,observables,dilation,samples,seed,method},"fresh":bool?}
 //                  (the worker keeps its last data and centres and reuses them when only ε, the kernel, the
 //                  ridge or the centring changed; "fresh": true recomputes every stage)
 //   worker → page  {"type":"progress","id":n,"stage":"data|centres|fit|lqr","t":ms}
@@ -12,9 +13,20 @@
 import init, { handle_request, last_panic } from '../pkg/cck_lab.js';
 
 let wasm = null;
-const ready = init().then((w) => { wasm = w; return true; }, (e) => String(e));
+let ready = null;
+// The page sends its compiled core first ({type: 'module'}, js/wasm.js); without it the worker
+// fetches and compiles the core itself.
+function start(module) {
+  if (!ready) ready = init(module ? { module_or_path: module } : undefined).then((w) => { wasm = w; return true; }, (e) => String(e));
+  return ready;
+}
 
 self.onmessage = async (ev) => {
+  if (ev.data && typeof ev.data === 'object' && ev.data.type === 'module' && ev.data.module instanceof WebAssembly.Module) {
+    start(ev.data.module);
+    return;
+  }
+  start();
   const text = typeof ev.data === 'string' ? ev.data : JSON.stringify(ev.data);
   let id = 0, debug;
   try { const r = JSON.parse(text); id = r?.id ?? 0; debug = r?.debug; } catch (_) { /* handle_request reports it */ }

@@ -1,0 +1,37 @@
+// The wasm core, compiled once per page. Every worker the page starts (the retrain worker, the
+// search pool) gets the same compiled WebAssembly.Module by postMessage instead of fetching and
+// compiling the 2 MB module again: a restarted worker (after a stale job was cancelled) is ready
+// at once, and V8 shares the module's optimised code between the page and its workers.
+import init from '../pkg/cck_lab.js';
+
+let compiled = null;
+let ready = null;
+
+async function compile() {
+  const url = new URL('../pkg/cck_lab_bg.wasm', import.meta.url);
+  try {
+    return await WebAssembly.compileStreaming(fetch(url));
+  } catch (_) {
+    // A server that does not send application/wasm: compile from the bytes.
+    const r = await fetch(url);
+    if (!r.ok) throw new Error(`${url.pathname}: HTTP ${r.status}`);
+    return WebAssembly.compile(await r.arrayBuffer());
+  }
+}
+
+// Instantiates the core on the page (once); resolves to its exports.
+export function loadWasm() {
+  if (!ready) {
+    ready = compile().then((m) => { compiled = m; return init({ module_or_path: m }); });
+    ready.catch(() => { ready = null; });
+  }
+  return ready;
+}
+
+// Starts a worker of js/worker.js and hands it the compiled core (when the page has it; the
+// worker loads the core itself otherwise).
+export function startWorker() {
+  const w = new Worker(new URL('./worker.js', import.meta.url), { type: 'module' });
+  if (compiled) w.postMessage({ type: 'module', module: compiled });
+  return w;
+}
