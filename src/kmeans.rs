@@ -402,6 +402,9 @@ struct Pass<'a> {
     wide: bool,
 }
 
+/// Candidates below which a pass runs on one thread.
+const LIGHT_PASS: usize = 12_000;
+
 /// Absolute slack of the coarse wake times (the clocks' rounding is ~1e-13 at most).
 const WAKE_SLACK: f64 = 1e-9;
 
@@ -646,7 +649,14 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
         }
         g_last = g;
         let pass = Pass { data, d, centers: &centers, drift: &drift, drift_max, full, rebuild, batch: hamerly, wide };
-        let changed: usize = crate::par::map_mut(&mut chunks, |ci, ch| pass.run::<D>(ci, ch, wide)).into_iter().sum();
+        // A light pass (few candidates left) runs on this thread: waking the pool costs more
+        // than the pass. The chunks and their merge are the same either way.
+        let light = !full && rebuild.is_none() && chunks.iter().map(|c| c.cand.len()).sum::<usize>() < LIGHT_PASS;
+        let changed: usize = if light {
+            chunks.iter_mut().enumerate().map(|(ci, ch)| pass.run::<D>(ci, ch, wide)).sum()
+        } else {
+            crate::par::map_mut(&mut chunks, |ci, ch| pass.run::<D>(ci, ch, wide)).into_iter().sum()
+        };
         if changed == 0 {
             converged = true;
             break;
