@@ -291,7 +291,7 @@ struct TrainArgs {
     /// Maximum Lloyd iterations of k-means.
     #[arg(long, default_value_t = 100, value_parser = parse_count)]
     kmeans_max_iter: usize,
-    /// Cluster only the first N samples (0 = all, as the authors; the page uses 10000).
+    /// Cluster only the first N samples (0 = all, as the authors and the page).
     #[arg(long, default_value_t = 0)]
     kmeans_sample: usize,
     /// Centre the observables, g(v) − g(0), so that u = 0 at the origin (beyond the paper).
