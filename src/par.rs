@@ -47,3 +47,14 @@ pub fn pipeline<T: Send>(n: usize, mut produce: impl FnMut(usize) -> T + Send, c
         consume(i, item);
     }
 }
+
+/// The number of threads [`map`] runs on (1 in wasm).
+#[cfg(not(target_arch = "wasm32"))]
+pub fn threads() -> usize {
+    rayon::current_num_threads()
+}
+
+#[cfg(target_arch = "wasm32")]
+pub fn threads() -> usize {
+    1
+}

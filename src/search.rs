@@ -10,7 +10,7 @@ use crate::closed_loop::{closed_loop, run_batch, Controller, SimConfig};
 use crate::fit::FitMethod;
 use crate::metrics::{summarize, BatchSummary};
 use crate::model::Model;
-use crate::pipeline::{train, TrainConfig};
+use crate::pipeline::{train_reusing, Reuse, TrainConfig};
 use crate::plant::{Integrator, Params, Scenario, DT};
 use crate::rng::IcGenerator;
 use serde::{Deserialize, Serialize};
@@ -184,6 +184,12 @@ pub fn score(grid: &Grid, p: &Point) -> Row {
 /// [`score`], also returning the trained model (None when the training failed), for callers
 /// that use the point's controller (the browser's search panel loads a clicked cell's model).
 pub fn score_with_model(grid: &Grid, p: &Point) -> (Row, Option<Model>) {
+    score_reusing(grid, p, &mut Reuse::default())
+}
+
+/// [`score_with_model`], taking the training data and centres over from the previous point
+/// where only ε differs ([`Reuse`]: the same model as a fresh retrain).
+pub fn score_reusing(grid: &Grid, p: &Point, reuse: &mut Reuse) -> (Row, Option<Model>) {
     let cfg = grid.config(p);
     let base = |loss, error: Option<String>| Row {
         point: *p,
@@ -196,7 +202,7 @@ pub fn score_with_model(grid: &Grid, p: &Point) -> (Row, Option<Model>) {
         error,
         metrics: None,
     };
-    let trained = match train(&cfg, &|| 0.0, &mut |_| {}) {
+    let trained = match train_reusing(&cfg, reuse, &|| 0.0, &mut |_| {}) {
         Ok(t) => t,
         Err(e) => return (base(FAILED_LOSS, Some(e.to_string())), None),
     };
@@ -236,11 +242,44 @@ pub fn score_with_model(grid: &Grid, p: &Point) -> (Row, Option<Model>) {
     (row, Some(trained.model))
 }
 
-/// Scores the given points (all cores natively), in index order.
+/// Scores the given points (all cores natively), in the order given. Points that differ only
+/// in ε form one task, run one after the other, so that each after the first keeps the data
+/// and centres of the one before ([`Reuse`]); the rows are those of independent runs.
 pub fn run(grid: &Grid, indices: &[usize], on_point: &(dyn Fn() + Sync)) -> Vec<Row> {
-    crate::par::map(indices, |&i| {
-        let r = score(grid, &grid.point(i));
-        on_point();
-        r
-    })
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut at: std::collections::HashMap<(u64, usize, u32), usize> = std::collections::HashMap::new();
+    for (k, &i) in indices.iter().enumerate() {
+        let p = grid.point(i);
+        let g = *at.entry((p.tau.to_bits(), p.observables, p.seed)).or_insert_with(|| {
+            groups.push(Vec::new());
+            groups.len() - 1
+        });
+        groups[g].push(k);
+    }
+    // Keep every core busy: split the largest groups while there are fewer than two tasks a
+    // thread (the evaluation trials, not the retrain, often dominate a point).
+    while groups.len() < 2 * crate::par::threads() {
+        let (g, len) = groups.iter().enumerate().map(|(g, v)| (g, v.len())).max_by_key(|&(g, len)| (len, std::cmp::Reverse(g))).unwrap_or((0, 0));
+        if len < 2 {
+            break;
+        }
+        let tail = groups[g].split_off(len / 2);
+        groups.push(tail);
+    }
+    let scored = crate::par::map(&groups, |group| {
+        let mut reuse = Reuse::default();
+        group
+            .iter()
+            .map(|&k| {
+                let r = score_reusing(grid, &grid.point(indices[k]), &mut reuse).0;
+                on_point();
+                (k, r)
+            })
+            .collect::<Vec<_>>()
+    });
+    let mut rows: Vec<Option<Row>> = vec![None; indices.len()];
+    for (k, r) in scored.into_iter().flatten() {
+        rows[k] = Some(r);
+    }
+    rows.into_iter().map(|r| r.expect("every point scored")).collect()
 }

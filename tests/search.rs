@@ -137,3 +137,24 @@ fn scaled_states_reach_the_targets_of_docs_results() {
     assert!(m.frac_mse_below_1 >= 0.9, "walls mse<1 {}", m.frac_mse_below_1);
     assert!((row.loss - 12.07).abs() < 0.01, "loss {} (docs/results.md: 12.07)", row.loss);
 }
+
+/// The search runs the ε values of a (T, M, seed) one after another and keeps their data and
+/// centres; every row is still the row of an independent run of that point.
+#[test]
+fn a_search_that_reuses_data_and_centres_scores_each_point_as_alone() {
+    use cck_lab::pipeline::TrainConfig;
+    use cck_lab::search::run;
+    let cfg = TrainConfig::paper(Scenario::Walls, 2.0, 4, 2.0, 2000, 1);
+    let grid = Grid { observables: vec![3, 4], dilations: vec![0.8, 1.1, 2.0], seeds: vec![1, 2], ..Grid::single(&cfg, 3) };
+    let all: Vec<usize> = (0..grid.len()).collect();
+    // A scrambled order and a shard, as `cck search` may ask.
+    let order: Vec<usize> = all.iter().rev().copied().collect();
+    let shard = grid.shard(1, 3);
+    for indices in [all.clone(), order, shard] {
+        let rows = run(&grid, &indices, &|| {});
+        assert_eq!(rows.len(), indices.len());
+        for (row, &i) in rows.iter().zip(&indices) {
+            assert_eq!(*row, score(&grid, &grid.point(i)), "point {i}");
+        }
+    }
+}

@@ -141,7 +141,8 @@ fn stage_name(s: Stage) -> &'static str {
 ///
 /// The search panel's cells: `{"type":"score","id":n,"config":{…WebConfig},"trials":k}` →
 /// `{"type":"scored","id":n,"row":{…search::Row},"model":"<model JSON>"|null,"ms":t}`: the
-/// point trained and scored as one `cck search` grid point ([`crate::search::score_with_model`];
+/// point trained and scored as one `cck search` grid point ([`crate::search::score_reusing`], with
+/// the worker's kept data and centres;
 /// a failed training is a row with `lqr_ok: false`, its `error` and a null model), or `failed`
 /// (stage `config`) for a setting or trial count (1…[`MAX_TRIALS`]) the page does not accept.
 pub fn handle_request_with(
@@ -185,7 +186,8 @@ pub fn handle_request_with(
         }
         let t0 = clock();
         let grid = crate::search::Grid::single(&cfg, trials);
-        let (row, model) = crate::search::score_with_model(&grid, &grid.point(0));
+        // Cells of one M in a row keep the data and centres (the panel queues ε fastest).
+        let (row, model) = REUSE.with(|r| crate::search::score_reusing(&grid, &grid.point(0), &mut r.borrow_mut()));
         return json!({
             "type": "scored",
             "id": req.id,
