@@ -144,6 +144,8 @@ fn nearest_three_x<const D: usize>(xs: &[[f64; LANES]; 5], centers: &[f64], d: u
 /// realistic M) so that one blend moves a distance and its index alike.
 mod simd {
     use super::{Found, LANES, SLACK, SLACK_ABS};
+    #[cfg(target_arch = "x86_64")]
+    use super::{Chunk, Pass, WAKE_SLACK};
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
@@ -185,6 +187,126 @@ mod simd {
             _mm256_storeu_pd(f.l3[o..].as_mut_ptr(), _mm256_sqrt_pd(b3[h]));
         }
         f
+    }
+
+    /// [`Pass::search_pending`] for 4- and 5-D points (the RBF inputs), AVX2. Each group's
+    /// eight points are loaded as rows and transposed in registers (no trip through memory),
+    /// the three nearest centres found as in [`nearest_three_avx2`], and the new bounds
+    /// ([`Pass::settle`]'s formulas, lane by lane the same operations) computed in vectors;
+    /// only the stores into the chunk and the moves stay scalar.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn search_avx2<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk) {
+        search_x86::<D>(pass, base, ch)
+    }
+
+    /// [`search_avx2`] with AVX-512's 32 vector registers (nothing spills) and mask blends.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f,avx512vl")]
+    pub(super) unsafe fn search_avx512<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk) {
+        search_x86::<D>(pass, base, ch)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn search_x86<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk) {
+        use std::arch::x86_64::*;
+        const V: usize = LANES / 4;
+        assert!(pass.d == D && (D == 4 || D == 5));
+        let pending = std::mem::take(&mut ch.pending);
+        let len = ch.assign.len();
+        assert!(pass.data.len() >= (base + len) * D && pass.drift.len() * D == pass.centers.len());
+        let data = pass.data.as_ptr().add(base * D);
+        let drift = pass.drift.as_ptr();
+        let inf = _mm256_set1_pd(f64::INFINITY);
+        let (one, abs) = (_mm256_set1_pd(1.0 + SLACK), _mm256_set1_pd(SLACK_ABS));
+        let dm = _mm256_set1_pd(pass.drift_max);
+        let g2 = _mm256_set1_pd(2.0 * pass.drift_max);
+        let wslack = _mm256_set1_pd(WAKE_SLACK);
+        for group in pending.chunks(LANES) {
+            let n = group.len();
+            // A short last group repeats its last point.
+            let idx: [usize; LANES] = std::array::from_fn(|l| group[l.min(n - 1)] as usize);
+            debug_assert!(idx.iter().all(|&j| j < len));
+            // Rows r_l = the first four coordinates of point l; 4×4 transposes give x[j][h] =
+            // coordinate j of lanes 4h..4h+4; a fifth coordinate is gathered.
+            let mut x = [[_mm256_setzero_pd(); V]; D];
+            for h in 0..V {
+                let p: [*const f64; 4] = std::array::from_fn(|l| data.add(idx[4 * h + l] * D));
+                let r: [__m256d; 4] = std::array::from_fn(|l| _mm256_loadu_pd(p[l]));
+                let t0 = _mm256_unpacklo_pd(r[0], r[1]);
+                let t1 = _mm256_unpackhi_pd(r[0], r[1]);
+                let t2 = _mm256_unpacklo_pd(r[2], r[3]);
+                let t3 = _mm256_unpackhi_pd(r[2], r[3]);
+                x[0][h] = _mm256_permute2f128_pd::<0x20>(t0, t2);
+                x[1][h] = _mm256_permute2f128_pd::<0x20>(t1, t3);
+                x[2][h] = _mm256_permute2f128_pd::<0x31>(t0, t2);
+                x[3][h] = _mm256_permute2f128_pd::<0x31>(t1, t3);
+                if D == 5 {
+                    x[D - 1][h] = _mm256_set_pd(*p[3].add(4), *p[2].add(4), *p[1].add(4), *p[0].add(4));
+                }
+            }
+            let (mut b1, mut b2, mut b3) = ([inf; V], [inf; V], [inf; V]);
+            let (mut i1, mut i2) = ([_mm256_setzero_pd(); V], [_mm256_setzero_pd(); V]);
+            for (c, cen) in pass.centers.chunks_exact(D).enumerate() {
+                let cf = _mm256_set1_pd(c as f64);
+                let cv: [__m256d; D] = std::array::from_fn(|j| _mm256_set1_pd(cen[j]));
+                for h in 0..V {
+                    let mut s = _mm256_setzero_pd();
+                    for j in 0..D {
+                        let e = _mm256_sub_pd(x[j][h], cv[j]);
+                        s = _mm256_add_pd(s, _mm256_mul_pd(e, e));
+                    }
+                    let lt1 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, b1[h]);
+                    let lt2 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, b2[h]);
+                    let lt3 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, b3[h]);
+                    b3[h] = _mm256_blendv_pd(_mm256_blendv_pd(b3[h], s, lt3), b2[h], lt2);
+                    b2[h] = _mm256_blendv_pd(_mm256_blendv_pd(b2[h], s, lt2), b1[h], lt1);
+                    i2[h] = _mm256_blendv_pd(_mm256_blendv_pd(i2[h], cf, lt2), i1[h], lt1);
+                    b1[h] = _mm256_blendv_pd(b1[h], s, lt1);
+                    i1[h] = _mm256_blendv_pd(i1[h], cf, lt1);
+                }
+            }
+            // The new bounds, as `Pass::settle` computes them.
+            let mut due_ab = [0.0f64; LANES];
+            let mut due_rest = [0.0f64; LANES];
+            let mut wake = [0.0f64; LANES];
+            let mut l3_ref = [0.0f64; LANES];
+            let mut ia = [0i32; LANES];
+            let mut ib = [0i32; LANES];
+            for h in 0..V {
+                let o = 4 * h;
+                let u = _mm256_add_pd(_mm256_mul_pd(_mm256_sqrt_pd(b1[h]), one), abs);
+                let l2 = _mm256_sqrt_pd(b2[h]);
+                let l3 = _mm256_sqrt_pd(b3[h]);
+                let (a, b) = (_mm256_cvttpd_epi32(i1[h]), _mm256_cvttpd_epi32(i2[h]));
+                let da = _mm256_i32gather_pd::<8>(drift, a);
+                let db = _mm256_i32gather_pd::<8>(drift, b);
+                _mm256_storeu_pd(due_ab[o..].as_mut_ptr(), _mm256_add_pd(_mm256_add_pd(da, db), _mm256_sub_pd(l2, u)));
+                _mm256_storeu_pd(due_rest[o..].as_mut_ptr(), _mm256_add_pd(_mm256_add_pd(da, dm), _mm256_sub_pd(l3, u)));
+                let w = _mm256_sub_pd(_mm256_add_pd(g2, _mm256_sub_pd(_mm256_min_pd(l2, l3), u)), wslack);
+                _mm256_storeu_pd(wake[o..].as_mut_ptr(), w);
+                _mm256_storeu_pd(l3_ref[o..].as_mut_ptr(), _mm256_add_pd(l3, dm));
+                _mm_storeu_si128(ia[o..].as_mut_ptr().cast(), a);
+                _mm_storeu_si128(ib[o..].as_mut_ptr().cast(), b);
+            }
+            for l in 0..n {
+                let j = idx[l];
+                *ch.due_ab.get_unchecked_mut(j) = due_ab[l];
+                *ch.due_rest.get_unchecked_mut(j) = due_rest[l];
+                *ch.wake.get_unchecked_mut(j) = wake[l];
+                *ch.l3_ref.get_unchecked_mut(j) = l3_ref[l];
+                *ch.second.get_unchecked_mut(j) = ib[l] as u32;
+                let a = ia[l] as u32;
+                let old = ch.assign.get_unchecked_mut(j);
+                if *old != a {
+                    ch.moves.push((j as u32, *old, a));
+                    *old = a;
+                }
+            }
+        }
+        ch.pending = pending;
+        ch.pending.clear();
     }
 
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
@@ -398,8 +520,8 @@ struct Pass<'a> {
     /// Exact searches `LANES` points at a time (the bounds path); the naive path keeps the
     /// scalar search, so the equivalence tests compare the two.
     batch: bool,
-    /// Vector builds where the CPU has them (see [`kmeans_with`]).
-    wide: bool,
+    /// Which build of the pass runs (see [`Isa`]).
+    isa: Isa,
 }
 
 /// Candidates below which a pass runs on one thread.
@@ -441,6 +563,15 @@ impl Pass<'_> {
     /// repeats its last point); bookkeeping in index order, as [`search`](Self::search).
     #[inline(always)]
     fn search_pending<const D: usize>(&self, base: usize, ch: &mut Chunk) {
+        #[cfg(target_arch = "x86_64")]
+        if D == 4 || D == 5 {
+            match self.isa {
+                // SAFETY: `kmeans_isa` admits `Isa::Avx512` / `Isa::Avx2` only where the CPU has them.
+                Isa::Avx512 => return unsafe { simd::search_avx512::<D>(self, base, ch) },
+                Isa::Avx2 => return unsafe { simd::search_avx2::<D>(self, base, ch) },
+                _ => {}
+            }
+        }
         let pending = std::mem::take(&mut ch.pending);
         let d = self.d;
         for group in pending.chunks(LANES) {
@@ -451,7 +582,7 @@ impl Pass<'_> {
                     xs[j][l] = x[j];
                 }
             }
-            let f = nearest_three_x::<D>(&xs, self.centers, d, self.wide);
+            let f = nearest_three_x::<D>(&xs, self.centers, d, self.isa != Isa::Portable);
             for (l, &j) in group.iter().enumerate() {
                 self.settle(j as usize, f.a[l] as usize, f.b[l] as usize, f.u[l], f.l2[l], f.l3[l], ch);
             }
@@ -476,21 +607,28 @@ impl Pass<'_> {
     }
 
     /// One assignment pass over a chunk; returns how many of its points changed cluster. Uses
-    /// the AVX2 build where the CPU has it (`wide`); both builds give the same bits (nothing is
+    /// the build `isa` names; all builds give the same bits (nothing is
     /// fused or reassociated; tested).
-    fn run<const D: usize>(&self, ci: usize, ch: &mut Chunk, wide: bool) -> usize {
-        #[cfg(target_arch = "x86_64")]
-        if wide && std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.run_avx2::<D>(ci, ch) };
+    fn run<const D: usize>(&self, ci: usize, ch: &mut Chunk) -> usize {
+        match self.isa {
+            // SAFETY: `kmeans_isa` admits `Isa::Avx512` / `Isa::Avx2` only where the CPU has them.
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => unsafe { self.run_avx512::<D>(ci, ch) },
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => unsafe { self.run_avx2::<D>(ci, ch) },
+            _ => self.run_body::<D>(ci, ch),
         }
-        let _ = wide;
-        self.run_body::<D>(ci, ch)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn run_avx2<const D: usize>(&self, ci: usize, ch: &mut Chunk) -> usize {
+        self.run_body::<D>(ci, ch)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f,avx512vl")]
+    unsafe fn run_avx512<const D: usize>(&self, ci: usize, ch: &mut Chunk) -> usize {
         self.run_body::<D>(ci, ch)
     }
 
@@ -598,18 +736,66 @@ pub fn kmeans(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng) -
     kmeans_with(data, d, cfg, rng, true)
 }
 
-/// As [`kmeans`]; `wide` allows the AVX2 build of the assignment pass where the CPU has it.
-/// Both builds give the same bits (tested).
+/// As [`kmeans`]; `wide` allows the vector builds of the assignment pass where the CPU has
+/// them ([`Isa::best`]), otherwise the portable one. All builds give the same bits (tested).
 pub fn kmeans_with(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng, wide: bool) -> Result<KMeansResult, String> {
+    kmeans_isa(data, d, cfg, rng, if wide { Isa::best() } else { Isa::Portable })
+}
+
+/// As [`kmeans`] with a chosen build of the assignment pass; an error if this CPU lacks it.
+pub fn kmeans_isa(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng, isa: Isa) -> Result<KMeansResult, String> {
+    if !Isa::available().contains(&isa) {
+        return Err(format!("k-means: this CPU cannot run the {isa:?} build"));
+    }
     // The RBF inputs are 4- or 5-dimensional: fix those at compile time.
     match d {
-        4 => kmeans_n::<4>(data, d, cfg, rng, wide),
-        5 => kmeans_n::<5>(data, d, cfg, rng, wide),
-        _ => kmeans_n::<0>(data, d, cfg, rng, wide),
+        4 => kmeans_n::<4>(data, d, cfg, rng, isa),
+        5 => kmeans_n::<5>(data, d, cfg, rng, isa),
+        _ => kmeans_n::<0>(data, d, cfg, rng, isa),
     }
 }
 
-fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng, wide: bool) -> Result<KMeansResult, String> {
+/// The builds of the assignment pass. They run the same arithmetic in the same order (nothing
+/// fused or reassociated), so they give the same clustering bit for bit
+/// (`tests/kmeans_equivalence.rs` runs every build the CPU has).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// Plain Rust, whatever the compiler makes of it.
+    Portable,
+    /// x86-64 AVX2: eight points a search in two vectors.
+    Avx2,
+    /// x86-64 AVX-512 (F, VL): the AVX2 code with 32 vector registers.
+    Avx512,
+    /// wasm simd128 (a build with `-C target-feature=+simd128`, as the page's).
+    Simd128,
+}
+
+impl Isa {
+    /// The builds this CPU (or wasm build) can run, portable first.
+    pub fn available() -> Vec<Isa> {
+        #[allow(unused_mut)]
+        let mut v = vec![Isa::Portable];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                v.push(Isa::Avx2);
+                if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512vl") {
+                    v.push(Isa::Avx512);
+                }
+            }
+        }
+        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+        v.push(Isa::Simd128);
+        v
+    }
+
+    /// The fastest build available.
+    pub fn best() -> Isa {
+        *Isa::available().last().unwrap()
+    }
+}
+
+fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng, isa: Isa) -> Result<KMeansResult, String> {
     if d == 0 || !data.len().is_multiple_of(d) {
         return Err("k-means: data must have a positive number of columns".into());
     }
@@ -648,14 +834,14 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
             horizon = f64::NEG_INFINITY; // rebuild the candidates at the next lazy pass
         }
         g_last = g;
-        let pass = Pass { data, d, centers: &centers, drift: &drift, drift_max, full, rebuild, batch: hamerly, wide };
+        let pass = Pass { data, d, centers: &centers, drift: &drift, drift_max, full, rebuild, batch: hamerly, isa };
         // A light pass (few candidates left) runs on this thread: waking the pool costs more
         // than the pass. The chunks and their merge are the same either way.
         let light = !full && rebuild.is_none() && chunks.iter().map(|c| c.cand.len()).sum::<usize>() < LIGHT_PASS;
         let changed: usize = if light {
-            chunks.iter_mut().enumerate().map(|(ci, ch)| pass.run::<D>(ci, ch, wide)).sum()
+            chunks.iter_mut().enumerate().map(|(ci, ch)| pass.run::<D>(ci, ch)).sum()
         } else {
-            crate::par::map_mut(&mut chunks, |ci, ch| pass.run::<D>(ci, ch, wide)).into_iter().sum()
+            crate::par::map_mut(&mut chunks, |ci, ch| pass.run::<D>(ci, ch)).into_iter().sum()
         };
         if changed == 0 {
             converged = true;

@@ -1,7 +1,7 @@
 //! The accelerated k-means (Hamerly's bounds) gives exactly the clustering of the
 //! straightforward assignment: same centres bit for bit, same iteration count.
 
-use cck_lab::kmeans::{kmeans, kmeans_with, Assignment, KMeansConfig};
+use cck_lab::kmeans::{kmeans, kmeans_isa, kmeans_with, Assignment, Isa, KMeansConfig};
 use cck_lab::rng::MatlabRng;
 
 fn data(n: usize, d: usize, seed: u32, clustered: bool) -> Vec<f64> {
@@ -93,15 +93,37 @@ fn bounds_equal_naive_on_the_papers_data_with_many_centres() {
             assert_eq!(naive.iterations, fast.iterations, "{scenario:?} M = {m}, wide {wide}");
             assert_eq!(naive.centers, fast.centers, "{scenario:?} M = {m}, wide {wide}");
         }
+        for isa in Isa::available() {
+            let fast = kmeans_isa(&flat, d, &KMeansConfig { k: m, max_iter: 100, assignment: Assignment::Hamerly }, &mut rng.clone(), isa).unwrap();
+            assert_eq!(naive.centers, fast.centers, "{scenario:?} M = {m}, {isa:?}");
+        }
     }
 }
 
 #[test]
-fn wide_build_equals_portable_build() {
-    // The AVX2 build of the assignment pass (where the CPU has it) against the portable one.
-    for (k, seed) in [(3, 5), (9, 6), (40, 7)] {
-        let v = data(15_000, 5, seed, false);
-        let run = |wide| kmeans_with(&v, 5, &KMeansConfig { k, max_iter: 100, assignment: Assignment::Hamerly }, &mut MatlabRng::new(seed), wide).unwrap();
-        assert_eq!(run(false), run(true), "k = {k}");
+fn every_build_equals_the_portable_build() {
+    // Each vector build of the assignment pass this CPU has (AVX2, AVX-512 natively; simd128 in
+    // wasm) against the portable one, in 4 and 5 dimensions (the fast searches are specialised
+    // to those) and with fewer than three centres (infinite second and third distances).
+    for (k, seed) in [(1, 8), (2, 9), (3, 5), (9, 6), (40, 7)] {
+        for d in [4, 5, 3] {
+            let v = data(15_000, d, seed, false);
+            let run = |isa| kmeans_isa(&v, d, &KMeansConfig { k, max_iter: 100, assignment: Assignment::Hamerly }, &mut MatlabRng::new(seed), isa).unwrap();
+            let portable = run(Isa::Portable);
+            let naive = kmeans(&v, d, &KMeansConfig { k, max_iter: 100, assignment: Assignment::Naive }, &mut MatlabRng::new(seed)).unwrap();
+            assert_eq!(portable, naive, "k = {k}, d = {d}");
+            for isa in Isa::available() {
+                assert_eq!(run(isa), portable, "k = {k}, d = {d}, {isa:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn a_build_the_cpu_lacks_is_refused() {
+    let v = data(100, 4, 1, false);
+    for isa in [Isa::Avx2, Isa::Avx512, Isa::Simd128] {
+        let r = kmeans_isa(&v, 4, &KMeansConfig { k: 2, max_iter: 10, assignment: Assignment::Hamerly }, &mut MatlabRng::new(1), isa);
+        assert_eq!(r.is_ok(), Isa::available().contains(&isa), "{isa:?}");
     }
 }
