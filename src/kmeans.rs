@@ -144,7 +144,7 @@ fn nearest_three_x<const D: usize>(xs: &[[f64; LANES]; 5], centers: &[f64], d: u
 /// realistic M) so that one blend moves a distance and its index alike.
 mod simd {
     use super::{Found, LANES, SLACK, SLACK_ABS};
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128")))]
     use super::{Chunk, Pass, WAKE_SLACK};
 
     #[cfg(target_arch = "x86_64")]
@@ -302,6 +302,107 @@ mod simd {
                 if *old != a {
                     ch.moves.push((j as u32, *old, a));
                     *old = a;
+                }
+            }
+        }
+        ch.pending = pending;
+        ch.pending.clear();
+    }
+
+    /// [`search_x86`] for wasm simd128: two lanes a vector, each pair of points' rows loaded
+    /// and transposed in registers, the bounds computed in vectors (the centres' drifts looked
+    /// up lane by lane: wasm has no gather).
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    pub(super) fn search_wasm<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk) {
+        use std::arch::wasm32::*;
+        const V: usize = LANES / 2;
+        assert!(pass.d == D && (D == 4 || D == 5));
+        let pending = std::mem::take(&mut ch.pending);
+        let len = ch.assign.len();
+        let data = &pass.data[base * D..(base + len) * D];
+        let drift = pass.drift;
+        let inf = f64x2_splat(f64::INFINITY);
+        let (one, abs) = (f64x2_splat(1.0 + SLACK), f64x2_splat(SLACK_ABS));
+        let dm = f64x2_splat(pass.drift_max);
+        let g2 = f64x2_splat(2.0 * pass.drift_max);
+        let wslack = f64x2_splat(WAKE_SLACK);
+        for group in pending.chunks(LANES) {
+            let n = group.len();
+            let idx: [usize; LANES] = std::array::from_fn(|l| group[l.min(n - 1)] as usize);
+            let mut x = [[f64x2_splat(0.0); V]; D];
+            for h in 0..V {
+                let (p, q) = (&data[idx[2 * h] * D..idx[2 * h] * D + D], &data[idx[2 * h + 1] * D..idx[2 * h + 1] * D + D]);
+                // SAFETY: p and q hold D ≥ 4 values: each load reads two in bounds.
+                let (p01, p23, q01, q23) = unsafe {
+                    (
+                        v128_load(p.as_ptr().cast()),
+                        v128_load(p[2..].as_ptr().cast()),
+                        v128_load(q.as_ptr().cast()),
+                        v128_load(q[2..].as_ptr().cast()),
+                    )
+                };
+                x[0][h] = i64x2_shuffle::<0, 2>(p01, q01);
+                x[1][h] = i64x2_shuffle::<1, 3>(p01, q01);
+                x[2][h] = i64x2_shuffle::<0, 2>(p23, q23);
+                x[3][h] = i64x2_shuffle::<1, 3>(p23, q23);
+                if D == 5 {
+                    x[D - 1][h] = f64x2(p[4], q[4]);
+                }
+            }
+            let (mut b1, mut b2, mut b3) = ([inf; V], [inf; V], [inf; V]);
+            let (mut i1, mut i2) = ([f64x2_splat(0.0); V], [f64x2_splat(0.0); V]);
+            for (c, cen) in pass.centers.chunks_exact(D).enumerate() {
+                let cf = f64x2_splat(c as f64);
+                let cv: [v128; D] = std::array::from_fn(|j| f64x2_splat(cen[j]));
+                for h in 0..V {
+                    let mut s = f64x2_splat(0.0);
+                    for j in 0..D {
+                        let e = f64x2_sub(x[j][h], cv[j]);
+                        s = f64x2_add(s, f64x2_mul(e, e));
+                    }
+                    let (lt1, lt2, lt3) = (f64x2_lt(s, b1[h]), f64x2_lt(s, b2[h]), f64x2_lt(s, b3[h]));
+                    b3[h] = v128_bitselect(b2[h], v128_bitselect(s, b3[h], lt3), lt2);
+                    b2[h] = v128_bitselect(b1[h], v128_bitselect(s, b2[h], lt2), lt1);
+                    i2[h] = v128_bitselect(i1[h], v128_bitselect(cf, i2[h], lt2), lt1);
+                    b1[h] = v128_bitselect(s, b1[h], lt1);
+                    i1[h] = v128_bitselect(cf, i1[h], lt1);
+                }
+            }
+            let mut out = [[0.0f64; LANES]; 4];
+            let (mut ia, mut ib) = ([0usize; LANES], [0usize; LANES]);
+            for h in 0..V {
+                let o = 2 * h;
+                let u = f64x2_add(f64x2_mul(f64x2_sqrt(b1[h]), one), abs);
+                let l2 = f64x2_sqrt(b2[h]);
+                let l3 = f64x2_sqrt(b3[h]);
+                (ia[o], ia[o + 1]) = (f64x2_extract_lane::<0>(i1[h]) as usize, f64x2_extract_lane::<1>(i1[h]) as usize);
+                (ib[o], ib[o + 1]) = (f64x2_extract_lane::<0>(i2[h]) as usize, f64x2_extract_lane::<1>(i2[h]) as usize);
+                let da = f64x2(drift[ia[o]], drift[ia[o + 1]]);
+                let db = f64x2(drift[ib[o]], drift[ib[o + 1]]);
+                let w = f64x2_sub(f64x2_add(g2, f64x2_sub(f64x2_pmin(l3, l2), u)), wslack);
+                let vals = [
+                    f64x2_add(f64x2_add(da, db), f64x2_sub(l2, u)),
+                    f64x2_add(f64x2_add(da, dm), f64x2_sub(l3, u)),
+                    w,
+                    f64x2_add(l3, dm),
+                ];
+                for (row, v) in out.iter_mut().zip(vals) {
+                    row[o] = f64x2_extract_lane::<0>(v);
+                    row[o + 1] = f64x2_extract_lane::<1>(v);
+                }
+            }
+            for l in 0..n {
+                let j = idx[l];
+                ch.due_ab[j] = out[0][l];
+                ch.due_rest[j] = out[1][l];
+                ch.wake[j] = out[2][l];
+                ch.l3_ref[j] = out[3][l];
+                ch.second[j] = ib[l] as u32;
+                let a = ia[l] as u32;
+                let old = ch.assign[j];
+                if old != a {
+                    ch.moves.push((j as u32, old, a));
+                    ch.assign[j] = a;
                 }
             }
         }
@@ -571,6 +672,10 @@ impl Pass<'_> {
                 Isa::Avx2 => return unsafe { simd::search_avx2::<D>(self, base, ch) },
                 _ => {}
             }
+        }
+        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+        if (D == 4 || D == 5) && self.isa == Isa::Simd128 {
+            return simd::search_wasm::<D>(self, base, ch);
         }
         let pending = std::mem::take(&mut ch.pending);
         let d = self.d;

@@ -219,3 +219,33 @@ fn a_diverged_run_names_the_quantity_and_the_bound() {
     lab.reset(1);
     assert!(lab.divergence().is_empty() && lab.advance(10));
 }
+
+#[wasm_bindgen_test]
+fn every_kmeans_build_equals_the_naive_assignment_in_wasm() {
+    // The simd128 search (the page's build) against the portable and the naive paths, on the
+    // pipeline's clustering input in 5-D (walls-spring) and 4-D (canonical, nox), and on
+    // uniform data with fewer than three centres.
+    use crate::kmeans::{kmeans, kmeans_isa, Assignment, Isa, KMeansConfig};
+    use crate::pipeline::{training_data, TrainConfig};
+    use crate::rng::MatlabRng;
+    assert!(Isa::available().contains(&Isa::Simd128), "the page's build has simd128");
+    let mut cases = Vec::new();
+    for (scenario, m) in [(Scenario::WallsSpring, 9), (Scenario::Canonical, 25)] {
+        let cfg = TrainConfig::paper(scenario, 2.0, m, 1.1, 12_000, 3);
+        let pairs = training_data(&cfg, &mut MatlabRng::new(3));
+        let skip = usize::from(cfg.nox);
+        cases.push((pairs.x_tp1.iter().flat_map(|z| z[skip..].to_vec()).collect::<Vec<f64>>(), 5 - skip, m));
+    }
+    let mut r = MatlabRng::new(5);
+    let uniform: Vec<f64> = (0..4 * 6000).map(|_| r.uniform(-1.0, 1.0)).collect();
+    cases.push((uniform.clone(), 4, 1));
+    cases.push((uniform, 4, 2));
+    for (data, d, k) in cases {
+        let cfg = |assignment| KMeansConfig { k, max_iter: 100, assignment };
+        let naive = kmeans(&data, d, &cfg(Assignment::Naive), &mut MatlabRng::new(7)).unwrap();
+        for isa in Isa::available() {
+            let fast = kmeans_isa(&data, d, &cfg(Assignment::Hamerly), &mut MatlabRng::new(7), isa).unwrap();
+            assert_eq!(fast, naive, "d = {d}, k = {k}, {isa:?}");
+        }
+    }
+}
