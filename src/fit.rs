@@ -7,6 +7,7 @@
 //! does not depend on the number of threads (and native and wasm agree).
 
 use crate::data::Pairs;
+use crate::isa::Isa;
 use crate::observables::Observables;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -331,9 +332,16 @@ pub fn accumulate(obs: &Observables, pairs: &Pairs, with_u: bool) -> StreamQr {
     accumulate_with(obs, pairs, with_u, true)
 }
 
-/// As [`accumulate`]; `wide` allows the AVX2 build of the chunk loop where the CPU has it. Both
-/// builds give the same bits (no fused operations, the same per-lane arithmetic; tested).
+/// As [`accumulate`]; `wide` allows the vector builds of the chunk loop where the CPU has them
+/// ([`Isa::best`]), otherwise the portable one. All builds give the same bits (no fused
+/// operations, the same per-lane arithmetic; tested).
 pub fn accumulate_with(obs: &Observables, pairs: &Pairs, with_u: bool, wide: bool) -> StreamQr {
+    accumulate_isa(obs, pairs, with_u, if wide { Isa::best() } else { Isa::Portable })
+}
+
+/// As [`accumulate`] with a chosen build (one this CPU lacks runs the portable one).
+pub fn accumulate_isa(obs: &Observables, pairs: &Pairs, with_u: bool, isa: Isa) -> StreamQr {
+    let isa = if Isa::available().contains(&isa) { isa } else { Isa::Portable };
     let n = obs.lifted_dim();
     let off = usize::from(obs.nox);
     let p = n - off + usize::from(with_u);
@@ -342,13 +350,14 @@ pub fn accumulate_with(obs: &Observables, pairs: &Pairs, with_u: bool, wide: boo
     let partial = crate::par::map(&idx, |&ci| {
         let lo = ci * CHUNK;
         let hi = (lo + CHUNK).min(pairs.len());
-        #[cfg(target_arch = "x86_64")]
-        if wide && std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { chunk_avx2(obs, pairs, lo, hi, p, q) };
+        match isa {
+            // SAFETY: the CPU has the features (`Isa::available` above).
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => unsafe { chunk_avx512(obs, pairs, lo, hi, p, q) },
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => unsafe { chunk_avx2(obs, pairs, lo, hi, p, q) },
+            _ => chunk(obs, pairs, lo, hi, p, q),
         }
-        let _ = wide;
-        chunk(obs, pairs, lo, hi, p, q)
     });
     let mut total = StreamQr::new(p, q);
     for st in partial {
@@ -386,6 +395,13 @@ fn chunk(obs: &Observables, pairs: &Pairs, lo: usize, hi: usize, p: usize, q: us
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn chunk_avx2(obs: &Observables, pairs: &Pairs, lo: usize, hi: usize, p: usize, q: usize) -> StreamQr {
+    chunk(obs, pairs, lo, hi, p, q)
+}
+
+/// Eight-lane vectors for the lift's exp, √ and division and the QR's dots and updates.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl")]
+unsafe fn chunk_avx512(obs: &Observables, pairs: &Pairs, lo: usize, hi: usize, p: usize, q: usize) -> StreamQr {
     chunk(obs, pairs, lo, hi, p, q)
 }
 

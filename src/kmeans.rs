@@ -9,6 +9,7 @@
 //! Written here because the crates (linfa-clustering and others) bring ndarray and their own
 //! RNG, and the pipeline needs the seeded MATLAB stream and bit-identical native/wasm results.
 
+pub use crate::isa::Isa;
 use crate::rng::MatlabRng;
 
 /// Assignment strategy of the Lloyd iterations.
@@ -453,6 +454,14 @@ mod simd {
     }
 }
 
+/// The smaller of a and b (a when equal), for operands that are never NaN. `f64::min` is a
+/// libm call in wasm (its NaN rules differ from `f64.min`'s); this is one select there and
+/// one `minsd` natively.
+#[inline(always)]
+fn min2(a: f64, b: f64) -> f64 {
+    if b < a { b } else { a }
+}
+
 /// Points per parallel task of the seeding's distance update.
 const SEED_CHUNK: usize = 16384;
 /// Points per partial sum of the seeding's D² weights (a multiple of 4, dividing SEED_CHUNK).
@@ -477,7 +486,7 @@ fn seed_update(cols: &[Vec<f64>], c: &[f64], d2: &mut [f64]) -> Vec<f64> {
                 }
             }
             for (wi, si) in wb.iter_mut().zip(s.iter()) {
-                *wi = wi.min(*si);
+                *wi = min2(*wi, *si);
             }
         }
         w.chunks(SEED_BLOCK).map(block_sum).collect::<Vec<f64>>()
@@ -650,7 +659,7 @@ impl Pass<'_> {
     fn schedule(&self, ch: &mut Chunk, j: usize, a: usize, b: usize, u: f64, l2: f64, l3: f64) {
         ch.due_ab[j] = (self.drift[a] + self.drift[b]) + (l2 - u);
         ch.due_rest[j] = (self.drift[a] + self.drift_max) + (l3 - u);
-        ch.wake[j] = 2.0 * self.drift_max + (l2.min(l3) - u) - WAKE_SLACK;
+        ch.wake[j] = 2.0 * self.drift_max + (min2(l2, l3) - u) - WAKE_SLACK;
     }
 
     /// Exact search for point j of a chunk starting at `base`: fresh bounds; records a move.
@@ -767,7 +776,7 @@ impl Pass<'_> {
                 let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
                 for (j, w) in ch.wake.iter_mut().enumerate() {
                     let da = drift[assign[j] as usize];
-                    let slack = (due_ab[j] - (da + drift[second[j] as usize])).min(due_rest[j] - (da + drift_max));
+                    let slack = min2(due_ab[j] - (da + drift[second[j] as usize]), due_rest[j] - (da + drift_max));
                     *w = g + slack - WAKE_SLACK;
                     ch.cand[n.min(len - 1)] = j as u32;
                     n += usize::from(*w <= h);
@@ -857,46 +866,6 @@ pub fn kmeans_isa(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRn
         4 => kmeans_n::<4>(data, d, cfg, rng, isa),
         5 => kmeans_n::<5>(data, d, cfg, rng, isa),
         _ => kmeans_n::<0>(data, d, cfg, rng, isa),
-    }
-}
-
-/// The builds of the assignment pass. They run the same arithmetic in the same order (nothing
-/// fused or reassociated), so they give the same clustering bit for bit
-/// (`tests/kmeans_equivalence.rs` runs every build the CPU has).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Isa {
-    /// Plain Rust, whatever the compiler makes of it.
-    Portable,
-    /// x86-64 AVX2: eight points a search in two vectors.
-    Avx2,
-    /// x86-64 AVX-512 (F, VL): the AVX2 code with 32 vector registers.
-    Avx512,
-    /// wasm simd128 (a build with `-C target-feature=+simd128`, as the page's).
-    Simd128,
-}
-
-impl Isa {
-    /// The builds this CPU (or wasm build) can run, portable first.
-    pub fn available() -> Vec<Isa> {
-        #[allow(unused_mut)]
-        let mut v = vec![Isa::Portable];
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                v.push(Isa::Avx2);
-                if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512vl") {
-                    v.push(Isa::Avx512);
-                }
-            }
-        }
-        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-        v.push(Isa::Simd128);
-        v
-    }
-
-    /// The fastest build available.
-    pub fn best() -> Isa {
-        *Isa::available().last().unwrap()
     }
 }
 

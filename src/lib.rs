@@ -13,6 +13,7 @@
 pub mod closed_loop;
 pub mod data;
 pub mod fit;
+pub mod isa;
 pub mod kmeans;
 pub mod lqr;
 pub mod math;

@@ -141,7 +141,8 @@ fn seed_sweep_of_the_fresh_pipeline() {
 
 #[test]
 fn the_wide_simd_build_of_the_fit_gives_the_same_bits() {
-    use cck_lab::fit::accumulate_with;
+    use cck_lab::fit::{accumulate_isa, accumulate_with};
+    use cck_lab::isa::Isa;
     use cck_lab::observables::Observables;
     use cck_lab::pipeline::{centers, training_data};
     use cck_lab::rng::MatlabRng;
@@ -154,6 +155,14 @@ fn the_wide_simd_build_of_the_fit_gives_the_same_bits() {
         let (mut a, mut b) = (accumulate_with(&obs, &pairs, false, true), accumulate_with(&obs, &pairs, false, false));
         assert_eq!(a.factors(), b.factors());
         assert_eq!(a.solve(0.0).unwrap().x, b.solve(0.0).unwrap().x);
+        // Every build this CPU has (AVX2, AVX-512), with and without the DMDc input column.
+        for with_u in [false, true] {
+            let mut portable = accumulate_isa(&obs, &pairs, with_u, Isa::Portable);
+            for isa in Isa::available() {
+                let mut fast = accumulate_isa(&obs, &pairs, with_u, isa);
+                assert_eq!(fast.factors(), portable.factors(), "{scenario:?}, {isa:?}, with_u {with_u}");
+            }
+        }
     }
 }
 
