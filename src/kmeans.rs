@@ -310,6 +310,119 @@ mod simd {
         ch.pending.clear();
     }
 
+    /// The centres' drifts for eight centre indices: one two-table permute while k ≤ 16, a
+    /// gather otherwise.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn drift_of(pass: &Pass, table: Option<(std::arch::x86_64::__m512d, std::arch::x86_64::__m512d)>, c: std::arch::x86_64::__m256i) -> std::arch::x86_64::__m512d {
+        use std::arch::x86_64::*;
+        match table {
+            Some((lo, hi)) => _mm512_permutex2var_pd(lo, _mm512_cvtepu32_epi64(c), hi),
+            None => _mm512_i32gather_pd::<8>(c, pass.drift.as_ptr()),
+        }
+    }
+
+    /// The drift table for [`drift_of`] (padded with zeros), if k ≤ 16.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn drift_table(pass: &Pass) -> Option<(std::arch::x86_64::__m512d, std::arch::x86_64::__m512d)> {
+        use std::arch::x86_64::*;
+        (pass.drift.len() <= 16).then(|| {
+            let mut t = [0.0f64; 16];
+            t[..pass.drift.len()].copy_from_slice(pass.drift);
+            (_mm512_loadu_pd(t.as_ptr()), _mm512_loadu_pd(t[8..].as_ptr()))
+        })
+    }
+
+    /// [`Pass::rebuild_candidates`], eight points a step: the same operations lane by lane
+    /// (`min2(x, y)` is `_mm512_min_pd(y, x)`), the candidates compress-stored.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f,avx512vl")]
+    pub(super) unsafe fn rebuild_avx512(pass: &Pass, ch: &mut Chunk, h: f64) -> usize {
+        use std::arch::x86_64::*;
+        let len = ch.assign.len();
+        assert!(ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.wake.len() == len && ch.cand.len() == len);
+        let table = drift_table(pass);
+        let (dm, g, ws, hv) = (_mm512_set1_pd(pass.drift_max), _mm512_set1_pd(2.0 * pass.drift_max), _mm512_set1_pd(WAKE_SLACK), _mm512_set1_pd(h));
+        let step = _mm256_set1_epi32(8);
+        let mut iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let (assign, second, due_ab, due_rest, wake, cand) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.wake.as_mut_ptr(), ch.cand.as_mut_ptr());
+        let mut n = 0usize;
+        let mut j = 0;
+        while j + 8 <= len {
+            let da = drift_of(pass, table, _mm256_loadu_si256(assign.add(j).cast()));
+            let db = drift_of(pass, table, _mm256_loadu_si256(second.add(j).cast()));
+            let x = _mm512_sub_pd(_mm512_loadu_pd(due_ab.add(j)), _mm512_add_pd(da, db));
+            let y = _mm512_sub_pd(_mm512_loadu_pd(due_rest.add(j)), _mm512_add_pd(da, dm));
+            let w = _mm512_sub_pd(_mm512_add_pd(g, _mm512_min_pd(y, x)), ws);
+            _mm512_storeu_pd(wake.add(j), w);
+            let m = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(w, hv);
+            _mm256_mask_compressstoreu_epi32(cand.add(n).cast(), m, iota);
+            n += m.count_ones() as usize;
+            iota = _mm256_add_epi32(iota, step);
+            j += 8;
+        }
+        let (drift, drift_max, g) = (pass.drift, pass.drift_max, 2.0 * pass.drift_max);
+        for j in j..len {
+            let da = drift[ch.assign[j] as usize];
+            let slack = super::min2(ch.due_ab[j] - (da + drift[ch.second[j] as usize]), ch.due_rest[j] - (da + drift_max));
+            ch.wake[j] = g + slack - WAKE_SLACK;
+            ch.cand[n] = j as u32;
+            n += usize::from(ch.wake[j] <= h);
+        }
+        n
+    }
+
+    /// [`Pass::collect_due`], eight candidates a step (contiguous loads when every point is a
+    /// candidate, gathers otherwise), the due points compress-stored.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f,avx512vl")]
+    pub(super) unsafe fn collect_due_avx512(pass: &Pass, ch: &mut Chunk) -> usize {
+        use std::arch::x86_64::*;
+        let len = ch.assign.len();
+        let nc = ch.cand.len();
+        assert!(nc <= len && ch.due.len() == len && ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len);
+        debug_assert!(ch.cand.iter().all(|&j| (j as usize) < len));
+        let dense = nc == len; // then the candidates are 0, 1, …, len − 1
+        let table = drift_table(pass);
+        let dm = _mm512_set1_pd(pass.drift_max);
+        let (assign, second, due_ab, due_rest, cand, due) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_ptr(), ch.due.as_mut_ptr());
+        let mut n = 0usize;
+        let mut t = 0;
+        while t + 8 <= nc {
+            let idx = _mm256_loadu_si256(cand.add(t).cast());
+            let (a, b, dab, drs) = if dense {
+                (
+                    _mm256_loadu_si256(assign.add(t).cast()),
+                    _mm256_loadu_si256(second.add(t).cast()),
+                    _mm512_loadu_pd(due_ab.add(t)),
+                    _mm512_loadu_pd(due_rest.add(t)),
+                )
+            } else {
+                (
+                    _mm256_i32gather_epi32::<4>(assign.cast(), idx),
+                    _mm256_i32gather_epi32::<4>(second.cast(), idx),
+                    _mm512_i32gather_pd::<8>(idx, due_ab.cast()),
+                    _mm512_i32gather_pd::<8>(idx, due_rest.cast()),
+                )
+            };
+            let da = drift_of(pass, table, a);
+            let db = drift_of(pass, table, b);
+            let m = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(_mm512_add_pd(da, db), dab) | _mm512_cmp_pd_mask::<_CMP_GE_OQ>(_mm512_add_pd(da, dm), drs);
+            _mm256_mask_compressstoreu_epi32(due.add(n).cast(), m, idx);
+            n += m.count_ones() as usize;
+            t += 8;
+        }
+        let (drift, drift_max) = (pass.drift, pass.drift_max);
+        for t in t..nc {
+            let j = ch.cand[t] as usize;
+            let (da, db) = (drift[ch.assign[j] as usize], drift[ch.second[j] as usize]);
+            ch.due[n] = j as u32;
+            n += usize::from((da + db >= ch.due_ab[j]) | (da + drift_max >= ch.due_rest[j]));
+        }
+        n
+    }
+
     /// [`search_x86`] for wasm simd128: two lanes a vector, each pair of points' rows loaded
     /// and transposed in registers, the bounds computed in vectors (the centres' drifts looked
     /// up lane by lane: wasm has no gather).
@@ -720,6 +833,55 @@ impl Pass<'_> {
         }
     }
 
+    /// Fresh coarse wake times from the exact expiry slack of every point of the chunk, and the
+    /// candidate list: the points that wake at or before the horizon h, in index order.
+    #[inline(always)]
+    fn rebuild_candidates(&self, ch: &mut Chunk, h: f64) {
+        let len = ch.assign.len();
+        ch.cand.resize(len, 0);
+        #[cfg(target_arch = "x86_64")]
+        if self.isa == Isa::Avx512 {
+            // SAFETY: `kmeans_isa` admits `Isa::Avx512` only where the CPU has it.
+            let n = unsafe { simd::rebuild_avx512(self, ch, h) };
+            ch.cand.truncate(n);
+            return;
+        }
+        let (drift, drift_max, g) = (self.drift, self.drift_max, 2.0 * self.drift_max);
+        let mut n = 0;
+        let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
+        for (j, w) in ch.wake.iter_mut().enumerate() {
+            let da = drift[assign[j] as usize];
+            let slack = min2(due_ab[j] - (da + drift[second[j] as usize]), due_rest[j] - (da + drift_max));
+            *w = g + slack - WAKE_SLACK;
+            ch.cand[n.min(len - 1)] = j as u32;
+            n += usize::from(*w <= h);
+        }
+        ch.cand.truncate(n);
+    }
+
+    /// The candidates whose bounds may have expired, in index order, into `ch.due[..n]`;
+    /// returns n. Collected without branches.
+    #[inline(always)]
+    fn collect_due(&self, ch: &mut Chunk) -> usize {
+        let len = ch.assign.len();
+        #[cfg(target_arch = "x86_64")]
+        if self.isa == Isa::Avx512 {
+            // SAFETY: `kmeans_isa` admits `Isa::Avx512` only where the CPU has it.
+            return unsafe { simd::collect_due_avx512(self, ch) };
+        }
+        let mut n_due = 0;
+        let (drift, drift_max) = (self.drift, self.drift_max);
+        let due = &mut ch.due[..len];
+        let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
+        for &j in &ch.cand {
+            let j = j as usize;
+            let (da, db) = (drift[assign[j] as usize], drift[second[j] as usize]);
+            due[n_due.min(len - 1)] = j as u32;
+            n_due += usize::from((da + db >= due_ab[j]) | (da + drift_max >= due_rest[j]));
+        }
+        n_due
+    }
+
     /// One assignment pass over a chunk; returns how many of its points changed cluster. Uses
     /// the build `isa` names; all builds give the same bits (nothing is
     /// fused or reassociated; tested).
@@ -769,32 +931,9 @@ impl Pass<'_> {
             // collected without branches.
             ch.due.resize(len, 0);
             if let Some(h) = self.rebuild {
-                // Fresh coarse wake times from the exact expiry slack of every point.
-                let (drift, drift_max, g) = (self.drift, self.drift_max, 2.0 * self.drift_max);
-                ch.cand.resize(len, 0);
-                let mut n = 0;
-                let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
-                for (j, w) in ch.wake.iter_mut().enumerate() {
-                    let da = drift[assign[j] as usize];
-                    let slack = min2(due_ab[j] - (da + drift[second[j] as usize]), due_rest[j] - (da + drift_max));
-                    *w = g + slack - WAKE_SLACK;
-                    ch.cand[n.min(len - 1)] = j as u32;
-                    n += usize::from(*w <= h);
-                }
-                ch.cand.truncate(n);
+                self.rebuild_candidates(ch, h);
             }
-            let mut n_due = 0;
-            {
-                let (drift, drift_max) = (self.drift, self.drift_max);
-                let due = &mut ch.due[..len];
-                let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
-                for &j in &ch.cand {
-                    let j = j as usize;
-                    let (da, db) = (drift[assign[j] as usize], drift[second[j] as usize]);
-                    due[n_due.min(len - 1)] = j as u32;
-                    n_due += usize::from((da + db >= due_ab[j]) | (da + drift_max >= due_rest[j]));
-                }
-            }
+            let n_due = self.collect_due(ch);
             if batch {
                 ch.pending.extend_from_slice(&ch.due[..n_due]);
             } else {
