@@ -583,28 +583,37 @@ const SEED_BLOCK: usize = 1024;
 /// Lowers each D² weight to the squared distance to the new centre `c` (element-wise minima:
 /// exact, so the chunks may run in parallel) and returns the weights' sums per `SEED_BLOCK`
 /// points, each with four partial sums by index mod 4 (a fixed order: the same bits on every
-/// platform and thread count). The data come as columns so the loop vectorises over points.
-fn seed_update(cols: &[Vec<f64>], c: &[f64], d2: &mut [f64]) -> Vec<f64> {
+/// platform and thread count). Each distance sums the coordinates in order, as
+/// [`nearest_three`] does; the rows are read in place (a transposed copy cost more in page
+/// faults than it saved).
+fn seed_update<const D: usize>(data: &[f64], d: usize, c: &[f64], d2: &mut [f64], isa: Isa) -> Vec<f64> {
     let parts = crate::par::map_mut(&mut d2.chunks_mut(SEED_CHUNK).collect::<Vec<_>>(), |ci, w| {
-        let lo = ci * SEED_CHUNK;
-        for (b, wb) in w.chunks_mut(SEED_BLOCK).enumerate() {
-            let at = lo + b * SEED_BLOCK;
-            let mut buf = [0.0f64; SEED_BLOCK];
-            let s = &mut buf[..wb.len()];
-            for (j, col) in cols.iter().enumerate() {
-                let cj = c[j];
-                for (si, &x) in s.iter_mut().zip(&col[at..at + wb.len()]) {
-                    let e = x - cj;
-                    *si += e * e;
-                }
-            }
-            for (wi, si) in wb.iter_mut().zip(s.iter()) {
-                *wi = min2(*wi, *si);
-            }
+        let rows = &data[ci * SEED_CHUNK * d..(ci * SEED_CHUNK + w.len()) * d];
+        match isa {
+            // SAFETY: `kmeans_isa` admits `Isa::Avx512` / `Isa::Avx2` only where the CPU has them.
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 | Isa::Avx512 => unsafe { seed_chunk_avx2::<D>(rows, d, c, w) },
+            _ => seed_chunk::<D>(rows, d, c, w),
         }
-        w.chunks(SEED_BLOCK).map(block_sum).collect::<Vec<f64>>()
     });
     parts.concat()
+}
+
+/// [`seed_update`] on the weights `w` of the points `rows`.
+#[inline(always)]
+fn seed_chunk<const D: usize>(rows: &[f64], d: usize, c: &[f64], w: &mut [f64]) -> Vec<f64> {
+    let d = if D == 0 { d } else { D };
+    for (wi, x) in w.iter_mut().zip(rows.chunks_exact(d)) {
+        *wi = min2(*wi, sqdist_n::<D>(x, c));
+    }
+    w.chunks(SEED_BLOCK).map(block_sum).collect::<Vec<f64>>()
+}
+
+/// [`seed_chunk`] built for AVX2 (the same arithmetic and sum order).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn seed_chunk_avx2<const D: usize>(rows: &[f64], d: usize, c: &[f64], w: &mut [f64]) -> Vec<f64> {
+    seed_chunk::<D>(rows, d, c, w)
 }
 
 /// The sum of a block of weights: four partial sums by index mod 4, then the tail.
@@ -624,14 +633,13 @@ fn block_sum(w: &[f64]) -> f64 {
 /// k-means++ seeding: first centre uniform, then each with probability ∝ D². The pick walks
 /// the block sums to the block where the running total reaches the target, then that block's
 /// weights one by one.
-fn seed_pp<const D: usize>(data: &[f64], d: usize, k: usize, rng: &mut MatlabRng) -> Vec<f64> {
+fn seed_pp<const D: usize>(data: &[f64], d: usize, k: usize, rng: &mut MatlabRng, isa: Isa) -> Vec<f64> {
     let n = data.len() / d;
-    let cols: Vec<Vec<f64>> = (0..d).map(|j| data.iter().skip(j).step_by(d).copied().collect()).collect();
     let mut centers = Vec::with_capacity(k * d);
     let first = rng.index(n);
     centers.extend_from_slice(&data[first * d..(first + 1) * d]);
     let mut d2 = vec![f64::INFINITY; n];
-    let mut sums = seed_update(&cols, &centers[..d], &mut d2);
+    let mut sums = seed_update::<D>(data, d, &centers[..d], &mut d2, isa);
     for _ in 1..k {
         let total: f64 = sums.iter().sum();
         let pick = if total > 0.0 {
@@ -655,7 +663,7 @@ fn seed_pp<const D: usize>(data: &[f64], d: usize, k: usize, rng: &mut MatlabRng
             rng.index(n) // all points coincide with a centre already
         };
         let c = data[pick * d..(pick + 1) * d].to_vec();
-        sums = seed_update(&cols, &c, &mut d2);
+        sums = seed_update::<D>(data, d, &c, &mut d2, isa);
         centers.extend_from_slice(&c);
     }
     let _ = D;
@@ -1024,7 +1032,7 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
         return Err("k-means: the data contain NaN or infinite values".into());
     }
     let hamerly = cfg.assignment == Assignment::Hamerly;
-    let mut centers = seed_pp::<D>(data, d, k, rng);
+    let mut centers = seed_pp::<D>(data, d, k, rng, isa);
     let mut chunks = (0..n.div_ceil(CHUNK)).map(|c| Chunk::new(CHUNK.min(n - c * CHUNK), k, d)).collect::<Vec<_>>();
     let (mut drift, mut drift_max) = (vec![0.0f64; k], 0.0f64);
     let (mut horizon, mut g_last) = (f64::NEG_INFINITY, 0.0f64);

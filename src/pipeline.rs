@@ -234,16 +234,23 @@ pub fn centers(
     let src = if cfg.kmeans_sample > 0 && cfg.kmeans_sample < src.len() { &src[..cfg.kmeans_sample] } else { &src[..] };
     let skip = usize::from(cfg.nox);
     let d = 5 - skip;
-    let mut flat = Vec::with_capacity(src.len() * d);
-    for z in src {
-        flat.extend_from_slice(&z[skip..]);
-    }
     let scale = state_scale(cfg, pairs);
-    if !scale.is_empty() {
-        for row in flat.chunks_exact_mut(d) {
-            row.iter_mut().zip(&scale).for_each(|(v, s)| *v /= s);
+    // The states are rows already: cluster them in place unless a coordinate is dropped or
+    // scaled (a copy of 50 000 states costs more in page faults than in copying).
+    let flat: std::borrow::Cow<[f64]> = if skip == 0 && scale.is_empty() {
+        src.as_flattened().into()
+    } else {
+        let mut flat = Vec::with_capacity(src.len() * d);
+        for z in src {
+            flat.extend_from_slice(&z[skip..]);
         }
-    }
+        if !scale.is_empty() {
+            for row in flat.chunks_exact_mut(d) {
+                row.iter_mut().zip(&scale).for_each(|(v, s)| *v /= s);
+            }
+        }
+        flat.into()
+    };
     kmeans(
         &flat,
         d,
