@@ -423,6 +423,46 @@ mod simd {
         n
     }
 
+    /// [`super::seed_chunk`] for wasm simd128, two points a vector (rows transposed in
+    /// registers as in [`search_wasm`]); the same sums and comparisons lane by lane.
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    pub(super) fn seed_chunk_wasm<const D: usize>(rows: &[f64], c: &[f64], w: &mut [f64]) -> Vec<f64> {
+        use std::arch::wasm32::*;
+        assert!(D == 4 || D == 5);
+        let cv: [v128; D] = std::array::from_fn(|j| f64x2_splat(c[j]));
+        let pairs = w.len() / 2;
+        for i in 0..pairs {
+            let (p, q) = (&rows[2 * i * D..2 * i * D + D], &rows[(2 * i + 1) * D..(2 * i + 1) * D + D]);
+            // SAFETY: p and q hold D ≥ 4 values: each load reads two in bounds.
+            let (p01, p23, q01, q23) = unsafe {
+                (v128_load(p.as_ptr().cast()), v128_load(p[2..].as_ptr().cast()), v128_load(q.as_ptr().cast()), v128_load(q[2..].as_ptr().cast()))
+            };
+            let mut x = [
+                i64x2_shuffle::<0, 2>(p01, q01),
+                i64x2_shuffle::<1, 3>(p01, q01),
+                i64x2_shuffle::<0, 2>(p23, q23),
+                i64x2_shuffle::<1, 3>(p23, q23),
+                f64x2_splat(0.0),
+            ];
+            if D == 5 {
+                x[4] = f64x2(p[4], q[4]);
+            }
+            let mut s = f64x2_splat(0.0);
+            for j in 0..D {
+                let e = f64x2_sub(x[j], cv[j]);
+                s = f64x2_add(s, f64x2_mul(e, e));
+            }
+            let old = f64x2(w[2 * i], w[2 * i + 1]);
+            let m = v128_bitselect(s, old, f64x2_lt(s, old)); // min2(old, s)
+            w[2 * i] = f64x2_extract_lane::<0>(m);
+            w[2 * i + 1] = f64x2_extract_lane::<1>(m);
+        }
+        for i in 2 * pairs..w.len() {
+            w[i] = super::min2(w[i], super::sqdist_n::<D>(&rows[i * D..(i + 1) * D], c));
+        }
+        w.chunks(super::SEED_BLOCK).map(super::block_sum).collect::<Vec<f64>>()
+    }
+
     /// [`search_x86`] for wasm simd128: two lanes a vector, each pair of points' rows loaded
     /// and transposed in registers, the bounds computed in vectors (the centres' drifts looked
     /// up lane by lane: wasm has no gather).
@@ -593,6 +633,8 @@ fn seed_update<const D: usize>(data: &[f64], d: usize, c: &[f64], d2: &mut [f64]
             // SAFETY: `kmeans_isa` admits `Isa::Avx512` / `Isa::Avx2` only where the CPU has them.
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 | Isa::Avx512 => unsafe { seed_chunk_avx2::<D>(rows, d, c, w) },
+            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            Isa::Simd128 if D == 4 || D == 5 => simd::seed_chunk_wasm::<D>(rows, c, w),
             _ => seed_chunk::<D>(rows, d, c, w),
         }
     });
