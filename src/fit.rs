@@ -167,6 +167,33 @@ impl StreamQr {
         self.samples = samples;
     }
 
+    /// The stream as numbers, for another worker: [p, q, samples, R row by row, W row by row]
+    /// (pending rows folded in first; f64 values survive JSON exactly).
+    pub fn to_flat(&mut self) -> Vec<f64> {
+        self.flush();
+        let mut v = vec![self.p as f64, self.q as f64, self.samples as f64];
+        v.extend_from_slice(&self.r);
+        v.extend_from_slice(&self.w);
+        v
+    }
+
+    /// [`to_flat`](Self::to_flat)'s inverse; an error names what does not fit.
+    pub fn from_flat(v: &[f64]) -> Result<StreamQr, String> {
+        let bad = || "a fit part from the other worker is malformed".to_string();
+        let int = |x: f64| (x >= 0.0 && x.fract() == 0.0 && x < 1e12).then_some(x as usize);
+        let (Some(p), Some(q), Some(samples)) = (v.first().copied().and_then(int), v.get(1).copied().and_then(int), v.get(2).copied().and_then(int)) else {
+            return Err(bad());
+        };
+        if p == 0 || p > 4096 || q > 4096 || v.len() != 3 + p * p + p * q {
+            return Err(bad());
+        }
+        let mut st = StreamQr::new(p, q);
+        st.r.copy_from_slice(&v[3..3 + p * p]);
+        st.w.copy_from_slice(&v[3 + p * p..]);
+        st.samples = samples;
+        Ok(st)
+    }
+
     /// The triangular factor R (RᵀR = Σ w wᵀ) and W = Qᵀ·E.
     pub fn factors(&mut self) -> (DMatrix<f64>, DMatrix<f64>) {
         self.flush();
@@ -341,26 +368,54 @@ pub fn accumulate_with(obs: &Observables, pairs: &Pairs, with_u: bool, wide: boo
 
 /// As [`accumulate`] with a chosen build (one this CPU lacks runs the portable one).
 pub fn accumulate_isa(obs: &Observables, pairs: &Pairs, with_u: bool, isa: Isa) -> StreamQr {
-    let isa = if Isa::available().contains(&isa) { isa } else { Isa::Portable };
+    let parts = accumulate_part_isa(obs, pairs, with_u, 0..chunk_count(pairs), isa);
+    merge_parts(obs, with_u, parts)
+}
+
+/// The number of fixed chunks the accumulation is split into ([`accumulate_part`]).
+pub fn chunk_count(pairs: &Pairs) -> usize {
+    pairs.len().div_ceil(CHUNK)
+}
+
+/// The regressor and target widths (p, q) of the stream for these observables.
+fn widths(obs: &Observables, with_u: bool) -> (usize, usize) {
     let n = obs.lifted_dim();
     let off = usize::from(obs.nox);
-    let p = n - off + usize::from(with_u);
-    let q = n - off;
-    let idx: Vec<usize> = (0..pairs.len().div_ceil(CHUNK)).collect();
-    let partial = crate::par::map(&idx, |&ci| {
+    (n - off + usize::from(with_u), n - off)
+}
+
+/// The streams of chunks `chunks` (each flushed), for another worker to [`merge_parts`] with
+/// the rest in chunk order: a page's second worker lifts half the samples. Merged in order,
+/// the parts give [`accumulate`]'s bits wherever they were computed.
+pub fn accumulate_part(obs: &Observables, pairs: &Pairs, with_u: bool, chunks: std::ops::Range<usize>) -> Vec<StreamQr> {
+    accumulate_part_isa(obs, pairs, with_u, chunks, Isa::best())
+}
+
+fn accumulate_part_isa(obs: &Observables, pairs: &Pairs, with_u: bool, chunks: std::ops::Range<usize>, isa: Isa) -> Vec<StreamQr> {
+    let isa = if Isa::available().contains(&isa) { isa } else { Isa::Portable };
+    let (p, q) = widths(obs, with_u);
+    let idx: Vec<usize> = chunks.filter(|&c| c * CHUNK < pairs.len()).collect();
+    crate::par::map(&idx, |&ci| {
         let lo = ci * CHUNK;
         let hi = (lo + CHUNK).min(pairs.len());
-        match isa {
+        let mut st = match isa {
             // SAFETY: the CPU has the features (`Isa::available` above).
             #[cfg(target_arch = "x86_64")]
             Isa::Avx512 => unsafe { chunk_avx512(obs, pairs, lo, hi, p, q) },
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => unsafe { chunk_avx2(obs, pairs, lo, hi, p, q) },
             _ => chunk(obs, pairs, lo, hi, p, q),
-        }
-    });
+        };
+        st.flush();
+        st
+    })
+}
+
+/// The streams of consecutive chunks merged in order (TSQR): [`accumulate`]'s result.
+pub fn merge_parts(obs: &Observables, with_u: bool, parts: Vec<StreamQr>) -> StreamQr {
+    let (p, q) = widths(obs, with_u);
     let mut total = StreamQr::new(p, q);
-    for st in partial {
+    for st in parts {
         total.merge(st);
     }
     total
@@ -414,8 +469,13 @@ pub fn fit_cck(
     dt: f64,
     opts: &FitOptions,
 ) -> Result<Fit, String> {
-    check_pairs(obs, pairs)?;
-    let solve = accumulate(obs, pairs, false).solve(opts.ridge)?;
+    check_data(obs, pairs, false)?;
+    fit_cck_from(obs, accumulate(obs, pairs, false), tau, dt, opts)
+}
+
+/// [`fit_cck`] from the accumulated stream ([`accumulate`], or [`merge_parts`] of parts).
+pub fn fit_cck_from(obs: &Observables, mut qr: StreamQr, tau: f64, dt: f64, opts: &FitOptions) -> Result<Fit, String> {
+    let solve = qr.solve(opts.ridge)?;
     let n = obs.lifted_dim();
     let a = embed(obs.nox, n, &solve.x, dt);
     let mut b = DMatrix::zeros(n, 1);
@@ -431,14 +491,13 @@ pub fn fit_dmdc(
     dt: f64,
     opts: &FitOptions,
 ) -> Result<Fit, String> {
-    check_pairs(obs, pairs)?;
-    if pairs.u.iter().all(|&u| u == 0.0) {
-        return Err(
-            "DMDc needs actuated data: every command u in the data is 0, so B cannot be identified"
-                .into(),
-        );
-    }
-    let solve = accumulate(obs, pairs, true).solve(opts.ridge)?;
+    check_data(obs, pairs, true)?;
+    fit_dmdc_from(obs, accumulate(obs, pairs, true), dt, opts)
+}
+
+/// [`fit_dmdc`] from the accumulated stream (with the input column).
+pub fn fit_dmdc_from(obs: &Observables, mut qr: StreamQr, dt: f64, opts: &FitOptions) -> Result<Fit, String> {
+    let solve = qr.solve(opts.ridge)?;
     let n = obs.lifted_dim();
     let q = solve.x.nrows();
     let ax = solve.x.columns(0, q).into_owned();
@@ -449,6 +508,19 @@ pub fn fit_dmdc(
         b[(i + off, 0)] = solve.x[(i, q)];
     }
     Ok(Fit { a, b, solve })
+}
+
+/// Whether the data can determine the model (enough samples; for DMDc, `with_u`, some
+/// actuation), with the reason when not.
+pub fn check_data(obs: &Observables, pairs: &Pairs, with_u: bool) -> Result<(), String> {
+    check_pairs(obs, pairs)?;
+    if with_u && pairs.u.iter().all(|&u| u == 0.0) {
+        return Err(
+            "DMDc needs actuated data: every command u in the data is 0, so B cannot be identified"
+                .into(),
+        );
+    }
+    Ok(())
 }
 
 fn check_pairs(obs: &Observables, pairs: &Pairs) -> Result<(), String> {

@@ -387,6 +387,26 @@ impl Reuse {
     pub fn clear(&mut self) {
         *self = Reuse::default();
     }
+
+    /// Makes sure the kept data are those of `cfg` (generating them, and forgetting the
+    /// centres, when they are not); true when they were kept.
+    pub fn ensure_data(&mut self, cfg: &TrainConfig) -> bool {
+        let data_key = Reuse::data_key(cfg);
+        if self.data.as_ref().is_some_and(|(k, _, _)| *k == data_key) {
+            return true;
+        }
+        self.centers = None;
+        self.data = None; // free the old data before making the new
+        let mut rng = MatlabRng::new(cfg.seed);
+        let pairs = training_data(cfg, &mut rng);
+        self.data = Some((data_key, pairs, rng));
+        false
+    }
+
+    /// The kept training data.
+    pub fn pairs(&self) -> Option<&Pairs> {
+        self.data.as_ref().map(|(_, p, _)| p)
+    }
 }
 
 /// Which stages a retrain took over from the previous one ([`Reuse`]).
@@ -414,20 +434,38 @@ pub fn train_reusing(
     clock: &dyn Fn() -> f64,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<Trained, TrainError> {
+    let prep = prepare_reusing(cfg, reuse, clock, progress)?;
+    let pairs = reuse.pairs().expect("prepare_reusing keeps the data");
+    let qr = crate::fit::accumulate(&prep.obs, pairs, cfg.method == FitMethod::Dmdc);
+    finish(cfg, prep, pairs, qr, clock, progress)
+}
+
+/// A retrain up to its fit ([`prepare_reusing`]): the observables on the kept data, the
+/// centres, the warnings so far and the stage clock readings. [`finish`] fits and solves.
+pub struct Prepared {
+    pub obs: Observables,
+    pub kmeans: KMeansResult,
+    pub reused: Reused,
+    warnings: Vec<String>,
+    scale: Vec<f64>,
+    /// Clock readings at the start of the data, the centres and the fit.
+    t: [f64; 3],
+}
+
+/// Stages 1–2 of [`train_reusing`] (data and centres, taken over from `reuse` where the
+/// settings allow) and the observables; the data stay in `reuse` ([`Reuse::pairs`]). The fit's
+/// regression ([`crate::fit::accumulate`], or its chunks split over workers and merged in order
+/// with [`crate::fit::merge_parts`]) then goes to [`finish`].
+pub fn prepare_reusing(
+    cfg: &TrainConfig,
+    reuse: &mut Reuse,
+    clock: &dyn Fn() -> f64,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<Prepared, TrainError> {
     cfg.validate().map_err(TrainError::Config)?;
     let t0 = clock();
     progress(Stage::Data);
-    let data_key = Reuse::data_key(cfg);
-    let mut reused = Reused::default();
-    if reuse.data.as_ref().is_some_and(|(k, _, _)| *k == data_key) {
-        reused.data = true;
-    } else {
-        reuse.centers = None;
-        reuse.data = None; // free the old data before making the new
-        let mut rng = MatlabRng::new(cfg.seed);
-        let pairs = training_data(cfg, &mut rng);
-        reuse.data = Some((data_key, pairs, rng));
-    }
+    let mut reused = Reused { data: reuse.ensure_data(cfg), centers: false };
     let Some((_, pairs, rng_after_data)) = reuse.data.as_ref() else { unreachable!() };
     let t1 = clock();
     progress(Stage::Centers);
@@ -443,29 +481,7 @@ pub fn train_reusing(
             km
         }
     };
-    train_rest(cfg, pairs, km, reused, t0, t1, clock, progress)
-}
-
-/// Stages 3–4 and the model, after the data and the centres.
-#[allow(clippy::too_many_arguments)]
-fn train_rest(
-    cfg: &TrainConfig,
-    pairs: &Pairs,
-    km: KMeansResult,
-    reused: Reused,
-    t0: f64,
-    t1: f64,
-    clock: &dyn Fn() -> f64,
-    progress: &mut dyn FnMut(Stage),
-) -> Result<Trained, TrainError> {
-    let clustered = if cfg.kmeans_sample > 0 { cfg.kmeans_sample.min(pairs.len()) } else { pairs.len() };
-    let scale = state_scale(cfg, pairs);
-    let mut obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows())
-        .map_err(TrainError::Centers)?;
-    if !scale.is_empty() {
-        obs = obs.with_scale(&scale).map_err(TrainError::Centers)?;
-    }
-    let obs = if cfg.centered { obs.centered() } else { obs };
+    let (obs, scale) = observables_for(cfg, pairs, &km)?;
     let mut warnings = Vec::new();
     let vanish = vanishing_observables(&obs, pairs);
     if !vanish.is_empty() {
@@ -477,13 +493,45 @@ fn train_rest(
     }
     if km.reseeds > 0 {
         warnings.push(format!(
-            "k-means found {} empty cluster(s) and re-seeded each with the sample farthest from its centroid              (MATLAB's default); if this recurs, use fewer observables or another seed",
+            "k-means found {} empty cluster(s) and re-seeded each with the sample farthest from its centroid \
+             (MATLAB's default); if this recurs, use fewer observables or another seed",
             km.reseeds
         ));
     }
+    crate::fit::check_data(&obs, pairs, cfg.method == FitMethod::Dmdc).map_err(TrainError::Fit)?;
     let t2 = clock();
     progress(Stage::Fit);
-    let fit = identify(cfg, &obs, pairs).map_err(TrainError::Fit)?;
+    Ok(Prepared { obs, kmeans: km, reused, warnings, scale, t: [t0, t1, t2] })
+}
+
+/// The observables of a retrain from its centres (and, with `scale_states`, the data's
+/// spread), with the state scale used.
+pub fn observables_for(cfg: &TrainConfig, pairs: &Pairs, km: &KMeansResult) -> Result<(Observables, Vec<f64>), TrainError> {
+    let scale = state_scale(cfg, pairs);
+    let mut obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows()).map_err(TrainError::Centers)?;
+    if !scale.is_empty() {
+        obs = obs.with_scale(&scale).map_err(TrainError::Centers)?;
+    }
+    Ok((if cfg.centered { obs.centered() } else { obs }, scale))
+}
+
+/// Stages 3–4 and the model after [`prepare_reusing`]: the fit from the accumulated regression
+/// `qr` of `pairs` (the data `prepare_reusing` left in its `Reuse`), then the DARE.
+pub fn finish(
+    cfg: &TrainConfig,
+    prep: Prepared,
+    pairs: &Pairs,
+    qr: crate::fit::StreamQr,
+    clock: &dyn Fn() -> f64,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<Trained, TrainError> {
+    let Prepared { obs, kmeans: km, reused, mut warnings, scale, t: [t0, t1, t2] } = prep;
+    let clustered = if cfg.kmeans_sample > 0 { cfg.kmeans_sample.min(pairs.len()) } else { pairs.len() };
+    let fit = match cfg.method {
+        FitMethod::Cck => crate::fit::fit_cck_from(&obs, qr, cfg.params.tau, DT, &cfg.fit),
+        FitMethod::Dmdc => crate::fit::fit_dmdc_from(&obs, qr, DT, &cfg.fit),
+    }
+    .map_err(TrainError::Fit)?;
     if !fit.a.iter().all(|v| v.is_finite()) {
         return Err(TrainError::Fit("the fitted A is not finite".into()));
     }

@@ -337,3 +337,42 @@ fn a_retrain_that_reuses_data_and_centres_gives_the_fresh_model() {
     assert_eq!(got.reused, both);
     assert_eq!(got.model, trained(&base));
 }
+
+#[test]
+fn the_fit_split_into_parts_anywhere_and_merged_in_order_gives_the_same_bits() {
+    // The page's two workers each lift a range of the fit's chunks; merged in chunk order (after
+    // a trip through JSON, as between workers) they give the one-worker regression and model.
+    use cck_lab::fit::{accumulate, accumulate_part, chunk_count, merge_parts, StreamQr};
+    use cck_lab::observables::Observables;
+    use cck_lab::pipeline::{centers, finish, prepare_reusing, training_data, Reuse};
+    use cck_lab::rng::MatlabRng;
+    for (scenario, method) in [(Scenario::WallsSpring, FitMethod::Cck), (Scenario::Canonical, FitMethod::Dmdc)] {
+        let mut cfg = TrainConfig::paper(scenario, 2.0, 7, 1.1, 21_000, 6);
+        cfg.method = method;
+        let mut rng = MatlabRng::new(6);
+        let pairs = training_data(&cfg, &mut rng);
+        let km = centers(&cfg, &pairs, &mut rng, cck_lab::kmeans::Assignment::Hamerly).unwrap();
+        let obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows()).unwrap();
+        let with_u = method == FitMethod::Dmdc;
+        let mut whole = accumulate(&obs, &pairs, with_u);
+        let n = chunk_count(&pairs);
+        assert!(n >= 4);
+        for split in 0..=n {
+            let mut theirs: Vec<Vec<f64>> = accumulate_part(&obs, &pairs, with_u, split..n).iter_mut().map(StreamQr::to_flat).collect();
+            theirs = serde_json::from_str(&serde_json::to_string(&theirs).unwrap()).unwrap();
+            let mut parts = accumulate_part(&obs, &pairs, with_u, 0..split);
+            parts.extend(theirs.iter().map(|v| StreamQr::from_flat(v).unwrap()));
+            assert_eq!(merge_parts(&obs, with_u, parts).factors(), whole.factors(), "{scenario:?}, split at {split} of {n}");
+        }
+        // prepare + finish with the merged parts = train.
+        let mut reuse = Reuse::default();
+        let prep = prepare_reusing(&cfg, &mut reuse, &|| 0.0, &mut |_| {}).unwrap();
+        let pairs = reuse.pairs().unwrap();
+        let parts = accumulate_part(&prep.obs, pairs, with_u, 0..2).into_iter().chain(accumulate_part(&prep.obs, pairs, with_u, 2..n)).collect();
+        let qr = merge_parts(&prep.obs, with_u, parts);
+        let staged = finish(&cfg, prep, pairs, qr, &|| 0.0, &mut |_| {}).unwrap();
+        assert_eq!(staged.model, train(&cfg, &|| 0.0, &mut |_| {}).unwrap().model, "{scenario:?}");
+    }
+    assert!(StreamQr::from_flat(&[2.0, 2.0, 5.0]).is_err());
+    assert!(StreamQr::from_flat(&[]).is_err());
+}

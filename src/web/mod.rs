@@ -6,11 +6,24 @@ use crate::closed_loop::Controller;
 use crate::fit::FitMethod;
 use crate::metrics::eigenvalues;
 use crate::model::Model;
-use crate::pipeline::{train_reusing, Reuse, Stage, TrainConfig};
+use crate::pipeline::{train_reusing, Prepared, Reuse, Stage, TrainConfig, Trained};
 
 thread_local! {
     /// What the next retrain of this worker may take over (see [`Reuse`]).
     static REUSE: std::cell::RefCell<Reuse> = std::cell::RefCell::new(Reuse::default());
+    /// A split retrain waiting for its fit (`"split": true`, see [`handle_request_with`]).
+    static PENDING: std::cell::RefCell<Option<Pending>> = const { std::cell::RefCell::new(None) };
+}
+
+/// A retrain whose fit is split with a second worker: the observables and the chunks of the
+/// regression this worker lifts (`0..split`); the helper lifts `split..chunks`.
+struct Pending {
+    id: u64,
+    cfg: TrainConfig,
+    prep: Prepared,
+    local: Vec<crate::fit::StreamQr>,
+    split: usize,
+    chunks: usize,
 }
 use crate::plant::{contact, step, tip_x, Integrator, Params, Scenario, State, DT};
 use crate::render::scene::{self, SceneState, View};
@@ -145,6 +158,16 @@ fn stage_name(s: Stage) -> &'static str {
 /// the worker's kept data and centres;
 /// a failed training is a row with `lqr_ok: false`, its `error` and a null model), or `failed`
 /// (stage `config`) for a setting or trial count (1…[`MAX_TRIALS`]) the page does not accept.
+///
+/// A retrain split over two workers (the worker does this with a helper worker of its own, see
+/// web/js/worker.js): `{"type":"train",…,"split":true}` runs the data and the centres and
+/// answers `{"type":"fit-split","id":n,"centres":[[…]…],"lo":h,"hi":c}`; the helper gets
+/// `{"type":"fit-part","id":n,"config":{…},"centres":[[…]…],"lo":h,"hi":c}` (it makes or keeps
+/// the same data; `{"type":"prepare","config":{…}}` makes them ahead) and answers
+/// `{"type":"fit-parts","id":n,"parts":[[…]…]}`, the regression of chunks h..c; meanwhile
+/// `{"type":"fit-local","id":n}` lifts chunks 0..h here, and `{"type":"fit-finish","id":n,
+/// "parts":[…]|null}` merges both in chunk order (null: the helper did not answer; this worker
+/// lifts its chunks too) and answers as `train` does, with the same model bit for bit.
 pub fn handle_request_with(
     request: &str,
     clock: &dyn Fn() -> f64,
@@ -161,6 +184,13 @@ pub fn handle_request_with(
         /// Retrain every stage, ignoring (and then replacing) what the last retrain left.
         #[serde(default)]
         fresh: bool,
+        /// Stop after the centres for a fit split with a helper worker.
+        #[serde(default)]
+        split: bool,
+        centres: Option<Vec<Vec<f64>>>,
+        lo: Option<usize>,
+        hi: Option<usize>,
+        parts: Option<Vec<Vec<f64>>>,
     }
     let fail = |id: u64, stage: &str, message: String| {
         json!({"type": "failed", "id": id, "stage": stage, "message": message}).to_string()
@@ -169,8 +199,46 @@ pub fn handle_request_with(
         Ok(r) => r,
         Err(e) => return fail(0, "config", format!("malformed request: {e}")),
     };
-    if req.kind != "train" && req.kind != "score" {
-        return fail(req.id, "config", format!("unknown request type '{}' (allowed: train, score)", req.kind));
+    const KINDS: [&str; 6] = ["train", "score", "prepare", "fit-part", "fit-local", "fit-finish"];
+    if !KINDS.contains(&req.kind.as_str()) {
+        return fail(req.id, "config", format!("unknown request type '{}' (allowed: {})", req.kind, KINDS.join(", ")));
+    }
+    if req.kind == "fit-local" || req.kind == "fit-finish" {
+        return PENDING.with(|p| {
+            let mut p = p.borrow_mut();
+            if p.as_ref().is_none_or(|j| j.id != req.id) {
+                return fail(req.id, "fit", format!("no split retrain {} is waiting for its fit", req.id));
+            }
+            REUSE.with(|r| {
+                let r = r.borrow();
+                let pairs = r.pairs().expect("a pending retrain keeps its data");
+                if req.kind == "fit-local" {
+                    let job = p.as_mut().unwrap();
+                    let with_u = job.cfg.method == FitMethod::Dmdc;
+                    job.local = crate::fit::accumulate_part(&job.prep.obs, pairs, with_u, 0..job.split);
+                    return json!({"type": "fit-local-done", "id": req.id}).to_string();
+                }
+                let job = p.take().unwrap();
+                let with_u = job.cfg.method == FitMethod::Dmdc;
+                let mut parts = job.local;
+                let remote = match &req.parts {
+                    Some(flat) => flat.iter().map(|v| crate::fit::StreamQr::from_flat(v)).collect::<Result<Vec<_>, _>>(),
+                    None => Ok(Vec::new()),
+                };
+                let remote = match remote {
+                    Ok(v) if v.len() == job.chunks - job.split => v,
+                    // The helper did not answer (or answered nonsense): lift its chunks here.
+                    _ => crate::fit::accumulate_part(&job.prep.obs, pairs, with_u, job.split..job.chunks),
+                };
+                if parts.len() != job.split {
+                    parts = crate::fit::accumulate_part(&job.prep.obs, pairs, with_u, 0..job.split);
+                }
+                parts.extend(remote);
+                let qr = crate::fit::merge_parts(&job.prep.obs, with_u, parts);
+                let mut prog = |s: Stage| progress(stage_name(s));
+                trained_reply(req.id, crate::pipeline::finish(&job.cfg, job.prep, pairs, qr, clock, &mut prog))
+            })
+        });
     }
     let Some(wc) = req.config else {
         return fail(req.id, "config", "the request has no config".into());
@@ -197,7 +265,56 @@ pub fn handle_request_with(
         })
         .to_string();
     }
+    if req.kind == "prepare" {
+        REUSE.with(|r| r.borrow_mut().ensure_data(&cfg));
+        return json!({"type": "prepared", "id": req.id}).to_string();
+    }
+    if req.kind == "fit-part" {
+        let (Some(rows), Some(lo), Some(hi)) = (req.centres.as_ref(), req.lo, req.hi) else {
+            return fail(req.id, "config", "a fit-part request needs centres, lo and hi".into());
+        };
+        return REUSE.with(|r| {
+            let mut r = r.borrow_mut();
+            r.ensure_data(&cfg);
+            let pairs = r.pairs().expect("ensure_data keeps the data");
+            let d = rows.first().map_or(0, Vec::len);
+            let km = crate::kmeans::KMeansResult { centers: rows.concat(), d, iterations: 0, converged: true, reseeds: 0 };
+            if d == 0 || rows.iter().any(|c| c.len() != d) || hi > crate::fit::chunk_count(pairs) || lo > hi {
+                return fail(req.id, "config", "a fit-part request with malformed centres or chunk range".into());
+            }
+            match crate::pipeline::observables_for(&cfg, pairs, &km) {
+                Ok((obs, _)) => {
+                    let parts: Vec<Vec<f64>> = crate::fit::accumulate_part(&obs, pairs, cfg.method == FitMethod::Dmdc, lo..hi)
+                        .iter_mut()
+                        .map(crate::fit::StreamQr::to_flat)
+                        .collect();
+                    json!({"type": "fit-parts", "id": req.id, "parts": parts}).to_string()
+                }
+                Err(e) => fail(req.id, "fit", e.to_string()),
+            }
+        });
+    }
     let mut prog = |s: Stage| progress(stage_name(s));
+    if req.split {
+        // Data and centres here; the fit's chunks are split with the helper (see above).
+        PENDING.with(|p| *p.borrow_mut() = None);
+        let prepared = REUSE.with(|r| {
+            let mut r = r.borrow_mut();
+            if req.fresh {
+                r.clear();
+            }
+            crate::pipeline::prepare_reusing(&cfg, &mut r, clock, &mut prog).map(|prep| (prep, crate::fit::chunk_count(r.pairs().unwrap())))
+        });
+        return match prepared {
+            Ok((prep, chunks)) => {
+                let centres = prep.kmeans.rows();
+                let split = chunks.div_ceil(2);
+                PENDING.with(|p| *p.borrow_mut() = Some(Pending { id: req.id, cfg, prep, local: Vec::new(), split, chunks }));
+                json!({"type": "fit-split", "id": req.id, "centres": centres, "lo": split, "hi": chunks}).to_string()
+            }
+            Err(e) => trained_reply(req.id, Err(e)),
+        };
+    }
     // The worker keeps the last retrain's data and centres: a slider that moves only ε (or the
     // kernel, ridge, centring) retrains the fit and the DARE alone.
     let result = REUSE.with(|r| {
@@ -207,10 +324,18 @@ pub fn handle_request_with(
         }
         train_reusing(&cfg, &mut r, clock, &mut prog)
     });
+    trained_reply(req.id, result)
+}
+
+/// The `trained` or `failed` answer to a retrain.
+fn trained_reply(id: u64, result: Result<Trained, crate::pipeline::TrainError>) -> String {
+    let fail = |id: u64, stage: &str, message: String| {
+        json!({"type": "failed", "id": id, "stage": stage, "message": message}).to_string()
+    };
     match result {
         Ok(t) => json!({
             "type": "trained",
-            "id": req.id,
+            "id": id,
             "model": t.model.to_json(),
             "times": {
                 "data_ms": t.times.data_ms,
@@ -233,7 +358,7 @@ pub fn handle_request_with(
                 crate::pipeline::TrainError::Fit(_) => "fit",
                 crate::pipeline::TrainError::Lqr(_) => "lqr",
             };
-            fail(req.id, stage, e.to_string())
+            fail(id, stage, e.to_string())
         }
     }
 }

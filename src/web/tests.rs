@@ -249,3 +249,39 @@ fn every_kmeans_build_equals_the_naive_assignment_in_wasm() {
         }
     }
 }
+
+#[wasm_bindgen_test]
+fn a_fit_split_with_a_helper_gives_the_whole_retrains_model() {
+    // The worker protocol of a retrain whose fit is split with a helper worker (the helper's
+    // requests run here too: its data are made the same way), against a plain retrain.
+    let config = r#"{"scenario":"walls-spring","tau":2,"observables":9,"dilation":1.1,"samples":20000,"seed":4,"method":"cck"}"#;
+    let call = |text: String| -> Value { serde_json::from_str(&handle_request_with(&text, &|| 0.0, &mut |_| {})).unwrap() };
+    let whole = call(format!(r#"{{"type":"train","id":60,"fresh":true,"config":{config}}}"#));
+    assert_eq!(whole["type"], "trained", "{whole}");
+    let model = |v: &Value| Model::from_json(v["model"].as_str().unwrap()).unwrap();
+    for helper in ["answers", "is silent", "answers nonsense"] {
+        let split = call(format!(r#"{{"type":"train","id":61,"fresh":true,"split":true,"config":{config}}}"#));
+        assert_eq!(split["type"], "fit-split", "{split}");
+        let (lo, hi) = (split["lo"].as_u64().unwrap(), split["hi"].as_u64().unwrap());
+        assert!(0 < lo && lo < hi, "{split}");
+        let parts = match helper {
+            "answers" => {
+                let _ = call(format!(r#"{{"type":"prepare","id":61,"config":{config}}}"#));
+                let part = call(format!(r#"{{"type":"fit-part","id":61,"config":{config},"centres":{},"lo":{lo},"hi":{hi}}}"#, split["centres"]));
+                assert_eq!(part["type"], "fit-parts", "{part}");
+                assert_eq!(part["parts"].as_array().unwrap().len() as u64, hi - lo);
+                part["parts"].to_string()
+            }
+            "is silent" => "null".into(),
+            _ => "[[1, 2, 3]]".into(),
+        };
+        assert_eq!(call(r#"{"type":"fit-local","id":61}"#.into())["type"], "fit-local-done");
+        let done = call(format!(r#"{{"type":"fit-finish","id":61,"parts":{parts}}}"#));
+        assert_eq!(done["type"], "trained", "{done}");
+        assert_eq!(model(&done), model(&whole), "helper {helper}");
+    }
+    // A finish for a job that is not waiting is refused by name.
+    let stale = call(r#"{"type":"fit-finish","id":61,"parts":null}"#.into());
+    assert_eq!(stale["type"], "failed");
+    assert!(stale["message"].as_str().unwrap().contains("no split retrain 61"), "{stale}");
+}

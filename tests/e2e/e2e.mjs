@@ -159,6 +159,29 @@ async function main() {
     }
 
     if (BACKEND === 'webgpu') {
+      // The retrain worker's fit split with a helper worker (web/js/worker.js): forced on (this
+      // machine has too few cores for the page to split by itself), with a helper that answers
+      // and one that is lost mid-job (the worker waits a second, then lifts its chunks itself); each
+      // gives the one-worker model.
+      const split = await page.evaluate(async () => {
+        const { startWorker } = await import('./js/wasm.js');
+        const w = startWorker();
+        let id = 0;
+        const job = (extra) => new Promise((resolve) => {
+          const my = ++id;
+          w.onmessage = (ev) => { const m = JSON.parse(ev.data); if ((m.type === 'trained' || m.type === 'failed') && m.id === my) resolve(m); };
+          w.postMessage(JSON.stringify({ type: 'train', id: my, fresh: true, config: { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 12000, seed: 2, method: 'cck' }, ...extra }));
+        });
+        const one = await job({ split: false });
+        const two = await job({ split: true });
+        const crashed = await job({ split: true, debug: 'helper-lost' });
+        const again = await job({ split: true });
+        w.terminate();
+        return { types: [one, two, crashed, again].map((m) => m.type), same: [two, crashed, again].every((m) => m.model === one.model), fit: [one, two].map((m) => m.times?.fit_ms) };
+      });
+      log('fit split', JSON.stringify(split));
+      if (!split.types.every((t) => t === 'trained') || !split.same) throw new Error(`fit split: ${JSON.stringify(split)}`);
+
       // The embedding example: two independent labs.
       const p2 = await ctx.newPage();
       watch(p2);

@@ -10,13 +10,27 @@
 //   The search panel (search.js) sends {"type":"score","id":n,"config":{…},"trials":k} to a pool of
 //   these workers → {"type":"scored","id":n,"row":{…search row},"model":"<model JSON>"|null,"ms":t}.
 // A stale job is cancelled by terminating the worker (the page starts a fresh one).
+//
+// With two or more cores a retrain splits its fit with a helper: a second copy of this worker,
+// started by this one (so it dies with it). While this worker clusters, the helper makes the
+// same training data ({"type":"prepare"}); given the centres ({"type":"fit-part"}) it lifts the
+// second half of the fit's chunks while this worker lifts the first ("fit-local"); "fit-finish"
+// merges them in chunk order (the same model bit for bit as one worker computes; see
+// handle_request_with in src/web/mod.rs). A helper that fails or is slow is dropped and this
+// worker lifts its chunks itself. {"split": false} in a train request keeps the fit here.
 import init, { handle_request, last_panic } from '../pkg/cck_lab.js';
 
 let wasm = null;
 let ready = null;
+let moduleObj = null;
 // The page sends its compiled core first ({type: 'module'}, js/wasm.js); without it the worker
 // fetches and compiles the core itself.
 function start(module) {
+  if (module) {
+    moduleObj = module;
+    // Where retrains will split, start the helper now: its start-up is then off the first job.
+    if (helperWanted({})) startHelper();
+  }
   if (!ready) ready = init(module ? { module_or_path: module } : undefined).then((w) => { wasm = w; return true; }, (e) => String(e));
   return ready;
 }
@@ -44,9 +58,11 @@ async function work(text, id) {
     return;
   }
   try {
-    const out = handle_request(text, () => performance.now(), (stage) => {
-      self.postMessage(JSON.stringify({ type: 'progress', id, stage, t: performance.now() }));
-    });
+    const progress = (stage) => self.postMessage(JSON.stringify({ type: 'progress', id, stage, t: performance.now() }));
+    const req = safeParse(text);
+    const out = req?.type === 'train' && helperWanted(req)
+      ? await trainSplit(req, progress)
+      : handle_request(text, () => performance.now(), progress);
     self.postMessage(out);
   } catch (e) {
     let why = String(e);
@@ -54,4 +70,75 @@ async function work(text, id) {
     self.postMessage(JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the retrain stopped: ${why}` }));
   }
 }
+
+function safeParse(text) {
+  try { return JSON.parse(text); } catch (_) { return null; }
+}
+
+// The helper: only the page's retrain worker starts one (a helper never gets train requests),
+// where nested workers exist and there are cores for the page and both workers (three or more:
+// on two cores the page's own drawing takes one, and measured slower with the split), or when
+// the request asks for it ("split": true; false never splits).
+let helper = null;
+let helperFails = 0;
+function helperWanted(req) {
+  if (req.split === false || helperFails >= 3 || typeof Worker === 'undefined') return false;
+  return req.split === true || (self.navigator?.hardwareConcurrency ?? 1) >= 3;
+}
+
+function startHelper() {
+  if (helper) return helper;
+  const w = new Worker(new URL('./worker.js', import.meta.url), { type: 'module' });
+  if (moduleObj) w.postMessage({ type: 'module', module: moduleObj });
+  const waiting = new Map();
+  w.onmessage = (ev) => {
+    const m = safeParse(ev.data);
+    if ((m?.type === 'fit-parts' || m?.type === 'failed') && waiting.has(m.id)) {
+      waiting.get(m.id)(m);
+      waiting.delete(m.id);
+    }
+  };
+  const lost = () => {
+    for (const resolve of waiting.values()) resolve(null);
+    waiting.clear();
+    dropHelper();
+  };
+  w.onerror = (e) => { e.preventDefault?.(); lost(); };
+  w.onmessageerror = lost;
+  helper = { worker: w, ask: (msg) => new Promise((resolve) => { waiting.set(msg.id, resolve); w.postMessage(JSON.stringify(msg)); }) };
+  return helper;
+}
+
+function dropHelper() {
+  if (!helper) return;
+  helper.worker.terminate();
+  helper = null;
+  helperFails += 1;
+}
+
+// One retrain with the fit split: data and centres here (the helper makes the data meanwhile),
+// then each worker lifts half of the fit's chunks; merged here in chunk order.
+async function trainSplit(req, progress) {
+  const clock = () => performance.now();
+  const h = startHelper();
+  h.worker.postMessage(JSON.stringify({ type: 'prepare', id: req.id, config: req.config }));
+  const begun = safeParse(handle_request(JSON.stringify({ ...req, split: true }), clock, progress));
+  if (begun?.type !== 'fit-split') return JSON.stringify(begun);
+  const theirs = h.ask({ type: 'fit-part', id: req.id, config: req.config, centres: begun.centres, lo: begun.lo, hi: begun.hi });
+  // Test hook: the helper is lost mid-job without a word (this worker must lift its chunks).
+  if (req.debug === 'helper-lost') h.worker.terminate();
+  const t0 = performance.now();
+  handle_request(JSON.stringify({ type: 'fit-local', id: req.id }), clock, progress);
+  const mine = performance.now() - t0;
+  // The helper's half is as much work as ours (plus making the data if it had none): give it
+  // that long again, and at least a second, before lifting its chunks here.
+  let timer;
+  const late = new Promise((resolve) => { timer = setTimeout(() => resolve('late'), Math.max(1000, 3 * mine)); });
+  const got = await Promise.race([theirs, late]);
+  clearTimeout(timer);
+  const parts = got && got !== 'late' && got.type === 'fit-parts' ? got.parts : null;
+  if (!parts) dropHelper(); else helperFails = 0;
+  return handle_request(JSON.stringify({ type: 'fit-finish', id: req.id, parts }), clock, progress);
+}
+
 self.postMessage(JSON.stringify({ type: 'hello' }));
