@@ -514,11 +514,14 @@ mod simd {
                         let e = f64x2_sub(x[j][h], cv[j]);
                         s = f64x2_add(s, f64x2_mul(e, e));
                     }
-                    let (lt1, lt2, lt3) = (f64x2_lt(s, b1[h]), f64x2_lt(s, b2[h]), f64x2_lt(s, b3[h]));
-                    b3[h] = v128_bitselect(b2[h], v128_bitselect(s, b3[h], lt3), lt2);
-                    b2[h] = v128_bitselect(b1[h], v128_bitselect(s, b2[h], lt2), lt1);
+                    // The three smallest by a min/max network (b1 ≤ b2 ≤ b3 throughout; pmin and
+                    // pmax are one instruction each, a bitselect three): the same values as
+                    // the compare-and-select chain of `nearest_three`, ties included.
+                    let (lt1, lt2) = (f64x2_lt(s, b1[h]), f64x2_lt(s, b2[h]));
+                    b3[h] = f64x2_pmin(f64x2_pmax(s, b2[h]), b3[h]);
+                    b2[h] = f64x2_pmin(f64x2_pmax(s, b1[h]), b2[h]);
+                    b1[h] = f64x2_pmin(b1[h], s);
                     i2[h] = v128_bitselect(i1[h], v128_bitselect(cf, i2[h], lt2), lt1);
-                    b1[h] = v128_bitselect(s, b1[h], lt1);
                     i1[h] = v128_bitselect(cf, i1[h], lt1);
                 }
             }
@@ -581,12 +584,13 @@ mod simd {
                     let e = f64x2_sub(x[j][h], f64x2_splat(cen[j]));
                     s = f64x2_add(s, f64x2_mul(e, e));
                 }
-                let (lt1, lt2, lt3) = (f64x2_lt(s, b1[h]), f64x2_lt(s, b2[h]), f64x2_lt(s, b3[h]));
-                // bitselect(a, b, m) = m ? a : b.
-                b3[h] = v128_bitselect(b2[h], v128_bitselect(s, b3[h], lt3), lt2);
-                b2[h] = v128_bitselect(b1[h], v128_bitselect(s, b2[h], lt2), lt1);
+                // bitselect(a, b, m) = m ? a : b; the distances by the min/max network of
+                // `search_wasm`.
+                let (lt1, lt2) = (f64x2_lt(s, b1[h]), f64x2_lt(s, b2[h]));
+                b3[h] = f64x2_pmin(f64x2_pmax(s, b2[h]), b3[h]);
+                b2[h] = f64x2_pmin(f64x2_pmax(s, b1[h]), b2[h]);
+                b1[h] = f64x2_pmin(b1[h], s);
                 i2[h] = v128_bitselect(i1[h], v128_bitselect(cf, i2[h], lt2), lt1);
-                b1[h] = v128_bitselect(s, b1[h], lt1);
                 i1[h] = v128_bitselect(cf, i1[h], lt1);
             }
         }
