@@ -26,6 +26,10 @@ const settings = [
   { name: 'paper (N = 50 000, M = 9), whole retrain', config: paper, reps: REPS, fresh: true },
   { name: 'paper, ε slider (data and centres kept)', configs: [1.0, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7].map((dilation) => ({ ...paper, dilation })), fresh: false },
   { name: 'N = 500 000, M = 50, whole retrain', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true },
+  // The fit split with the worker's helper (web/js/worker.js), which the page does by itself on
+  // three or more cores only: forced here, beside the page's own drawing on a 2-core machine.
+  { name: 'paper, whole retrain, fit split with a helper worker (forced)', config: paper, reps: REPS, fresh: true, split: true },
+  { name: 'paper, ε slider, fit split with a helper worker (forced)', configs: [1.0, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7].map((dilation) => ({ ...paper, dilation })), fresh: false, split: true },
 ];
 
 const dir = mkdtempSync(join(tmpdir(), 'cck-bench-stages-'));
@@ -38,7 +42,7 @@ try {
   const results = await page.evaluate(async ({ settings, paper }) => {
     let worker = new Worker('js/worker.js', { type: 'module' });
     let id = 0;
-    const job = (config, fresh) => new Promise((resolve) => {
+    const job = (config, fresh, split) => new Promise((resolve) => {
       const my = ++id;
       const t0 = performance.now();
       let reply = null;
@@ -53,14 +57,14 @@ try {
         }
         if (m.type === 'memory' && reply) resolve({ ...reply, wasm_bytes: m.bytes });
       };
-      worker.postMessage(JSON.stringify({ type: 'train', id: my, config, fresh }));
+      worker.postMessage(JSON.stringify({ type: 'train', id: my, config, fresh, split }));
     });
     const out = [];
     for (const s of settings) {
       const runs = [];
       const configs = s.configs ?? Array.from({ length: s.reps }, () => s.config);
-      if (!s.fresh) await job(configs[0], true); // the job whose data and centres the row keeps
-      for (const c of configs) runs.push(await job(c, s.fresh));
+      if (!s.fresh) await job(configs[0], true, s.split); // the job whose data and centres the row keeps
+      for (const c of configs) runs.push(await job(c, s.fresh, s.split));
       out.push({ name: s.name, runs });
     }
     worker.terminate();
