@@ -76,6 +76,13 @@ impl StreamQr {
         }
     }
 
+    /// An empty stream of the widths the regression of these observables has (with the DMDc
+    /// input column when `with_u`).
+    pub fn new_for(obs: &Observables, with_u: bool) -> StreamQr {
+        let (p, q) = widths(obs, with_u);
+        StreamQr::new(p, q)
+    }
+
     /// Adds one sample: regressor w (length p) and target y (length q).
     #[inline(always)]
     pub fn push(&mut self, w: &[f64], y: &[f64]) {
@@ -350,7 +357,7 @@ pub struct FitOptions {
 }
 
 /// Chunk size of the streamed accumulation (fixed, so results do not depend on threads).
-const CHUNK: usize = 4096;
+pub const CHUNK: usize = 4096;
 
 /// Streams the regression over `pairs` (chunks in parallel natively, merged in order). With
 /// `nox` the x row and column are dropped (SPEC §8.1); with `with_u` the command is appended to

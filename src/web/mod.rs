@@ -225,8 +225,17 @@ pub fn handle_request_with(
                     Some(flat) => flat.iter().map(|v| crate::fit::StreamQr::from_flat(v)).collect::<Result<Vec<_>, _>>(),
                     None => Ok(Vec::new()),
                 };
+                // The helper's parts must be those of chunks split..chunks of these data: the
+                // same widths, and the samples those chunks hold.
+                let want = crate::fit::StreamQr::new_for(&job.prep.obs, with_u);
+                let held = pairs.len() - (job.split * crate::fit::CHUNK).min(pairs.len());
+                let fits = |v: &Vec<crate::fit::StreamQr>| {
+                    v.len() == job.chunks - job.split
+                        && v.iter().all(|s| (s.p, s.q) == (want.p, want.q))
+                        && v.iter().map(|s| s.samples).sum::<usize>() == held
+                };
                 let remote = match remote {
-                    Ok(v) if v.len() == job.chunks - job.split => v,
+                    Ok(v) if fits(&v) => v,
                     // The helper did not answer (or answered nonsense): lift its chunks here.
                     _ => crate::fit::accumulate_part(&job.prep.obs, pairs, with_u, job.split..job.chunks),
                 };
@@ -279,7 +288,8 @@ pub fn handle_request_with(
             let pairs = r.pairs().expect("ensure_data keeps the data");
             let d = rows.first().map_or(0, Vec::len);
             let km = crate::kmeans::KMeansResult { centers: rows.concat(), d, iterations: 0, converged: true, reseeds: 0 };
-            if d == 0 || rows.iter().any(|c| c.len() != d) || hi > crate::fit::chunk_count(pairs) || lo > hi {
+            let d_want = 5 - usize::from(cfg.nox);
+            if rows.len() != cfg.observables || d != d_want || rows.iter().any(|c| c.len() != d) || hi > crate::fit::chunk_count(pairs) || lo > hi {
                 return fail(req.id, "config", "a fit-part request with malformed centres or chunk range".into());
             }
             match crate::pipeline::observables_for(&cfg, pairs, &km) {

@@ -259,7 +259,7 @@ fn a_fit_split_with_a_helper_gives_the_whole_retrains_model() {
     let whole = call(format!(r#"{{"type":"train","id":60,"fresh":true,"config":{config}}}"#));
     assert_eq!(whole["type"], "trained", "{whole}");
     let model = |v: &Value| Model::from_json(v["model"].as_str().unwrap()).unwrap();
-    for helper in ["answers", "is silent", "answers nonsense"] {
+    for helper in ["answers", "is silent", "answers nonsense", "answers another job's parts"] {
         let split = call(format!(r#"{{"type":"train","id":61,"fresh":true,"split":true,"config":{config}}}"#));
         assert_eq!(split["type"], "fit-split", "{split}");
         let (lo, hi) = (split["lo"].as_u64().unwrap(), split["hi"].as_u64().unwrap());
@@ -273,6 +273,8 @@ fn a_fit_split_with_a_helper_gives_the_whole_retrains_model() {
                 part["parts"].to_string()
             }
             "is silent" => "null".into(),
+            // Well-formed streams of the wrong width and sample count (another job's parts).
+            "answers another job's parts" => format!("[{}]", vec!["[2, 2, 7, 1, 0, 0, 1, 0.5, 0.25, 0.125, 1]"; (hi - lo) as usize].join(",")),
             _ => "[[1, 2, 3]]".into(),
         };
         assert_eq!(call(r#"{"type":"fit-local","id":61}"#.into())["type"], "fit-local-done");
@@ -280,6 +282,9 @@ fn a_fit_split_with_a_helper_gives_the_whole_retrains_model() {
         assert_eq!(done["type"], "trained", "{done}");
         assert_eq!(model(&done), model(&whole), "helper {helper}");
     }
+    // A helper asked with centres that do not fit the settings is refused by name.
+    let bad = call(format!(r#"{{"type":"fit-part","id":62,"config":{config},"centres":[[0,0,0,0,0]],"lo":0,"hi":1}}"#));
+    assert_eq!(bad["type"], "failed", "{bad}");
     // A finish for a job that is not waiting is refused by name.
     let stale = call(r#"{"type":"fit-finish","id":61,"parts":null}"#.into());
     assert_eq!(stale["type"], "failed");
