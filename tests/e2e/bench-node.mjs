@@ -3,11 +3,13 @@
 // Seeds 2…6 at the paper's settings (stage times measured inside the core, as in the worker);
 // with --large also N = 500 000, M = 50 (the DARE finds no stabilizing gain there: the progress
 // callback's stage starts give the stages before it). Ends with the wasm memory size, which is
-// the peak (wasm memory never shrinks).
+// the peak (wasm memory never shrinks). PKG=/path/to/pkg runs another build's core (say, an
+// older commit's web/pkg, for an A/B in the same session).
 import { readFileSync } from 'node:fs';
-import { initSync, handle_request } from '../../web/pkg/cck_lab.js';
 
-const wasm = initSync({ module: readFileSync(new URL('../../web/pkg/cck_lab_bg.wasm', import.meta.url)) });
+const pkg = process.env.PKG ? new URL(`file://${process.env.PKG.replace(/\/?$/, '/')}`) : new URL('../../web/pkg/', import.meta.url);
+const { initSync, handle_request } = await import(new URL('cck_lab.js', pkg).href);
+const wasm = initSync({ module: readFileSync(new URL('cck_lab_bg.wasm', pkg)) });
 const mib = () => (wasm.memory.buffer.byteLength / 2 ** 20).toFixed(1);
 for (const seed of [2, 3, 4, 5, 6]) {
   const req = JSON.stringify({ type: 'train', id: seed, fresh: true, config: { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 50000, seed, method: 'cck' } });
