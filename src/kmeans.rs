@@ -148,6 +148,56 @@ mod simd {
     #[cfg(any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128")))]
     use super::{Chunk, Pass, WAKE_SLACK};
 
+    /// One centre's squared distances `s` (its index as `cf`) into the three smallest so far,
+    /// lane by lane: the compare-and-blend form of [`super::nearest_three`]'s branches, the
+    /// same values and indices (blendv(a, b, m) = m ? b : a). Inlined into AVX2 callers only.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn keep_three_x86(
+        s: std::arch::x86_64::__m256d,
+        cf: std::arch::x86_64::__m256d,
+        b1: &mut std::arch::x86_64::__m256d,
+        b2: &mut std::arch::x86_64::__m256d,
+        b3: &mut std::arch::x86_64::__m256d,
+        i1: &mut std::arch::x86_64::__m256d,
+        i2: &mut std::arch::x86_64::__m256d,
+    ) {
+        use std::arch::x86_64::*;
+        let lt1 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, *b1);
+        let lt2 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, *b2);
+        let lt3 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, *b3);
+        *b3 = _mm256_blendv_pd(_mm256_blendv_pd(*b3, s, lt3), *b2, lt2);
+        *b2 = _mm256_blendv_pd(_mm256_blendv_pd(*b2, s, lt2), *b1, lt1);
+        *i2 = _mm256_blendv_pd(_mm256_blendv_pd(*i2, cf, lt2), *i1, lt1);
+        *b1 = _mm256_blendv_pd(*b1, s, lt1);
+        *i1 = _mm256_blendv_pd(*i1, cf, lt1);
+    }
+
+    /// [`keep_three_x86`] for wasm simd128: the distances by a min/max network (b1 ≤ b2 ≤ b3
+    /// throughout; pmin and pmax are one instruction each, a bitselect three), the same values
+    /// as the compare-and-select chain, ties included; the indices by bitselect
+    /// (bitselect(a, b, m) = m ? a : b).
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    #[inline(always)]
+    fn keep_three_wasm(
+        s: std::arch::wasm32::v128,
+        cf: std::arch::wasm32::v128,
+        b1: &mut std::arch::wasm32::v128,
+        b2: &mut std::arch::wasm32::v128,
+        b3: &mut std::arch::wasm32::v128,
+        i1: &mut std::arch::wasm32::v128,
+        i2: &mut std::arch::wasm32::v128,
+    ) {
+        use std::arch::wasm32::*;
+        let (lt1, lt2) = (f64x2_lt(s, *b1), f64x2_lt(s, *b2));
+        *b3 = f64x2_pmin(f64x2_pmax(s, *b2), *b3);
+        *b2 = f64x2_pmin(f64x2_pmax(s, *b1), *b2);
+        *b1 = f64x2_pmin(*b1, s);
+        *i2 = v128_bitselect(*i1, v128_bitselect(cf, *i2, lt2), lt1);
+        *i1 = v128_bitselect(cf, *i1, lt1);
+    }
+
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn nearest_three_avx2<const D: usize>(xs: &[[f64; LANES]; 5], centers: &[f64], d: usize) -> Found {
@@ -166,15 +216,7 @@ mod simd {
                     let e = _mm256_sub_pd(x[j][h], _mm256_set1_pd(cen[j]));
                     s = _mm256_add_pd(s, _mm256_mul_pd(e, e));
                 }
-                let lt1 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, b1[h]);
-                let lt2 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, b2[h]);
-                let lt3 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, b3[h]);
-                // blendv(a, b, m) = m ? b : a.
-                b3[h] = _mm256_blendv_pd(_mm256_blendv_pd(b3[h], s, lt3), b2[h], lt2);
-                b2[h] = _mm256_blendv_pd(_mm256_blendv_pd(b2[h], s, lt2), b1[h], lt1);
-                i2[h] = _mm256_blendv_pd(_mm256_blendv_pd(i2[h], cf, lt2), i1[h], lt1);
-                b1[h] = _mm256_blendv_pd(b1[h], s, lt1);
-                i1[h] = _mm256_blendv_pd(i1[h], cf, lt1);
+                keep_three_x86(s, cf, &mut b1[h], &mut b2[h], &mut b3[h], &mut i1[h], &mut i2[h]);
             }
         }
         let mut f = Found { a: [0.0; LANES], b: [0.0; LANES], u: [0.0; LANES], l2: [0.0; LANES], l3: [0.0; LANES] };
@@ -258,14 +300,7 @@ mod simd {
                         let e = _mm256_sub_pd(x[j][h], cv[j]);
                         s = _mm256_add_pd(s, _mm256_mul_pd(e, e));
                     }
-                    let lt1 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, b1[h]);
-                    let lt2 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, b2[h]);
-                    let lt3 = _mm256_cmp_pd::<_CMP_LT_OQ>(s, b3[h]);
-                    b3[h] = _mm256_blendv_pd(_mm256_blendv_pd(b3[h], s, lt3), b2[h], lt2);
-                    b2[h] = _mm256_blendv_pd(_mm256_blendv_pd(b2[h], s, lt2), b1[h], lt1);
-                    i2[h] = _mm256_blendv_pd(_mm256_blendv_pd(i2[h], cf, lt2), i1[h], lt1);
-                    b1[h] = _mm256_blendv_pd(b1[h], s, lt1);
-                    i1[h] = _mm256_blendv_pd(i1[h], cf, lt1);
+                    keep_three_x86(s, cf, &mut b1[h], &mut b2[h], &mut b3[h], &mut i1[h], &mut i2[h]);
                 }
             }
             // The new bounds, as `Pass::settle` computes them.
@@ -514,15 +549,7 @@ mod simd {
                         let e = f64x2_sub(x[j][h], cv[j]);
                         s = f64x2_add(s, f64x2_mul(e, e));
                     }
-                    // The three smallest by a min/max network (b1 ≤ b2 ≤ b3 throughout; pmin and
-                    // pmax are one instruction each, a bitselect three): the same values as
-                    // the compare-and-select chain of `nearest_three`, ties included.
-                    let (lt1, lt2) = (f64x2_lt(s, b1[h]), f64x2_lt(s, b2[h]));
-                    b3[h] = f64x2_pmin(f64x2_pmax(s, b2[h]), b3[h]);
-                    b2[h] = f64x2_pmin(f64x2_pmax(s, b1[h]), b2[h]);
-                    b1[h] = f64x2_pmin(b1[h], s);
-                    i2[h] = v128_bitselect(i1[h], v128_bitselect(cf, i2[h], lt2), lt1);
-                    i1[h] = v128_bitselect(cf, i1[h], lt1);
+                    keep_three_wasm(s, cf, &mut b1[h], &mut b2[h], &mut b3[h], &mut i1[h], &mut i2[h]);
                 }
             }
             let mut out = [[0.0f64; LANES]; 4];
@@ -584,14 +611,7 @@ mod simd {
                     let e = f64x2_sub(x[j][h], f64x2_splat(cen[j]));
                     s = f64x2_add(s, f64x2_mul(e, e));
                 }
-                // bitselect(a, b, m) = m ? a : b; the distances by the min/max network of
-                // `search_wasm`.
-                let (lt1, lt2) = (f64x2_lt(s, b1[h]), f64x2_lt(s, b2[h]));
-                b3[h] = f64x2_pmin(f64x2_pmax(s, b2[h]), b3[h]);
-                b2[h] = f64x2_pmin(f64x2_pmax(s, b1[h]), b2[h]);
-                b1[h] = f64x2_pmin(b1[h], s);
-                i2[h] = v128_bitselect(i1[h], v128_bitselect(cf, i2[h], lt2), lt1);
-                i1[h] = v128_bitselect(cf, i1[h], lt1);
+                keep_three_wasm(s, cf, &mut b1[h], &mut b2[h], &mut b3[h], &mut i1[h], &mut i2[h]);
             }
         }
         let mut f = Found { a: [0.0; LANES], b: [0.0; LANES], u: [0.0; LANES], l2: [0.0; LANES], l3: [0.0; LANES] };
