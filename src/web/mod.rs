@@ -256,6 +256,11 @@ pub fn handle_request_with(
         Ok(c) => c,
         Err(e) => return fail(req.id, "config", e),
     };
+    if req.kind == "train" || req.kind == "score" {
+        // A retrain or score may replace the kept data: a split retrain still waiting for its
+        // fit would then merge parts of other data, so it is given up (its finish is refused).
+        PENDING.with(|p| *p.borrow_mut() = None);
+    }
     if req.kind == "score" {
         let trials = req.trials.unwrap_or(100);
         if !(1..=MAX_TRIALS).contains(&trials) {
@@ -307,7 +312,6 @@ pub fn handle_request_with(
     let mut prog = |s: Stage| progress(stage_name(s));
     if req.split {
         // Data and centres here; the fit's chunks are split with the helper (see above).
-        PENDING.with(|p| *p.borrow_mut() = None);
         let prepared = REUSE.with(|r| {
             let mut r = r.borrow_mut();
             if req.fresh {

@@ -285,6 +285,10 @@ fn a_fit_split_with_a_helper_gives_the_whole_retrains_model() {
     // A helper asked with centres that do not fit the settings is refused by name.
     let bad = call(format!(r#"{{"type":"fit-part","id":62,"config":{config},"centres":[[0,0,0,0,0]],"lo":0,"hi":1}}"#));
     assert_eq!(bad["type"], "failed", "{bad}");
+    // A retrain in between gives the waiting split up (its data may be gone).
+    assert_eq!(call(format!(r#"{{"type":"train","id":63,"split":true,"config":{config}}}"#))["type"], "fit-split");
+    assert_eq!(call(format!(r#"{{"type":"train","id":64,"config":{config}}}"#))["type"], "trained");
+    assert_eq!(call(r#"{"type":"fit-finish","id":63,"parts":null}"#.into())["type"], "failed");
     // A finish for a job that is not waiting is refused by name.
     let stale = call(r#"{"type":"fit-finish","id":61,"parts":null}"#.into());
     assert_eq!(stale["type"], "failed");

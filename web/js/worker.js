@@ -11,7 +11,8 @@
 //   these workers → {"type":"scored","id":n,"row":{…search row},"model":"<model JSON>"|null,"ms":t}.
 // A stale job is cancelled by terminating the worker (the page starts a fresh one).
 //
-// With two or more cores a retrain splits its fit with a helper: a second copy of this worker,
+// With three or more cores (or "split": true in the request) a retrain splits its fit with a
+// helper: a second copy of this worker,
 // started by this one (so it dies with it). While this worker clusters, the helper makes the
 // same training data ({"type":"prepare"}); given the centres ({"type":"fit-part"}) it lifts the
 // second half of the fit's chunks while this worker lifts the first ("fit-local"); "fit-finish"
