@@ -9,7 +9,7 @@ use cck_lab::observables::Observables;
 use cck_lab::pipeline::{centers, train, training_data, TrainConfig};
 use cck_lab::plant::{Integrator, Params, Scenario, DT};
 use cck_lab::rng::{IcGenerator, MatlabRng};
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, Criterion};
 use nalgebra::{DMatrix, DVector};
 use std::hint::black_box;
 
@@ -67,4 +67,10 @@ fn whole(c: &mut Criterion) {
 }
 
 criterion_group!(benches, stages, whole);
-criterion_main!(benches);
+
+// criterion_main! with the CLI's allocator settings first (`par::keep_freed_memory`).
+fn main() {
+    cck_lab::par::keep_freed_memory();
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

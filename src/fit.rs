@@ -12,6 +12,8 @@ use crate::observables::Observables;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
+mod simd;
+
 /// Which identification: the paper's CCK (analytic B) or the DMDc comparison (B from data).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -61,6 +63,8 @@ pub struct StreamQr {
     block: Vec<f64>,
     filled: usize,
     pub samples: usize,
+    /// The build of the block update (one this CPU has: [`Isa::available`]).
+    isa: Isa,
 }
 
 impl StreamQr {
@@ -73,6 +77,7 @@ impl StreamQr {
             block: vec![0.0; BLOCK * (p + q)],
             filled: 0,
             samples: 0,
+            isa: Isa::best(),
         }
     }
 
@@ -101,9 +106,42 @@ impl StreamQr {
     }
 
     /// Folds the pending rows into R and W: Householder reflections on [R W; block], each
-    /// touching row j of R and the block rows only (R is already triangular).
+    /// touching row j of R and the block rows only (R is already triangular). A full block
+    /// goes to the vector build of this stream's [`Isa`] (the same bits, `fit::simd`).
     #[inline(always)]
     fn flush(&mut self) {
+        if self.filled == BLOCK {
+            let (r, w, block, p, q) = (&mut self.r, &mut self.w, &mut self.block, self.p, self.q);
+            let done = match self.isa {
+                // SAFETY: `isa` is one the CPU has (set from `Isa::best` or a checked choice).
+                #[cfg(target_arch = "x86_64")]
+                Isa::Avx512 => {
+                    unsafe { simd::flush_avx512(r, w, block, p, q) };
+                    true
+                }
+                #[cfg(target_arch = "x86_64")]
+                Isa::Avx2 => {
+                    unsafe { simd::flush_avx2(r, w, block, p, q) };
+                    true
+                }
+                #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+                Isa::Simd128 => {
+                    simd::flush_simd128(r, w, block, p, q);
+                    true
+                }
+                _ => false,
+            };
+            if done {
+                self.filled = 0;
+                return;
+            }
+        }
+        self.flush_portable();
+    }
+
+    /// [`flush`](Self::flush) in plain Rust (any block length).
+    #[inline(always)]
+    fn flush_portable(&mut self) {
         let (p, q, nb) = (self.p, self.q, self.filled);
         if nb == 0 {
             return;
@@ -411,7 +449,7 @@ fn accumulate_part_isa(obs: &Observables, pairs: &Pairs, with_u: bool, chunks: s
             Isa::Avx512 => unsafe { chunk_avx512(obs, pairs, lo, hi, p, q) },
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => unsafe { chunk_avx2(obs, pairs, lo, hi, p, q) },
-            _ => chunk(obs, pairs, lo, hi, p, q),
+            _ => chunk(obs, pairs, lo, hi, p, q, isa),
         };
         st.flush();
         st
@@ -422,6 +460,10 @@ fn accumulate_part_isa(obs: &Observables, pairs: &Pairs, with_u: bool, chunks: s
 pub fn merge_parts(obs: &Observables, with_u: bool, parts: Vec<StreamQr>) -> StreamQr {
     let (p, q) = widths(obs, with_u);
     let mut total = StreamQr::new(p, q);
+    // Merge with the parts' build, so a portable accumulation stays portable throughout.
+    if let Some(first) = parts.first() {
+        total.isa = first.isa;
+    }
     for st in parts {
         total.merge(st);
     }
@@ -431,10 +473,11 @@ pub fn merge_parts(obs: &Observables, with_u: bool, parts: Vec<StreamQr>) -> Str
 /// Lift and QR-update samples `lo..hi` (one chunk): each block of rows is lifted straight into
 /// the QR block, a column (one lifted component over the block's samples) at a time.
 #[inline(always)]
-fn chunk(obs: &Observables, pairs: &Pairs, lo: usize, hi: usize, p: usize, q: usize) -> StreamQr {
+fn chunk(obs: &Observables, pairs: &Pairs, lo: usize, hi: usize, p: usize, q: usize, isa: Isa) -> StreamQr {
     let off = usize::from(obs.nox);
     let with_u = p > q;
     let mut st = StreamQr::new(p, q);
+    st.isa = isa;
     let mut s = lo;
     while s < hi {
         let nb = (hi - s).min(BLOCK);
@@ -457,14 +500,14 @@ fn chunk(obs: &Observables, pairs: &Pairs, lo: usize, hi: usize, p: usize, q: us
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn chunk_avx2(obs: &Observables, pairs: &Pairs, lo: usize, hi: usize, p: usize, q: usize) -> StreamQr {
-    chunk(obs, pairs, lo, hi, p, q)
+    chunk(obs, pairs, lo, hi, p, q, Isa::Avx2)
 }
 
 /// Eight-lane vectors for the lift's exp, √ and division and the QR's dots and updates.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,avx512f,avx512vl")]
 unsafe fn chunk_avx512(obs: &Observables, pairs: &Pairs, lo: usize, hi: usize, p: usize, q: usize) -> StreamQr {
-    chunk(obs, pairs, lo, hi, p, q)
+    chunk(obs, pairs, lo, hi, p, q, Isa::Avx512)
 }
 
 /// CCK (SPEC §8.1–8.3): A by least squares from passive pairs; B = Δt/T in the filter row.
@@ -639,32 +682,46 @@ mod tests {
 
     #[test]
     fn grouped_block_update_equals_the_column_by_column_one() {
-        // p + q not a multiple of 4, a last block not a multiple of 8 rows.
-        for (p, q, n) in [(14, 14, 1000), (8, 7, 333), (55, 55, 700), (3, 1, 67)] {
-            let mut rng = crate::rng::MatlabRng::new(p as u32);
-            let rows: Vec<(Vec<f64>, Vec<f64>)> =
-                (0..n).map(|_| ((0..p).map(|_| rng.uniform(-1.0, 1.0)).collect(), (0..q).map(|_| rng.uniform(-1.0, 1.0)).collect())).collect();
-            let (mut a, mut b) = (StreamQr::new(p, q), StreamQr::new(p, q));
-            for (w, y) in &rows {
-                a.push(w, y);
-                // The reference: fill b's block by hand and flush it the plain way.
-                let k = b.filled;
-                for (j, &x) in w.iter().enumerate() {
-                    b.block[j * BLOCK + k] = x;
+        // Every build of the block update (portable, AVX2, AVX-512, simd128: whichever this CPU
+        // or wasm build has) against the plain one; p + q odd, not a multiple of 4, a last
+        // block not a multiple of 8 rows, zero columns (skipped reflections) and signed zeros.
+        for isa in Isa::available() {
+            for (p, q, n) in [(14, 14, 1000), (8, 7, 333), (55, 55, 700), (3, 1, 67), (6, 5, 128)] {
+                let mut rng = crate::rng::MatlabRng::new(p as u32);
+                let rows: Vec<(Vec<f64>, Vec<f64>)> = (0..n)
+                    .map(|s| {
+                        let mut w: Vec<f64> = (0..p).map(|_| rng.uniform(-1.0, 1.0)).collect();
+                        // A column that is zero in the first blocks, and a -0.0 now and then.
+                        if s < 200 {
+                            w[p / 2] = if s % 3 == 0 { -0.0 } else { 0.0 };
+                        }
+                        (w, (0..q).map(|_| rng.uniform(-1.0, 1.0)).collect())
+                    })
+                    .collect();
+                let (mut a, mut b) = (StreamQr::new(p, q), StreamQr::new(p, q));
+                a.isa = isa;
+                for (w, y) in &rows {
+                    a.push(w, y);
+                    // The reference: fill b's block by hand and flush it the plain way.
+                    let k = b.filled;
+                    for (j, &x) in w.iter().enumerate() {
+                        b.block[j * BLOCK + k] = x;
+                    }
+                    for (j, &x) in y.iter().enumerate() {
+                        b.block[(p + j) * BLOCK + k] = x;
+                    }
+                    b.filled += 1;
+                    b.samples += 1;
+                    if b.filled == BLOCK {
+                        flush_plain(&mut b);
+                    }
                 }
-                for (j, &x) in y.iter().enumerate() {
-                    b.block[(p + j) * BLOCK + k] = x;
-                }
-                b.filled += 1;
-                b.samples += 1;
-                if b.filled == BLOCK {
-                    flush_plain(&mut b);
-                }
+                a.flush();
+                flush_plain(&mut b);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&a.r), bits(&b.r), "{isa:?}: p = {p}, q = {q}");
+                assert_eq!(bits(&a.w), bits(&b.w), "{isa:?}: p = {p}, q = {q}");
             }
-            a.flush();
-            flush_plain(&mut b);
-            assert_eq!(a.r, b.r, "p = {p}, q = {q}");
-            assert_eq!(a.w, b.w, "p = {p}, q = {q}");
         }
     }
 }

@@ -268,17 +268,23 @@ impl Observables {
         for i in 0..self.m {
             let c = &self.centers[i * d..(i + 1) * d];
             let g = &mut out[(base + i) * stride..(base + i) * stride + nb];
-            g.iter_mut().for_each(|x| *x = 0.0);
-            for (j, vj) in v.iter().enumerate().take(d) {
-                let cj = c[j];
-                for (gi, &x) in g.iter_mut().zip(&vj[..nb]) {
-                    let e = x - cj;
-                    *gi += e * e;
+            match d {
+                4 => radial_args::<4>(&v, c, self.kernel, self.eps2, g),
+                5 => radial_args::<5>(&v, c, self.kernel, self.eps2, g),
+                _ => {
+                    g.iter_mut().for_each(|x| *x = 0.0);
+                    for (j, vj) in v.iter().enumerate().take(d) {
+                        let cj = c[j];
+                        for (gi, &x) in g.iter_mut().zip(&vj[..nb]) {
+                            let e = x - cj;
+                            *gi += e * e;
+                        }
+                    }
+                    match self.kernel {
+                        Kernel::Authors => g.iter_mut().for_each(|x| *x = -x.sqrt() / self.eps2),
+                        Kernel::Gaussian => g.iter_mut().for_each(|x| *x = -*x / self.eps2),
+                    }
                 }
-            }
-            match self.kernel {
-                Kernel::Authors => g.iter_mut().for_each(|x| *x = -x.sqrt() / self.eps2),
-                Kernel::Gaussian => g.iter_mut().for_each(|x| *x = -*x / self.eps2),
             }
             crate::math::exp_in_place(g);
             if let Some(&o) = self.offset.get(i) {
@@ -309,6 +315,28 @@ impl Observables {
         let mut out = vec![0.0; self.lifted_dim()];
         self.lift_into(z, &mut out);
         out
+    }
+}
+
+/// The exponent of each RBF over a block of states, `g[s]` = −‖v_s − c‖/ε² (authors) or
+/// −‖v_s − c‖²/ε² (Gaussian), for D coordinates (`v[j][s]`: coordinate j of state s). One pass
+/// per block with the coordinates in registers; the squared distance adds the coordinates in
+/// order from 0.0, as [`Observables::lift_into`] does, so the bits are the same.
+#[inline(always)]
+fn radial_args<const D: usize>(v: &[[f64; LIFT_BLOCK]; N_STATE], c: &[f64], kernel: Kernel, eps2: f64, g: &mut [f64]) {
+    let c: [f64; D] = std::array::from_fn(|j| c[j]);
+    let nb = g.len().min(LIFT_BLOCK);
+    let r2 = |s: usize| {
+        let mut r2 = 0.0;
+        for j in 0..D {
+            let e = v[j][s] - c[j];
+            r2 += e * e;
+        }
+        r2
+    };
+    match kernel {
+        Kernel::Authors => g[..nb].iter_mut().enumerate().for_each(|(s, x)| *x = -r2(s).sqrt() / eps2),
+        Kernel::Gaussian => g[..nb].iter_mut().enumerate().for_each(|(s, x)| *x = -r2(s) / eps2),
     }
 }
 

@@ -58,3 +58,19 @@ pub fn threads() -> usize {
 pub fn threads() -> usize {
     1
 }
+
+/// Makes glibc keep the memory a retrain frees for the next one, for native processes that
+/// retrain repeatedly (the `cck` CLI's searches, the benchmarks). By default glibc returns a
+/// freed heap top larger than its (dynamically adjusted) trim threshold to the kernel, and
+/// whether a retrain's 4 MB of training data crosses it depends on the heap's layout: when it
+/// does, the next retrain faults every page in again (about 1 000 page faults, 0.8 ms at the
+/// paper's settings). A 256 MB trim threshold and a fixed 32 MB mmap threshold (glibc's
+/// largest) take the layout out of it. Does nothing elsewhere (wasm, other C libraries).
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets allocator parameters; called before any other thread starts.
+    unsafe {
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 256 << 20);
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+    }
+}

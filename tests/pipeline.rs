@@ -146,7 +146,8 @@ fn the_wide_simd_build_of_the_fit_gives_the_same_bits() {
     use cck_lab::observables::Observables;
     use cck_lab::pipeline::{centers, training_data};
     use cck_lab::rng::MatlabRng;
-    for (scenario, m) in [(Scenario::WallsSpring, 9), (Scenario::Canonical, 3)] {
+    // M = 50: 55 + 55 columns, thirteen full panels of the vector block update and a short one.
+    for (scenario, m) in [(Scenario::WallsSpring, 9), (Scenario::Canonical, 3), (Scenario::WallsSpring, 50)] {
         let cfg = TrainConfig::paper(scenario, 2.0, m, 1.1, 9_000, 5);
         let mut rng = MatlabRng::new(5);
         let pairs = training_data(&cfg, &mut rng);

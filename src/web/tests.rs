@@ -251,6 +251,32 @@ fn every_kmeans_build_equals_the_naive_assignment_in_wasm() {
 }
 
 #[wasm_bindgen_test]
+fn every_fit_build_equals_the_portable_one_in_wasm() {
+    // The simd128 lift and block update (the page's build) against the portable build, bit for
+    // bit: CCK and DMDc, walls (M = 9, 50: long panels) and nox (M = 3).
+    use crate::fit::accumulate_isa;
+    use crate::kmeans::{Assignment, Isa};
+    use crate::observables::Observables;
+    use crate::pipeline::{centers, training_data, TrainConfig};
+    use crate::rng::MatlabRng;
+    assert!(Isa::available().contains(&Isa::Simd128), "the page's build has simd128");
+    for (scenario, m) in [(Scenario::WallsSpring, 9), (Scenario::Canonical, 3), (Scenario::WallsSpring, 50)] {
+        let cfg = TrainConfig::paper(scenario, 2.0, m, 1.1, 9_000, 5);
+        let mut rng = MatlabRng::new(5);
+        let pairs = training_data(&cfg, &mut rng);
+        let km = centers(&cfg, &pairs, &mut rng, Assignment::Hamerly).unwrap();
+        let obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows()).unwrap();
+        for with_u in [false, true] {
+            let (r0, w0) = accumulate_isa(&obs, &pairs, with_u, Isa::Portable).factors();
+            let (r1, w1) = accumulate_isa(&obs, &pairs, with_u, Isa::Simd128).factors();
+            let bits = |m: &nalgebra::DMatrix<f64>| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&r1), bits(&r0), "{scenario:?}, M {m}, with_u {with_u}");
+            assert_eq!(bits(&w1), bits(&w0), "{scenario:?}, M {m}, with_u {with_u}");
+        }
+    }
+}
+
+#[wasm_bindgen_test]
 fn a_fit_split_with_a_helper_gives_the_whole_retrains_model() {
     // The worker protocol of a retrain whose fit is split with a helper worker (the helper's
     // requests run here too: its data are made the same way), against a plain retrain.
