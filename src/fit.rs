@@ -153,11 +153,7 @@ impl StreamQr {
             if sigma == 0.0 {
                 continue;
             }
-            let alpha = self.r[j * p + j];
-            let norm = (alpha * alpha + sigma).sqrt();
-            let beta = if alpha > 0.0 { -norm } else { norm };
-            let v0 = alpha - beta;
-            let tau = (beta - alpha) / beta;
+            let (beta, v0, tau) = simd::reflector(self.r[j * p + j], sigma);
             for (vb, x) in v[..nb].iter_mut().zip(col) {
                 *vb = x / v0;
             }
@@ -178,11 +174,7 @@ impl StreamQr {
                 }
                 for (i, &dt) in dots.iter().enumerate().take(g) {
                     let cc = c + i;
-                    let top = if cc < p {
-                        &mut self.r[j * p + cc]
-                    } else {
-                        &mut self.w[j * q + (cc - p)]
-                    };
+                    let top = simd::top(&mut self.r, &mut self.w, p, q, j, cc);
                     let t = tau * (*top + dt);
                     *top -= t;
                     let colc = &mut self.block[cc * BLOCK..cc * BLOCK + nb];

@@ -17,9 +17,9 @@
 use super::BLOCK;
 
 /// The scalar part of one reflection: from R(j, j) = α and σ = ‖block column j‖², the new
-/// diagonal β, the divisor v₀ of the reflector and τ (as in the portable `flush`).
+/// diagonal β, the divisor v₀ of the reflector and τ (every build, the portable one included).
 #[inline(always)]
-fn reflector(alpha: f64, sigma: f64) -> (f64, f64, f64) {
+pub(super) fn reflector(alpha: f64, sigma: f64) -> (f64, f64, f64) {
     let norm = (alpha * alpha + sigma).sqrt();
     let beta = if alpha > 0.0 { -norm } else { norm };
     (beta, alpha - beta, (beta - alpha) / beta)
@@ -27,7 +27,7 @@ fn reflector(alpha: f64, sigma: f64) -> (f64, f64, f64) {
 
 /// R(j, c) for c < p, else W(j, c − p): the top entry the reflection of column c updates.
 #[inline(always)]
-fn top<'a>(r: &'a mut [f64], w: &'a mut [f64], p: usize, q: usize, j: usize, c: usize) -> &'a mut f64 {
+pub(super) fn top<'a>(r: &'a mut [f64], w: &'a mut [f64], p: usize, q: usize, j: usize, c: usize) -> &'a mut f64 {
     if c < p {
         &mut r[j * p + c]
     } else {
