@@ -243,11 +243,106 @@ mod simd {
         search_x86::<D>(pass, base, ch)
     }
 
-    /// [`search_avx2`] with AVX-512's 32 vector registers (nothing spills) and mask blends.
+    /// [`search_avx2`] with the eight lanes in one AVX-512 register per coordinate (half the
+    /// instructions of two AVX2 halves) and mask blends: per lane the same operations in the
+    /// same order, so the same bits (tested against the portable build).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,avx512f,avx512vl")]
     pub(super) unsafe fn search_avx512<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk) {
-        search_x86::<D>(pass, base, ch)
+        use std::arch::x86_64::*;
+        assert!(pass.d == D && (D == 4 || D == 5));
+        let pending = std::mem::take(&mut ch.pending);
+        let len = ch.assign.len();
+        assert!(pass.data.len() >= (base + len) * D && pass.drift.len() * D == pass.centers.len());
+        let data = pass.data.as_ptr().add(base * D);
+        let table = drift_table(pass);
+        let inf = _mm512_set1_pd(f64::INFINITY);
+        let (one, abs) = (_mm512_set1_pd(1.0 + SLACK), _mm512_set1_pd(SLACK_ABS));
+        let dm = _mm512_set1_pd(pass.drift_max);
+        let g2 = _mm512_set1_pd(2.0 * pass.drift_max);
+        let wslack = _mm512_set1_pd(WAKE_SLACK);
+        for group in pending.chunks(LANES) {
+            let n = group.len();
+            // A short last group repeats its last point.
+            let idx: [usize; LANES] = std::array::from_fn(|l| group[l.min(n - 1)] as usize);
+            debug_assert!(idx.iter().all(|&j| j < len));
+            // Rows transposed in two 4×4 halves, joined into one register per coordinate; a
+            // fifth coordinate is gathered.
+            let mut x = [_mm512_setzero_pd(); D];
+            let mut half = [[_mm256_setzero_pd(); 2]; 4];
+            for h in 0..2 {
+                let p: [*const f64; 4] = std::array::from_fn(|l| data.add(idx[4 * h + l] * D));
+                let r: [__m256d; 4] = std::array::from_fn(|l| _mm256_loadu_pd(p[l]));
+                let t0 = _mm256_unpacklo_pd(r[0], r[1]);
+                let t1 = _mm256_unpackhi_pd(r[0], r[1]);
+                let t2 = _mm256_unpacklo_pd(r[2], r[3]);
+                let t3 = _mm256_unpackhi_pd(r[2], r[3]);
+                half[0][h] = _mm256_permute2f128_pd::<0x20>(t0, t2);
+                half[1][h] = _mm256_permute2f128_pd::<0x20>(t1, t3);
+                half[2][h] = _mm256_permute2f128_pd::<0x31>(t0, t2);
+                half[3][h] = _mm256_permute2f128_pd::<0x31>(t1, t3);
+            }
+            for j in 0..4 {
+                x[j] = _mm512_insertf64x4::<1>(_mm512_castpd256_pd512(half[j][0]), half[j][1]);
+            }
+            if D == 5 {
+                let off: [i64; LANES] = std::array::from_fn(|l| (idx[l] * D + 4) as i64);
+                x[D - 1] = _mm512_i64gather_pd::<8>(_mm512_loadu_si512(off.as_ptr().cast()), data);
+            }
+            let (mut b1, mut b2, mut b3) = (inf, inf, inf);
+            let (mut i1, mut i2) = (_mm512_setzero_pd(), _mm512_setzero_pd());
+            for (c, cen) in pass.centers.chunks_exact(D).enumerate() {
+                let cf = _mm512_set1_pd(c as f64);
+                let mut s = _mm512_setzero_pd();
+                for j in 0..D {
+                    let e = _mm512_sub_pd(x[j], _mm512_set1_pd(cen[j]));
+                    s = _mm512_add_pd(s, _mm512_mul_pd(e, e));
+                }
+                // keep_three_x86 with masks (blend(k, a, b) = k ? b : a).
+                let lt1 = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(s, b1);
+                let lt2 = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(s, b2);
+                let lt3 = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(s, b3);
+                b3 = _mm512_mask_blend_pd(lt2, _mm512_mask_blend_pd(lt3, b3, s), b2);
+                b2 = _mm512_mask_blend_pd(lt1, _mm512_mask_blend_pd(lt2, b2, s), b1);
+                i2 = _mm512_mask_blend_pd(lt1, _mm512_mask_blend_pd(lt2, i2, cf), i1);
+                b1 = _mm512_mask_blend_pd(lt1, b1, s);
+                i1 = _mm512_mask_blend_pd(lt1, i1, cf);
+            }
+            // The new bounds, as `Pass::settle` computes them.
+            let u = _mm512_add_pd(_mm512_mul_pd(_mm512_sqrt_pd(b1), one), abs);
+            let l2 = _mm512_sqrt_pd(b2);
+            let l3 = _mm512_sqrt_pd(b3);
+            let (a, b) = (_mm512_cvttpd_epi32(i1), _mm512_cvttpd_epi32(i2));
+            let (da, db) = (drift_of(pass, table, a), drift_of(pass, table, b));
+            let mut due_ab = [0.0f64; LANES];
+            let mut due_rest = [0.0f64; LANES];
+            let mut wake = [0.0f64; LANES];
+            let mut l3_ref = [0.0f64; LANES];
+            let mut ia = [0i32; LANES];
+            let mut ib = [0i32; LANES];
+            _mm512_storeu_pd(due_ab.as_mut_ptr(), _mm512_add_pd(_mm512_add_pd(da, db), _mm512_sub_pd(l2, u)));
+            _mm512_storeu_pd(due_rest.as_mut_ptr(), _mm512_add_pd(_mm512_add_pd(da, dm), _mm512_sub_pd(l3, u)));
+            _mm512_storeu_pd(wake.as_mut_ptr(), _mm512_sub_pd(_mm512_add_pd(g2, _mm512_sub_pd(_mm512_min_pd(l2, l3), u)), wslack));
+            _mm512_storeu_pd(l3_ref.as_mut_ptr(), _mm512_add_pd(l3, dm));
+            _mm256_storeu_si256(ia.as_mut_ptr().cast(), a);
+            _mm256_storeu_si256(ib.as_mut_ptr().cast(), b);
+            for l in 0..n {
+                let j = idx[l];
+                *ch.due_ab.get_unchecked_mut(j) = due_ab[l];
+                *ch.due_rest.get_unchecked_mut(j) = due_rest[l];
+                *ch.wake.get_unchecked_mut(j) = wake[l];
+                *ch.l3_ref.get_unchecked_mut(j) = l3_ref[l];
+                *ch.second.get_unchecked_mut(j) = ib[l] as u32;
+                let a = ia[l] as u32;
+                let old = ch.assign.get_unchecked_mut(j);
+                if *old != a {
+                    ch.moves.push((j as u32, *old, a));
+                    *old = a;
+                }
+            }
+        }
+        ch.pending = pending;
+        ch.pending.clear();
     }
 
     #[cfg(target_arch = "x86_64")]
