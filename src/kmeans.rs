@@ -593,6 +593,93 @@ mod simd {
         w.chunks(super::SEED_BLOCK).map(super::block_sum).collect::<Vec<f64>>()
     }
 
+    /// The drifts as a 16-entry table for the wasm scans, if k ≤ 16: a masked index needs no
+    /// bounds check, and the mask changes nothing (every centre index is below k).
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    #[inline(always)]
+    fn drift_table_wasm(pass: &Pass) -> Option<[f64; 16]> {
+        (pass.drift.len() <= 16).then(|| {
+            let mut t = [0.0f64; 16];
+            t[..pass.drift.len()].copy_from_slice(pass.drift);
+            t
+        })
+    }
+
+    /// [`Pass::collect_due`] when every point is a candidate, for wasm simd128 and k ≤ 16: two
+    /// points a step, read in order, the drifts looked up lane by lane; the same comparisons
+    /// (`f64x2_ge` is `>=` lane by lane). None for k > 16.
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    pub(super) fn collect_dense_wasm(pass: &Pass, ch: &mut Chunk) -> Option<usize> {
+        use std::arch::wasm32::*;
+        let t = drift_table_wasm(pass)?;
+        let len = ch.assign.len();
+        let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
+        let due = &mut ch.due[..len];
+        let look = |c: u32| t[(c & 15) as usize];
+        let dm = f64x2_splat(pass.drift_max);
+        let mut n = 0usize;
+        let mut j = 0;
+        while j + 2 <= len {
+            let da = f64x2(look(assign[j]), look(assign[j + 1]));
+            let db = f64x2(look(second[j]), look(second[j + 1]));
+            let dab = f64x2(due_ab[j], due_ab[j + 1]);
+            let drs = f64x2(due_rest[j], due_rest[j + 1]);
+            let m = v128_or(f64x2_ge(f64x2_add(da, db), dab), f64x2_ge(f64x2_add(da, dm), drs));
+            let bits = i64x2_bitmask(m) as usize;
+            due[n.min(len - 1)] = j as u32;
+            n += bits & 1;
+            due[n.min(len - 1)] = (j + 1) as u32;
+            n += bits >> 1;
+            j += 2;
+        }
+        for j in j..len {
+            let (da, db) = (look(assign[j]), look(second[j]));
+            due[n.min(len - 1)] = j as u32;
+            n += usize::from((da + db >= due_ab[j]) | (da + pass.drift_max >= due_rest[j]));
+        }
+        Some(n)
+    }
+
+    /// [`Pass::rebuild_candidates`] for wasm simd128 and k ≤ 16: two points a step, the same
+    /// operations (`f64x2_pmin(a, b)` is [`super::min2`]); returns the number of candidates,
+    /// or None for k > 16.
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    pub(super) fn rebuild_wasm(pass: &Pass, ch: &mut Chunk, h: f64) -> Option<usize> {
+        use std::arch::wasm32::*;
+        let t = drift_table_wasm(pass)?;
+        let len = ch.assign.len();
+        let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
+        let (wake, cand) = (&mut ch.wake[..len], &mut ch.cand[..len]);
+        let look = |c: u32| t[(c & 15) as usize];
+        let (dm, g, ws, hv) = (f64x2_splat(pass.drift_max), f64x2_splat(2.0 * pass.drift_max), f64x2_splat(WAKE_SLACK), f64x2_splat(h));
+        let mut n = 0usize;
+        let mut j = 0;
+        while j + 2 <= len {
+            let da = f64x2(look(assign[j]), look(assign[j + 1]));
+            let db = f64x2(look(second[j]), look(second[j + 1]));
+            let x = f64x2_sub(f64x2(due_ab[j], due_ab[j + 1]), f64x2_add(da, db));
+            let y = f64x2_sub(f64x2(due_rest[j], due_rest[j + 1]), f64x2_add(da, dm));
+            let w = f64x2_sub(f64x2_add(g, f64x2_pmin(x, y)), ws);
+            wake[j] = f64x2_extract_lane::<0>(w);
+            wake[j + 1] = f64x2_extract_lane::<1>(w);
+            let bits = i64x2_bitmask(f64x2_le(w, hv)) as usize;
+            cand[n.min(len - 1)] = j as u32;
+            n += bits & 1;
+            cand[n.min(len - 1)] = (j + 1) as u32;
+            n += bits >> 1;
+            j += 2;
+        }
+        let (drift_max, g) = (pass.drift_max, 2.0 * pass.drift_max);
+        for j in j..len {
+            let da = look(assign[j]);
+            let slack = super::min2(due_ab[j] - (da + look(second[j])), due_rest[j] - (da + drift_max));
+            wake[j] = g + slack - WAKE_SLACK;
+            cand[n.min(len - 1)] = j as u32;
+            n += usize::from(wake[j] <= h);
+        }
+        Some(n)
+    }
+
     /// [`search_x86`] for wasm simd128: two lanes a vector, each pair of points' rows loaded
     /// and transposed in registers, the bounds computed in vectors (the centres' drifts looked
     /// up lane by lane: wasm has no gather).
@@ -896,6 +983,20 @@ impl Chunk {
     }
 }
 
+/// Candidates above which a chunk's list becomes every point: the dense due scan reads the
+/// arrays in order (no indirection), which costs less than skipping a quarter of them. The
+/// points added are provably not due, so the due points are the same.
+const DENSE_FRACTION: f64 = 0.75;
+
+/// Replaces a chunk's candidate list by 0, 1, …, len − 1 when it holds most points.
+fn densify(ch: &mut Chunk) {
+    let len = ch.assign.len();
+    if ch.cand.len() < len && ch.cand.len() as f64 > DENSE_FRACTION * len as f64 {
+        ch.cand.clear();
+        ch.cand.extend(0..len as u32);
+    }
+}
+
 /// What every chunk reads during one assignment pass.
 struct Pass<'a> {
     data: &'a [f64],
@@ -1013,7 +1114,16 @@ impl Pass<'_> {
             // SAFETY: `kmeans_isa` admits `Isa::Avx512` only where the CPU has it.
             let n = unsafe { simd::rebuild_avx512(self, ch, h) };
             ch.cand.truncate(n);
+            densify(ch);
             return;
+        }
+        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+        if self.isa == Isa::Simd128 && len > 0 {
+            if let Some(n) = simd::rebuild_wasm(self, ch, h) {
+                ch.cand.truncate(n);
+                densify(ch);
+                return;
+            }
         }
         let (drift, drift_max, g) = (self.drift, self.drift_max, 2.0 * self.drift_max);
         let mut n = 0;
@@ -1026,6 +1136,7 @@ impl Pass<'_> {
             n += usize::from(*w <= h);
         }
         ch.cand.truncate(n);
+        densify(ch);
     }
 
     /// The candidates whose bounds may have expired, in index order, into `ch.due[..n]`;
@@ -1038,10 +1149,32 @@ impl Pass<'_> {
             // SAFETY: `kmeans_isa` admits `Isa::Avx512` only where the CPU has it.
             return unsafe { simd::collect_due_avx512(self, ch) };
         }
+        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+        if self.isa == Isa::Simd128 && ch.cand.len() == len && len > 0 {
+            if let Some(n) = simd::collect_dense_wasm(self, ch) {
+                return n;
+            }
+        }
         let mut n_due = 0;
         let (drift, drift_max) = (self.drift, self.drift_max);
         let due = &mut ch.due[..len];
         let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
+        if ch.cand.len() == len && len > 0 {
+            // Every point a candidate (the candidates are 0, 1, …, len − 1): one sequential pass,
+            // and for k ≤ 16 the drifts from a 16-entry table (a masked index needs no bounds
+            // check; the mask changes nothing since every centre index is below k).
+            let mut table = [0.0f64; 16];
+            let small = drift.len() <= 16;
+            if small {
+                table[..drift.len()].copy_from_slice(drift);
+            }
+            for (j, (((&a, &b), &dab), &drs)) in assign.iter().zip(second).zip(due_ab).zip(due_rest).enumerate() {
+                let (da, db) = if small { (table[(a & 15) as usize], table[(b & 15) as usize]) } else { (drift[a as usize], drift[b as usize]) };
+                due[n_due.min(len - 1)] = j as u32;
+                n_due += usize::from((da + db >= dab) | (da + drift_max >= drs));
+            }
+            return n_due;
+        }
         for &j in &ch.cand {
             let j = j as usize;
             let (da, db) = (drift[assign[j] as usize], drift[second[j] as usize]);
@@ -1287,4 +1420,68 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
         drift_max += largest;
     }
     Ok(KMeansResult { centers, d, iterations, converged, reseeds })
+}
+
+/// The candidate rebuild and the due scan of build `isa` against their definitions, on chunks
+/// of random bounds with k centres: dense (every point a candidate, as `densify` makes them)
+/// and sparse candidate lists, chunk lengths that are not a multiple of the vector widths,
+/// and ties with the thresholds (a bound exactly reached). Used natively and in wasm.
+#[cfg(test)]
+pub(crate) fn check_scans(isa: Isa) -> Result<(), String> {
+    let mut rng = MatlabRng::new(11);
+    for (k, len) in [(9, 2048), (9, 1001), (16, 777), (17, 640), (2, 3), (50, 1500)] {
+        let drift: Vec<f64> = (0..k).map(|_| rng.uniform(0.0, 1.0)).collect();
+        let drift_max = 0.7;
+        let mut ch = Chunk::new(len, k, 4);
+        for j in 0..len {
+            let (a, b) = ((rng.rand() * k as f64) as usize % k, (rng.rand() * k as f64) as usize % k);
+            ch.assign[j] = a as u32;
+            ch.second[j] = b as u32;
+            ch.due_ab[j] = drift[a] + drift[b] + rng.uniform(-0.5, 0.5);
+            ch.due_rest[j] = drift[a] + drift_max + rng.uniform(-0.5, 0.5);
+            if j % 7 == 0 {
+                ch.due_ab[j] = drift[a] + drift[b]; // reached exactly: due
+            }
+        }
+        let pass = Pass { data: &[], d: 4, centers: &[], drift: &drift, drift_max, full: false, rebuild: None, batch: true, isa };
+        let (g, h) = (2.0 * drift_max, 2.0 * drift_max + 0.1);
+        let wake: Vec<f64> = (0..len)
+            .map(|j| {
+                let da = drift[ch.assign[j] as usize];
+                g + min2(ch.due_ab[j] - (da + drift[ch.second[j] as usize]), ch.due_rest[j] - (da + drift_max)) - WAKE_SLACK
+            })
+            .collect();
+        let is_due = |ch: &Chunk, j: usize| {
+            let (da, db) = (drift[ch.assign[j] as usize], drift[ch.second[j] as usize]);
+            da + db >= ch.due_ab[j] || da + drift_max >= ch.due_rest[j]
+        };
+        pass.rebuild_candidates(&mut ch, h);
+        let mut expect: Vec<u32> = (0..len as u32).filter(|&j| wake[j as usize] <= h).collect();
+        if expect.len() as f64 > DENSE_FRACTION * len as f64 {
+            expect = (0..len as u32).collect();
+        }
+        if ch.wake.iter().zip(&wake).any(|(a, b)| a.to_bits() != b.to_bits()) || ch.cand != expect {
+            return Err(format!("{isa:?}, k = {k}, len = {len}: candidate rebuild differs"));
+        }
+        for cand in [(0..len as u32).collect::<Vec<_>>(), (0..len as u32).filter(|j| j % 3 != 1).collect()] {
+            ch.cand = cand;
+            ch.due.resize(len, 0);
+            let n = pass.collect_due(&mut ch);
+            let expect: Vec<u32> = ch.cand.iter().copied().filter(|&j| is_due(&ch, j as usize)).collect();
+            if ch.due[..n] != expect[..] {
+                return Err(format!("{isa:?}, k = {k}, len = {len}, {} candidates: due scan differs", ch.cand.len()));
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn every_build_of_the_scans_follows_their_definitions() {
+        for isa in super::Isa::available() {
+            super::check_scans(isa).unwrap();
+        }
+    }
 }
