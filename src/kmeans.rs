@@ -593,21 +593,21 @@ mod simd {
         w.chunks(super::SEED_BLOCK).map(super::block_sum).collect::<Vec<f64>>()
     }
 
-    /// The drifts as a 16-entry table for the wasm scans, if k ≤ 16: a masked index needs no
+    /// The drifts as a 64-entry table for the wasm scans, if k ≤ 64: a masked index needs no
     /// bounds check, and the mask changes nothing (every centre index is below k).
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
     #[inline(always)]
-    fn drift_table_wasm(pass: &Pass) -> Option<[f64; 16]> {
-        (pass.drift.len() <= 16).then(|| {
-            let mut t = [0.0f64; 16];
+    fn drift_table_wasm(pass: &Pass) -> Option<[f64; 64]> {
+        (pass.drift.len() <= 64).then(|| {
+            let mut t = [0.0f64; 64];
             t[..pass.drift.len()].copy_from_slice(pass.drift);
             t
         })
     }
 
-    /// [`Pass::collect_due`] when every point is a candidate, for wasm simd128 and k ≤ 16: two
+    /// [`Pass::collect_due`] when every point is a candidate, for wasm simd128 and k ≤ 64: two
     /// points a step, read in order, the drifts looked up lane by lane; the same comparisons
-    /// (`f64x2_ge` is `>=` lane by lane). None for k > 16.
+    /// (`f64x2_ge` is `>=` lane by lane). None for k > 64.
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
     pub(super) fn collect_dense_wasm(pass: &Pass, ch: &mut Chunk) -> Option<usize> {
         use std::arch::wasm32::*;
@@ -615,7 +615,7 @@ mod simd {
         let len = ch.assign.len();
         let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
         let due = &mut ch.due[..len];
-        let look = |c: u32| t[(c & 15) as usize];
+        let look = |c: u32| t[(c & 63) as usize];
         let dm = f64x2_splat(pass.drift_max);
         let mut n = 0usize;
         let mut j = 0;
@@ -640,9 +640,9 @@ mod simd {
         Some(n)
     }
 
-    /// [`Pass::rebuild_candidates`] for wasm simd128 and k ≤ 16: two points a step, the same
+    /// [`Pass::rebuild_candidates`] for wasm simd128 and k ≤ 64: two points a step, the same
     /// operations (`f64x2_pmin(a, b)` is [`super::min2`]); returns the number of candidates,
-    /// or None for k > 16.
+    /// or None for k > 64.
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
     pub(super) fn rebuild_wasm(pass: &Pass, ch: &mut Chunk, h: f64) -> Option<usize> {
         use std::arch::wasm32::*;
@@ -650,7 +650,7 @@ mod simd {
         let len = ch.assign.len();
         let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
         let (wake, cand) = (&mut ch.wake[..len], &mut ch.cand[..len]);
-        let look = |c: u32| t[(c & 15) as usize];
+        let look = |c: u32| t[(c & 63) as usize];
         let (dm, g, ws, hv) = (f64x2_splat(pass.drift_max), f64x2_splat(2.0 * pass.drift_max), f64x2_splat(WAKE_SLACK), f64x2_splat(h));
         let mut n = 0usize;
         let mut j = 0;
@@ -1161,15 +1161,15 @@ impl Pass<'_> {
         let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
         if ch.cand.len() == len && len > 0 {
             // Every point a candidate (the candidates are 0, 1, …, len − 1): one sequential pass,
-            // and for k ≤ 16 the drifts from a 16-entry table (a masked index needs no bounds
+            // and for k ≤ 64 the drifts from a 64-entry table (a masked index needs no bounds
             // check; the mask changes nothing since every centre index is below k).
-            let mut table = [0.0f64; 16];
-            let small = drift.len() <= 16;
+            let mut table = [0.0f64; 64];
+            let small = drift.len() <= 64;
             if small {
                 table[..drift.len()].copy_from_slice(drift);
             }
             for (j, (((&a, &b), &dab), &drs)) in assign.iter().zip(second).zip(due_ab).zip(due_rest).enumerate() {
-                let (da, db) = if small { (table[(a & 15) as usize], table[(b & 15) as usize]) } else { (drift[a as usize], drift[b as usize]) };
+                let (da, db) = if small { (table[(a & 63) as usize], table[(b & 63) as usize]) } else { (drift[a as usize], drift[b as usize]) };
                 due[n_due.min(len - 1)] = j as u32;
                 n_due += usize::from((da + db >= dab) | (da + drift_max >= drs));
             }
@@ -1429,7 +1429,7 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
 #[cfg(test)]
 pub(crate) fn check_scans(isa: Isa) -> Result<(), String> {
     let mut rng = MatlabRng::new(11);
-    for (k, len) in [(9, 2048), (9, 1001), (16, 777), (17, 640), (2, 3), (50, 1500)] {
+    for (k, len) in [(9, 2048), (9, 1001), (16, 777), (17, 640), (2, 3), (50, 1500), (64, 900), (65, 700)] {
         let drift: Vec<f64> = (0..k).map(|_| rng.uniform(0.0, 1.0)).collect();
         let drift_max = 0.7;
         let mut ch = Chunk::new(len, k, 4);

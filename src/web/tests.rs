@@ -323,7 +323,7 @@ fn a_fit_split_with_a_helper_gives_the_whole_retrains_model() {
 
 #[wasm_bindgen_test]
 fn every_kmeans_scan_build_follows_its_definition_in_wasm() {
-    // The simd128 candidate rebuild and dense due scan (k ≤ 16) and the portable ones.
+    // The simd128 candidate rebuild and dense due scan (k ≤ 64) and the portable ones.
     for isa in crate::kmeans::Isa::available() {
         crate::kmeans::check_scans(isa).unwrap();
     }
