@@ -261,11 +261,17 @@ mod simd {
         let dm = _mm512_set1_pd(pass.drift_max);
         let g2 = _mm512_set1_pd(2.0 * pass.drift_max);
         let wslack = _mm512_set1_pd(WAKE_SLACK);
-        for group in pending.chunks(LANES) {
+        for (gi, group) in pending.chunks(LANES).enumerate() {
             let n = group.len();
             // A short last group repeats its last point.
             let idx: [usize; LANES] = std::array::from_fn(|l| group[l.min(n - 1)] as usize);
             debug_assert!(idx.iter().all(|&j| j < len));
+            // The due points are scattered: fetch the next group's rows and bounds meanwhile.
+            for &j in pending.get((gi + 1) * LANES..(gi + 2) * LANES).unwrap_or(&[]) {
+                let j = j as usize;
+                _mm_prefetch::<_MM_HINT_T0>(data.add(j * D).cast());
+                _mm_prefetch::<_MM_HINT_T0>(ch.due_ab.as_ptr().add(j).cast());
+            }
             // Rows transposed in two 4×4 halves, joined into one register per coordinate; a
             // fifth coordinate is gathered.
             let mut x = [_mm512_setzero_pd(); D];
