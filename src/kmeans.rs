@@ -243,6 +243,19 @@ mod simd {
         search_x86::<D>(pass, base, ch)
     }
 
+    /// Prefetches the rows and first bounds of the points of group gi + 1: the due points are
+    /// scattered, so their loads miss the cache; this overlaps them with group gi's search.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn prefetch_next(pending: &[u32], gi: usize, data: *const f64, d: usize, ch: &Chunk) {
+        use std::arch::x86_64::*;
+        for &j in pending.get((gi + 1) * LANES..(gi + 2) * LANES).unwrap_or(&[]) {
+            let j = j as usize;
+            _mm_prefetch::<_MM_HINT_T0>(data.add(j * d).cast());
+            _mm_prefetch::<_MM_HINT_T0>(ch.due_ab.as_ptr().add(j).cast());
+        }
+    }
+
     /// [`search_avx2`] with the eight lanes in one AVX-512 register per coordinate (half the
     /// instructions of two AVX2 halves) and mask blends: per lane the same operations in the
     /// same order, so the same bits (tested against the portable build).
@@ -266,12 +279,7 @@ mod simd {
             // A short last group repeats its last point.
             let idx: [usize; LANES] = std::array::from_fn(|l| group[l.min(n - 1)] as usize);
             debug_assert!(idx.iter().all(|&j| j < len));
-            // The due points are scattered: fetch the next group's rows and bounds meanwhile.
-            for &j in pending.get((gi + 1) * LANES..(gi + 2) * LANES).unwrap_or(&[]) {
-                let j = j as usize;
-                _mm_prefetch::<_MM_HINT_T0>(data.add(j * D).cast());
-                _mm_prefetch::<_MM_HINT_T0>(ch.due_ab.as_ptr().add(j).cast());
-            }
+            prefetch_next(&pending, gi, data, D, ch);
             // Rows transposed in two 4×4 halves, joined into one register per coordinate; a
             // fifth coordinate is gathered.
             let mut x = [_mm512_setzero_pd(); D];
@@ -367,11 +375,12 @@ mod simd {
         let dm = _mm256_set1_pd(pass.drift_max);
         let g2 = _mm256_set1_pd(2.0 * pass.drift_max);
         let wslack = _mm256_set1_pd(WAKE_SLACK);
-        for group in pending.chunks(LANES) {
+        for (gi, group) in pending.chunks(LANES).enumerate() {
             let n = group.len();
             // A short last group repeats its last point.
             let idx: [usize; LANES] = std::array::from_fn(|l| group[l.min(n - 1)] as usize);
             debug_assert!(idx.iter().all(|&j| j < len));
+            prefetch_next(&pending, gi, data, D, ch);
             // Rows r_l = the first four coordinates of point l; 4×4 transposes give x[j][h] =
             // coordinate j of lanes 4h..4h+4; a fifth coordinate is gathered.
             let mut x = [[_mm256_setzero_pd(); V]; D];
