@@ -272,8 +272,6 @@ mod simd {
         let inf = _mm512_set1_pd(f64::INFINITY);
         let (one, abs) = (_mm512_set1_pd(1.0 + SLACK), _mm512_set1_pd(SLACK_ABS));
         let dm = _mm512_set1_pd(pass.drift_max);
-        let g2 = _mm512_set1_pd(2.0 * pass.drift_max);
-        let wslack = _mm512_set1_pd(WAKE_SLACK);
         for (gi, group) in pending.chunks(LANES).enumerate() {
             let n = group.len();
             // A short last group repeats its last point.
@@ -330,22 +328,16 @@ mod simd {
             let (da, db) = (drift_of(pass, table, a), drift_of(pass, table, b));
             let mut due_ab = [0.0f64; LANES];
             let mut due_rest = [0.0f64; LANES];
-            let mut wake = [0.0f64; LANES];
-            let mut l3_ref = [0.0f64; LANES];
             let mut ia = [0i32; LANES];
             let mut ib = [0i32; LANES];
             _mm512_storeu_pd(due_ab.as_mut_ptr(), _mm512_add_pd(_mm512_add_pd(da, db), _mm512_sub_pd(l2, u)));
             _mm512_storeu_pd(due_rest.as_mut_ptr(), _mm512_add_pd(_mm512_add_pd(da, dm), _mm512_sub_pd(l3, u)));
-            _mm512_storeu_pd(wake.as_mut_ptr(), _mm512_sub_pd(_mm512_add_pd(g2, _mm512_sub_pd(_mm512_min_pd(l2, l3), u)), wslack));
-            _mm512_storeu_pd(l3_ref.as_mut_ptr(), _mm512_add_pd(l3, dm));
             _mm256_storeu_si256(ia.as_mut_ptr().cast(), a);
             _mm256_storeu_si256(ib.as_mut_ptr().cast(), b);
             for l in 0..n {
                 let j = idx[l];
                 *ch.due_ab.get_unchecked_mut(j) = due_ab[l];
                 *ch.due_rest.get_unchecked_mut(j) = due_rest[l];
-                *ch.wake.get_unchecked_mut(j) = wake[l];
-                *ch.l3_ref.get_unchecked_mut(j) = l3_ref[l];
                 *ch.second.get_unchecked_mut(j) = ib[l] as u32;
                 let a = ia[l] as u32;
                 let old = ch.assign.get_unchecked_mut(j);
@@ -373,8 +365,6 @@ mod simd {
         let inf = _mm256_set1_pd(f64::INFINITY);
         let (one, abs) = (_mm256_set1_pd(1.0 + SLACK), _mm256_set1_pd(SLACK_ABS));
         let dm = _mm256_set1_pd(pass.drift_max);
-        let g2 = _mm256_set1_pd(2.0 * pass.drift_max);
-        let wslack = _mm256_set1_pd(WAKE_SLACK);
         for (gi, group) in pending.chunks(LANES).enumerate() {
             let n = group.len();
             // A short last group repeats its last point.
@@ -416,8 +406,6 @@ mod simd {
             // The new bounds, as `Pass::settle` computes them.
             let mut due_ab = [0.0f64; LANES];
             let mut due_rest = [0.0f64; LANES];
-            let mut wake = [0.0f64; LANES];
-            let mut l3_ref = [0.0f64; LANES];
             let mut ia = [0i32; LANES];
             let mut ib = [0i32; LANES];
             for h in 0..V {
@@ -430,9 +418,6 @@ mod simd {
                 let db = _mm256_i32gather_pd::<8>(drift, b);
                 _mm256_storeu_pd(due_ab[o..].as_mut_ptr(), _mm256_add_pd(_mm256_add_pd(da, db), _mm256_sub_pd(l2, u)));
                 _mm256_storeu_pd(due_rest[o..].as_mut_ptr(), _mm256_add_pd(_mm256_add_pd(da, dm), _mm256_sub_pd(l3, u)));
-                let w = _mm256_sub_pd(_mm256_add_pd(g2, _mm256_sub_pd(_mm256_min_pd(l2, l3), u)), wslack);
-                _mm256_storeu_pd(wake[o..].as_mut_ptr(), w);
-                _mm256_storeu_pd(l3_ref[o..].as_mut_ptr(), _mm256_add_pd(l3, dm));
                 _mm_storeu_si128(ia[o..].as_mut_ptr().cast(), a);
                 _mm_storeu_si128(ib[o..].as_mut_ptr().cast(), b);
             }
@@ -440,8 +425,6 @@ mod simd {
                 let j = idx[l];
                 *ch.due_ab.get_unchecked_mut(j) = due_ab[l];
                 *ch.due_rest.get_unchecked_mut(j) = due_rest[l];
-                *ch.wake.get_unchecked_mut(j) = wake[l];
-                *ch.l3_ref.get_unchecked_mut(j) = l3_ref[l];
                 *ch.second.get_unchecked_mut(j) = ib[l] as u32;
                 let a = ia[l] as u32;
                 let old = ch.assign.get_unchecked_mut(j);
@@ -486,12 +469,12 @@ mod simd {
     pub(super) unsafe fn rebuild_avx512(pass: &Pass, ch: &mut Chunk, h: f64) -> usize {
         use std::arch::x86_64::*;
         let len = ch.assign.len();
-        assert!(ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.wake.len() == len && ch.cand.len() == len);
+        assert!(ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.cand.len() == len);
         let table = drift_table(pass);
         let (dm, g, ws, hv) = (_mm512_set1_pd(pass.drift_max), _mm512_set1_pd(2.0 * pass.drift_max), _mm512_set1_pd(WAKE_SLACK), _mm512_set1_pd(h));
         let step = _mm256_set1_epi32(8);
         let mut iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-        let (assign, second, due_ab, due_rest, wake, cand) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.wake.as_mut_ptr(), ch.cand.as_mut_ptr());
+        let (assign, second, due_ab, due_rest, cand) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_mut_ptr());
         let mut n = 0usize;
         let mut j = 0;
         while j + 8 <= len {
@@ -500,7 +483,6 @@ mod simd {
             let x = _mm512_sub_pd(_mm512_loadu_pd(due_ab.add(j)), _mm512_add_pd(da, db));
             let y = _mm512_sub_pd(_mm512_loadu_pd(due_rest.add(j)), _mm512_add_pd(da, dm));
             let w = _mm512_sub_pd(_mm512_add_pd(g, _mm512_min_pd(y, x)), ws);
-            _mm512_storeu_pd(wake.add(j), w);
             let m = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(w, hv);
             _mm256_mask_compressstoreu_epi32(cand.add(n).cast(), m, iota);
             n += m.count_ones() as usize;
@@ -511,9 +493,9 @@ mod simd {
         for j in j..len {
             let da = drift[ch.assign[j] as usize];
             let slack = super::min2(ch.due_ab[j] - (da + drift[ch.second[j] as usize]), ch.due_rest[j] - (da + drift_max));
-            ch.wake[j] = g + slack - WAKE_SLACK;
+            let w = g + slack - WAKE_SLACK;
             ch.cand[n] = j as u32;
-            n += usize::from(ch.wake[j] <= h);
+            n += usize::from(w <= h);
         }
         n
     }
@@ -664,7 +646,7 @@ mod simd {
         let t = drift_table_wasm(pass)?;
         let len = ch.assign.len();
         let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
-        let (wake, cand) = (&mut ch.wake[..len], &mut ch.cand[..len]);
+        let cand = &mut ch.cand[..len];
         let look = |c: u32| t[(c & 63) as usize];
         let (dm, g, ws, hv) = (f64x2_splat(pass.drift_max), f64x2_splat(2.0 * pass.drift_max), f64x2_splat(WAKE_SLACK), f64x2_splat(h));
         let mut n = 0usize;
@@ -675,8 +657,6 @@ mod simd {
             let x = f64x2_sub(f64x2(due_ab[j], due_ab[j + 1]), f64x2_add(da, db));
             let y = f64x2_sub(f64x2(due_rest[j], due_rest[j + 1]), f64x2_add(da, dm));
             let w = f64x2_sub(f64x2_add(g, f64x2_pmin(x, y)), ws);
-            wake[j] = f64x2_extract_lane::<0>(w);
-            wake[j + 1] = f64x2_extract_lane::<1>(w);
             let bits = i64x2_bitmask(f64x2_le(w, hv)) as usize;
             cand[n.min(len - 1)] = j as u32;
             n += bits & 1;
@@ -688,9 +668,9 @@ mod simd {
         for j in j..len {
             let da = look(assign[j]);
             let slack = super::min2(due_ab[j] - (da + look(second[j])), due_rest[j] - (da + drift_max));
-            wake[j] = g + slack - WAKE_SLACK;
+            let w = g + slack - WAKE_SLACK;
             cand[n.min(len - 1)] = j as u32;
-            n += usize::from(wake[j] <= h);
+            n += usize::from(w <= h);
         }
         Some(n)
     }
@@ -710,8 +690,6 @@ mod simd {
         let inf = f64x2_splat(f64::INFINITY);
         let (one, abs) = (f64x2_splat(1.0 + SLACK), f64x2_splat(SLACK_ABS));
         let dm = f64x2_splat(pass.drift_max);
-        let g2 = f64x2_splat(2.0 * pass.drift_max);
-        let wslack = f64x2_splat(WAKE_SLACK);
         for group in pending.chunks(LANES) {
             let n = group.len();
             let idx: [usize; LANES] = std::array::from_fn(|l| group[l.min(n - 1)] as usize);
@@ -749,7 +727,7 @@ mod simd {
                     keep_three_wasm(s, cf, &mut b1[h], &mut b2[h], &mut b3[h], &mut i1[h], &mut i2[h]);
                 }
             }
-            let mut out = [[0.0f64; LANES]; 4];
+            let mut out = [[0.0f64; LANES]; 2];
             let (mut ia, mut ib) = ([0usize; LANES], [0usize; LANES]);
             for h in 0..V {
                 let o = 2 * h;
@@ -760,13 +738,7 @@ mod simd {
                 (ib[o], ib[o + 1]) = (f64x2_extract_lane::<0>(i2[h]) as usize, f64x2_extract_lane::<1>(i2[h]) as usize);
                 let da = f64x2(drift[ia[o]], drift[ia[o + 1]]);
                 let db = f64x2(drift[ib[o]], drift[ib[o + 1]]);
-                let w = f64x2_sub(f64x2_add(g2, f64x2_sub(f64x2_pmin(l3, l2), u)), wslack);
-                let vals = [
-                    f64x2_add(f64x2_add(da, db), f64x2_sub(l2, u)),
-                    f64x2_add(f64x2_add(da, dm), f64x2_sub(l3, u)),
-                    w,
-                    f64x2_add(l3, dm),
-                ];
+                let vals = [f64x2_add(f64x2_add(da, db), f64x2_sub(l2, u)), f64x2_add(f64x2_add(da, dm), f64x2_sub(l3, u))];
                 for (row, v) in out.iter_mut().zip(vals) {
                     row[o] = f64x2_extract_lane::<0>(v);
                     row[o + 1] = f64x2_extract_lane::<1>(v);
@@ -776,8 +748,6 @@ mod simd {
                 let j = idx[l];
                 ch.due_ab[j] = out[0][l];
                 ch.due_rest[j] = out[1][l];
-                ch.wake[j] = out[2][l];
-                ch.l3_ref[j] = out[3][l];
                 ch.second[j] = ib[l] as u32;
                 let a = ia[l] as u32;
                 let old = ch.assign[j];
@@ -953,12 +923,12 @@ struct Chunk {
     due_ab: Vec<f64>,
     /// Due when D_a + D_max reaches it (a against every other centre).
     due_rest: Vec<f64>,
-    /// Lower bound on the third-nearest distance plus D_max at the time it was set.
+    /// Lower bound on the third-nearest distance plus D_max at the time it was set (read by the
+    /// scalar recheck only: the batched searches of d = 4, 5 do not keep it).
     l3_ref: Vec<f64>,
-    /// When 2·D_max may first reach the point's expiry (a coarse bound: any expiry clock
-    /// advances by at most 2·(largest drift) per iteration).
-    wake: Vec<f64>,
-    /// The points whose `wake` is within the current horizon (see [`kmeans`]).
+    /// The points whose wake time is within the current horizon: when 2·D_max may first reach
+    /// the point's expiry (a coarse bound: any expiry clock advances by at most 2·(largest
+    /// drift) per iteration). The wake times are computed at each rebuild and not kept.
     cand: Vec<u32>,
     /// Scratch: the points due this iteration, and the moves (index, from, to).
     due: Vec<u32>,
@@ -977,7 +947,6 @@ impl Chunk {
             due_ab: vec![0.0; len],
             due_rest: vec![0.0; len],
             l3_ref: vec![0.0; len],
-            wake: vec![0.0; len],
             cand: Vec::new(),
             due: Vec::new(),
             pending: Vec::new(),
@@ -1057,7 +1026,6 @@ impl Pass<'_> {
     fn schedule(&self, ch: &mut Chunk, j: usize, a: usize, b: usize, u: f64, l2: f64, l3: f64) {
         ch.due_ab[j] = (self.drift[a] + self.drift[b]) + (l2 - u);
         ch.due_rest[j] = (self.drift[a] + self.drift_max) + (l3 - u);
-        ch.wake[j] = 2.0 * self.drift_max + (min2(l2, l3) - u) - WAKE_SLACK;
     }
 
     /// Exact search for point j of a chunk starting at `base`: fresh bounds; records a move.
@@ -1143,12 +1111,13 @@ impl Pass<'_> {
         let (drift, drift_max, g) = (self.drift, self.drift_max, 2.0 * self.drift_max);
         let mut n = 0;
         let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
-        for (j, w) in ch.wake.iter_mut().enumerate() {
+        let cand = &mut ch.cand[..len];
+        for j in 0..len {
             let da = drift[assign[j] as usize];
             let slack = min2(due_ab[j] - (da + drift[second[j] as usize]), due_rest[j] - (da + drift_max));
-            *w = g + slack - WAKE_SLACK;
-            ch.cand[n.min(len - 1)] = j as u32;
-            n += usize::from(*w <= h);
+            let w = g + slack - WAKE_SLACK;
+            cand[n.min(len - 1)] = j as u32;
+            n += usize::from(w <= h);
         }
         ch.cand.truncate(n);
         densify(ch);
@@ -1475,7 +1444,7 @@ pub(crate) fn check_scans(isa: Isa) -> Result<(), String> {
         if expect.len() as f64 > DENSE_FRACTION * len as f64 {
             expect = (0..len as u32).collect();
         }
-        if ch.wake.iter().zip(&wake).any(|(a, b)| a.to_bits() != b.to_bits()) || ch.cand != expect {
+        if ch.cand != expect {
             return Err(format!("{isa:?}, k = {k}, len = {len}: candidate rebuild differs"));
         }
         for cand in [(0..len as u32).collect::<Vec<_>>(), (0..len as u32).filter(|j| j % 3 != 1).collect()] {
