@@ -328,3 +328,15 @@ fn every_kmeans_scan_build_follows_its_definition_in_wasm() {
         crate::kmeans::check_scans(isa).unwrap();
     }
 }
+
+#[wasm_bindgen_test]
+fn the_vectorised_exponential_equals_the_scalar_one_in_wasm() {
+    // exp_in_place's loop, which LLVM vectorises to simd128 (the lift's hot path), against exp,
+    // bit for bit, over the RBF range and beyond, with an odd length (a scalar tail).
+    let xs: Vec<f64> = (0..40_001).map(|i| -700.0 + 0.035 * i as f64).collect();
+    let mut v = xs.clone();
+    crate::math::exp_in_place(&mut v);
+    for (x, e) in xs.iter().zip(&v) {
+        assert_eq!(crate::math::exp(*x).to_bits(), e.to_bits(), "x = {x}");
+    }
+}
