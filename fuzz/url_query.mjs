@@ -22,7 +22,7 @@ const pick = (xs) => xs[Math.floor(rand() * xs.length)];
 
 const corpusDir = join(here, 'corpus', 'url_query');
 const corpus = readdirSync(corpusDir).map((f) => readFileSync(join(corpusDir, f), 'utf8'));
-const KEYS = ['scenario', 'T', 'tau', 'M', 'observables', 'eps', 'dilation', 'epsilon', 'N', 'samples', 'seed', 'method', 'preset', 'speed', 'scale', 'backend', 'autoplay'];
+const KEYS = ['scenario', 'T', 'tau', 'M', 'observables', 'eps', 'dilation', 'epsilon', 'N', 'samples', 'kmeans', 'kmeans_sample', 'seed', 'method', 'preset', 'speed', 'scale', 'backend', 'autoplay'];
 const VALUES = ['', '0', '-0', '1', '2', '0.01', '0.009', '10', '10.0001', '40', '41', '1e308', '1e400', '-1e400', '5e-324', 'NaN', 'Infinity',
   '-Infinity', '0x10', '0b1', '1_000', ' 5', '5 ', '\u0663', '1,5', '2.5', '4294967295', '4294967296', '-1', 'walls', 'canonical', 'walls-spring',
   'cck', 'DMDc', 'A', 'aware', 'true', 'off', 'YES', 'toString', '__proto__', 'constructor', 'hasOwnProperty', '<img src=x onerror=alert(1)>', '%', '%zz', '%00', '\u{1F600}', '\ud800'];
@@ -45,7 +45,7 @@ function mutate(s) {
   return s.length > 4000 ? s.slice(0, 4000) : s;
 }
 
-const INTEGER = { observables: true, samples: true, seed: true };
+const INTEGER = { observables: true, samples: true, kmeans: true, seed: true };
 function check(config, warnings) {
   const problems = [];
   for (const k of Object.keys(DEFAULTS)) if (!(k in config)) problems.push(`missing ${k}`);

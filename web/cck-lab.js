@@ -2,7 +2,7 @@
 //   <script type="module" src="/cck-lab.js"></script>
 //   <cck-lab scenario="walls" preset="aware" seed="3" autoplay compact></cck-lab>
 // Attributes: scenario, tau (or T), observables (or M), dilation (or eps), samples (or N), seed,
-// method (cck|dmdc), preset (A|B|C|D|aware|unaware), autoplay ("false" starts paused),
+// kmeans (cluster the first … samples only; 0 = all, the authors'), method (cck|dmdc), preset (A|B|C|D|aware|unaware), autoplay ("false" starts paused),
 // compact (a small control set), backend="webgl2" (forces WebGL2), url-state (sync with the URL).
 // Several elements on one page run independently: each has its own simulation, renderer and
 // retrain worker (they share the loaded wasm module).

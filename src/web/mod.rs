@@ -90,6 +90,9 @@ pub struct WebConfig {
     /// Scale the states before clustering and lifting (beyond the paper; off by default).
     #[serde(default)]
     pub scale_states: bool,
+    /// Cluster the centres on the first `kmeans_sample` samples only (0 = all, the authors').
+    #[serde(default)]
+    pub kmeans_sample: usize,
 }
 
 fn default_method() -> String {
@@ -132,6 +135,7 @@ impl WebConfig {
         );
         cfg.method = method;
         cfg.scale_states = self.scale_states;
+        cfg.kmeans_sample = self.kmeans_sample;
         cfg.validate()?;
         Ok(cfg)
     }

@@ -340,3 +340,30 @@ fn the_vectorised_exponential_equals_the_scalar_one_in_wasm() {
         assert_eq!(crate::math::exp(*x).to_bits(), e.to_bits(), "x = {x}");
     }
 }
+
+#[wasm_bindgen_test]
+fn the_kmeans_subsample_setting_reaches_the_pipeline() {
+    // The page's "k-means on the first … samples" field: the worker clusters the first S
+    // samples only (the model records it), re-clusters when S changes but keeps the data, and
+    // gives the model the pipeline gives with the same setting; below M it is refused.
+    use crate::pipeline::{train, TrainConfig};
+    let cfg = |ks: usize| {
+        format!(r#"{{"scenario":"walls","tau":2,"observables":5,"dilation":1.1,"samples":6000,"seed":3,"method":"cck","kmeans_sample":{ks}}}"#)
+    };
+    let all = request(60, &cfg(0));
+    assert_eq!(all["type"], "trained", "{all}");
+    let sub = request(61, &cfg(1500));
+    assert_eq!(sub["type"], "trained", "{sub}");
+    assert_eq!((sub["reused"]["data"].as_bool(), sub["reused"]["centers"].as_bool()), (Some(true), Some(false)), "{sub}");
+    let (m_all, m_sub) = (Model::from_json(all["model"].as_str().unwrap()).unwrap(), Model::from_json(sub["model"].as_str().unwrap()).unwrap());
+    assert_eq!(m_all.training.as_ref().unwrap().kmeans_samples, 6000);
+    assert_eq!(m_sub.training.as_ref().unwrap().kmeans_samples, 1500);
+    assert_ne!(m_all.centers, m_sub.centers);
+    let mut tc = TrainConfig::paper(Scenario::Walls, 2.0, 5, 1.1, 6000, 3);
+    tc.kmeans_sample = 1500;
+    let direct = train(&tc, &|| 0.0, &mut |_| {}).unwrap();
+    assert_eq!(m_sub, Model::from_json(&direct.model.to_json()).unwrap());
+    let bad = request(62, &cfg(3));
+    assert_eq!((bad["type"].as_str(), bad["stage"].as_str()), (Some("failed"), Some("config")), "{bad}");
+    assert!(bad["message"].as_str().unwrap().contains("cannot hold M = 5 centres"), "{bad}");
+}

@@ -146,6 +146,22 @@ async function main() {
       if (!/LQR ok/.test(s) || info.scaled !== true || !box) throw new Error(`scale=1: unexpected ${s} / scaled ${info.scaled} / checkbox ${box}`);
       await p6.close();
     }
+    // The k-means subsample (beyond the authors, for speed at large N) from the URL: said in
+    // the status and shown in its field; one below M is refused with the reason.
+    {
+      const p7 = await ctx.newPage();
+      watch(p7);
+      await p7.goto(`${BASE}index.html?scenario=walls-spring&T=2&M=9&eps=1.1&N=20000&seed=1&kmeans=5000`, { waitUntil: 'load' });
+      await p7.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: LONG });
+      const s = await statusText(p7);
+      const field = await p7.inputValue('[data-testid=input-kmeans]');
+      log('k-means subsample →', s, field);
+      if (!/LQR ok/.test(s) || !/k-means on 5000 of 20000 samples/.test(s) || field !== '5000') throw new Error(`kmeans=5000: unexpected ${s} / field ${field}`);
+      await p7.goto(`${BASE}index.html?scenario=walls-spring&T=2&M=9&eps=1.1&N=20000&seed=1&kmeans=3`, { waitUntil: 'load' });
+      await p7.waitForFunction(() => /cannot hold/.test(document.querySelector('[data-testid=model-status]')?.textContent ?? ''), null, { timeout: LONG });
+      log('k-means subsample below M →', await statusText(p7));
+      await p7.close();
+    }
     // A model that trains but with a warning (redundant observables): said, with the remedy.
     {
       const p5 = await ctx.newPage();

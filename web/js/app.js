@@ -23,7 +23,8 @@ const WATCHDOG_MS = 60_000;
 
 
 function describe(cfg) {
-  return `T=${fmt(cfg.tau)} s · M=${cfg.observables} · ε=${fmt(cfg.dilation)}${cfg.scale ? ' · scaled states' : ''}`;
+  const sub = cfg.kmeans > 0 && cfg.kmeans < cfg.samples ? ` · k-means on ${cfg.kmeans} of ${cfg.samples} samples` : '';
+  return `T=${fmt(cfg.tau)} s · M=${cfg.observables} · ε=${fmt(cfg.dilation)}${cfg.scale ? ' · scaled states' : ''}${sub}`;
 }
 
 // Student-readable explanation of a failed retrain.
@@ -169,6 +170,9 @@ export class LabApp {
         this.inputs[key] = { input };
         return el('label', { class: 'cck-field' }, el('span', { text: label }), input);
       };
+      // Faster centres at large N (the issue's documented subsample); 0 = all, as the authors.
+      const kmeansIn = numIn('kmeans', 'k-means on the first … samples (0 = all)');
+      kmeansIn.title = 'cluster the centres on only the first samples: much faster at large N, but not the authors\' pipeline (they cluster all); 0 = all samples';
       this.speedIn = el('input', { type: 'range', min: LIMITS.speed.min, max: LIMITS.speed.max, step: LIMITS.speed.step, value: this.cfg.speed, 'aria-label': 'simulation speed' });
       this.speedOut = el('output', { text: `${fmt(this.cfg.speed)}×` });
       this.speedIn.addEventListener('input', () => { this.cfg.speed = Number(this.speedIn.value); this.speedOut.textContent = `${fmt(this.cfg.speed)}×`; this.syncUrl(); });
@@ -179,6 +183,7 @@ export class LabApp {
         el('label', { class: 'cck-field' }, el('span', { text: 'controller' }), this.presetSel),
         sliders,
         el('div', { class: 'cck-row' }, numIn('samples', 'samples N'), numIn('seed', 'seed')),
+        kmeansIn,
         el('label', { class: 'cck-field' }, el('span', { text: 'fit method' }), this.methodSel),
         el('label', { class: 'cck-check', title: 'divide each state by its spread in the data before clustering and lifting, so that ε weighs x, θ, ẋ, θ̇ and F alike (not in the paper; docs/results.md)' },
           this.scaleIn, el('span', { text: 'scale the states (beyond the paper)' })),

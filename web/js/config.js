@@ -12,6 +12,7 @@ export const DEFAULTS = Object.freeze({
   preset: '',
   speed: 1,
   scale: false,
+  kmeans: 0,
 });
 
 export const LIMITS = Object.freeze({
@@ -19,6 +20,7 @@ export const LIMITS = Object.freeze({
   observables: { min: 1, max: 60, step: 1 },
   dilation: { min: 0.1, max: 20, step: 0.1 },
   samples: { min: 100, max: 500000, step: 100 },
+  kmeans: { min: 0, max: 500000, step: 1000 },
   seed: { min: 0, max: 4294967295, step: 1 },
   speed: { min: 0.1, max: 4, step: 0.1 },
 });
@@ -62,6 +64,7 @@ const KEYS = {
   preset: ['preset'],
   speed: ['speed'],
   scale: ['scale'],
+  kmeans: ['kmeans', 'kmeans_sample'],
 };
 
 function num(name, key, raw, lim, integer, warnings) {
@@ -119,7 +122,7 @@ export function parseConfig(get, base = DEFAULTS) {
     else warnings.push(`preset=${p} is unknown (allowed: ${Object.keys(PRESETS).join(', ')}); ignoring it`);
   }
   for (const [k, integer] of [['tau', false], ['observables', true], ['dilation', false],
-                              ['samples', true], ['seed', true], ['speed', false]]) {
+                              ['samples', true], ['kmeans', true], ['seed', true], ['speed', false]]) {
     const r = raw(k);
     if (r === null) continue;
     const v = num(k, usedKey, r, LIMITS[k], integer, warnings);
@@ -132,7 +135,7 @@ export function parseConfig(get, base = DEFAULTS) {
 export function toQuery(config) {
   const q = new URLSearchParams();
   const short = { scenario: 'scenario', tau: 'T', observables: 'M', dilation: 'eps', samples: 'N',
-                  seed: 'seed', method: 'method', preset: 'preset', speed: 'speed' };
+                  kmeans: 'kmeans', seed: 'seed', method: 'method', preset: 'preset', speed: 'speed' };
   for (const [k, key] of Object.entries(short)) {
     if (config[k] !== DEFAULTS[k] && config[k] !== '' && config[k] !== undefined) q.set(key, String(config[k]));
   }
@@ -151,6 +154,7 @@ export function trainConfig(config) {
     seed: config.seed,
     method: config.method,
     scale_states: !!config.scale,
+    kmeans_sample: config.kmeans,
   };
 }
 
