@@ -243,6 +243,26 @@ mod simd {
         search_x86::<D>(pass, base, ch)
     }
 
+    /// A group's new bounds and centres into the chunk (its first n lanes), recording moves.
+    /// SAFETY (caller): every `idx[l]`, l < n, is a point of the chunk.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn store_group(ch: &mut Chunk, idx: &[usize; LANES], n: usize, due_ab: &[f64; LANES], due_rest: &[f64; LANES], ia: &[i32; LANES], ib: &[i32; LANES]) {
+        for l in 0..n {
+            let j = idx[l];
+            *ch.due_ab.get_unchecked_mut(j) = due_ab[l];
+            *ch.due_rest.get_unchecked_mut(j) = due_rest[l];
+            *ch.second.get_unchecked_mut(j) = ib[l] as u32;
+            let a = ia[l] as u32;
+            let old = ch.assign.get_unchecked_mut(j);
+            if *old != a {
+                ch.moves.push((j as u32, *old, a));
+                *old = a;
+            }
+        }
+    }
+
     /// Prefetches the rows and first bounds of the points of group gi + 1: the due points are
     /// scattered, so their loads miss the cache; this overlaps them with group gi's search.
     #[cfg(target_arch = "x86_64")]
@@ -334,18 +354,7 @@ mod simd {
             _mm512_storeu_pd(due_rest.as_mut_ptr(), _mm512_add_pd(_mm512_add_pd(da, dm), _mm512_sub_pd(l3, u)));
             _mm256_storeu_si256(ia.as_mut_ptr().cast(), a);
             _mm256_storeu_si256(ib.as_mut_ptr().cast(), b);
-            for l in 0..n {
-                let j = idx[l];
-                *ch.due_ab.get_unchecked_mut(j) = due_ab[l];
-                *ch.due_rest.get_unchecked_mut(j) = due_rest[l];
-                *ch.second.get_unchecked_mut(j) = ib[l] as u32;
-                let a = ia[l] as u32;
-                let old = ch.assign.get_unchecked_mut(j);
-                if *old != a {
-                    ch.moves.push((j as u32, *old, a));
-                    *old = a;
-                }
-            }
+            store_group(ch, &idx, n, &due_ab, &due_rest, &ia, &ib);
         }
         ch.pending = pending;
         ch.pending.clear();
@@ -421,18 +430,7 @@ mod simd {
                 _mm_storeu_si128(ia[o..].as_mut_ptr().cast(), a);
                 _mm_storeu_si128(ib[o..].as_mut_ptr().cast(), b);
             }
-            for l in 0..n {
-                let j = idx[l];
-                *ch.due_ab.get_unchecked_mut(j) = due_ab[l];
-                *ch.due_rest.get_unchecked_mut(j) = due_rest[l];
-                *ch.second.get_unchecked_mut(j) = ib[l] as u32;
-                let a = ia[l] as u32;
-                let old = ch.assign.get_unchecked_mut(j);
-                if *old != a {
-                    ch.moves.push((j as u32, *old, a));
-                    *old = a;
-                }
-            }
+            store_group(ch, &idx, n, &due_ab, &due_rest, &ia, &ib);
         }
         ch.pending = pending;
         ch.pending.clear();
