@@ -766,6 +766,11 @@ pub struct Renderer {
     view: View,
     /// Set by the device-lost callback (WebGPU's `GPUDevice.lost`): why the device went away.
     lost: std::sync::Arc<std::sync::Mutex<Option<String>>>,
+    /// The picture on the canvas now: its size and vertices (None: none, or to be redrawn).
+    /// A frame that would draw the same picture is skipped: the canvas keeps showing it, and a
+    /// paused or settled lab then costs no drawing (on a machine without a GPU the browser
+    /// composites in software, and each presented frame took most of a core).
+    shown: Option<(u32, u32, Vec<scene::Vertex>)>,
 }
 
 /// Creates a renderer on a canvas: WebGPU where an adapter exists, else WebGL2 (or WebGL2 only
@@ -827,6 +832,7 @@ pub async fn create_renderer(
         surface,
         config,
         lost,
+        shown: None,
     })
 }
 
@@ -849,13 +855,22 @@ impl Renderer {
         self.gpu.device.destroy();
     }
 
-    /// Draws the lab at the given drawing-buffer size (CSS size × devicePixelRatio).
-    pub fn draw(&mut self, lab: &Lab, width: u32, height: u32) {
+    /// Draws the lab at the given drawing-buffer size (CSS size × devicePixelRatio). Returns
+    /// whether a frame was presented: false where the picture would be the one shown already
+    /// (see [`Renderer::invalidate`] for when the canvas lost it) or the device is lost.
+    pub fn draw(&mut self, lab: &Lab, width: u32, height: u32) -> bool {
         if self.lost().is_some() {
-            return;
+            return false;
         }
         let max = self.gpu.device.limits().max_texture_dimension_2d;
         let (w, h) = (width.clamp(1, max), height.clamp(1, max));
+        let state = lab.scene_state();
+        self.view = View::fit(w, h, state.x);
+        let verts = scene::build(&state, &self.view);
+        if matches!(&self.shown, Some((sw, sh, v)) if *sw == w && *sh == h && *v == verts) {
+            return false;
+        }
+        self.shown = None;
         if w != self.config.width || h != self.config.height {
             self.config.width = w;
             self.config.height = h;
@@ -865,15 +880,21 @@ impl Renderer {
             wgpu::CurrentSurfaceTexture::Success(f) | wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
             _ => {
                 self.surface.configure(&self.gpu.device, &self.config);
-                return;
+                return false;
             }
         };
-        let state = lab.scene_state();
-        self.view = View::fit(w, h, state.x);
-        let verts = scene::build(&state, &self.view);
-        let view = frame.texture.create_view(&Default::default());
-        self.gpu.draw(&view, &verts);
+        let target = frame.texture.create_view(&Default::default());
+        self.gpu.draw(&target, &verts);
         self.gpu.queue.present(frame);
+        self.shown = Some((w, h, verts));
+        true
+    }
+
+    /// Forgets the picture on the canvas, so that the next [`Renderer::draw`] presents a frame
+    /// even if the lab is unchanged: after anything that clears the canvas (setting its width
+    /// or height, even to the same value).
+    pub fn invalidate(&mut self) {
+        self.shown = None;
     }
 
     /// Pixel x (drawing-buffer pixels) → world x (m), for dragging.

@@ -10,6 +10,9 @@
 // performance.now around pipeline::train (data, k-means++, fit, DARE, total), the round trip seen
 // by the page (post → reply), and the worker's wasm memory after the job (its peak: wasm memory
 // never shrinks), plus the page's JS heap (performance.memory, Chromium).
+// PAUSED=1 pauses the page's run first (the worker without the page's drawing beside it: on a
+// machine without a GPU the page draws in software, on the same cores); QUICK=1 leaves out the
+// N = 500 000 row and the first-job rows.
 import { chromium } from 'playwright-core';
 import { mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
@@ -22,10 +25,12 @@ const args = ['--no-sandbox', '--disable-background-networking', '--disable-comp
 const paper = { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 50000, seed: 1, method: 'cck' };
 // `fresh`: every stage recomputed (the whole retrain); without it the worker keeps the data and
 // centres of its last job, so the ε rows (moving the ε slider) cost the fit and the DARE only.
+const QUICK = process.env.QUICK === '1';
+const PAUSED = process.env.PAUSED === '1';
 const settings = [
   { name: 'paper (N = 50 000, M = 9), whole retrain', config: paper, reps: REPS, fresh: true },
   { name: 'paper, ε slider (data and centres kept)', configs: [1.0, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7].map((dilation) => ({ ...paper, dilation })), fresh: false },
-  { name: 'N = 500 000, M = 50, whole retrain', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true },
+  ...(QUICK ? [] : [{ name: 'N = 500 000, M = 50, whole retrain', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true }]),
   // The fit split with the worker's helper (web/js/worker.js), which the page does by itself on
   // three or more cores only: forced here, beside the page's own drawing on a 2-core machine.
   { name: 'paper, whole retrain, fit split with a helper worker (forced)', config: paper, reps: REPS, fresh: true, split: true },
@@ -39,7 +44,8 @@ try {
   await page.goto(`${BASE}index.html`, { waitUntil: 'load' });
   // Let the page's own first retrain finish so that the two workers do not share the CPU.
   await page.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: 300000 });
-  const results = await page.evaluate(async ({ settings, paper }) => {
+  if (PAUSED) await page.getByRole('button', { name: 'pause' }).click();
+  const results = await page.evaluate(async ({ settings, paper, QUICK, REPS }) => {
     let worker = new Worker('js/worker.js', { type: 'module' });
     let id = 0;
     const job = (config, fresh, split) => new Promise((resolve) => {
@@ -59,7 +65,18 @@ try {
       };
       worker.postMessage(JSON.stringify({ type: 'train', id: my, config, fresh, split }));
     });
+    // Warm-up, not measured: V8 runs a wasm function first from its baseline compiler and
+    // tiers it up after the first calls, and the helper worker starts on its first split job.
+    for (let r = 0; r < 2; r++) { await job(paper, true, false); await job(paper, true, true); }
     const out = [];
+    // Alternating jobs without and with the split, for a comparison in the same minutes (this
+    // machine's speed drifts by 1.5× within minutes).
+    {
+      const alt = [[], []];
+      for (let r = 0; r < 2 * REPS; r++) for (const k of [0, 1]) alt[k].push(await job(paper, true, k === 1));
+      out.push({ name: 'paper, whole retrain, alternating: one worker', runs: alt[0] });
+      out.push({ name: 'paper, whole retrain, alternating: fit split with a helper worker (forced)', runs: alt[1] });
+    }
     for (const s of settings) {
       const runs = [];
       const configs = s.configs ?? Array.from({ length: s.reps }, () => s.config);
@@ -71,7 +88,7 @@ try {
     // The first job of a new worker (as after a cancelled stale job): compiling the core itself,
     // or given the page's compiled core (js/wasm.js startWorker, what the page does).
     const { startWorker } = await import('./js/wasm.js');
-    for (const [name, make] of [['first job of a new worker that compiles the core itself', () => new Worker('js/worker.js', { type: 'module' })],
+    for (const [name, make] of QUICK ? [] : [['first job of a new worker that compiles the core itself', () => new Worker('js/worker.js', { type: 'module' })],
       ['first job of a new worker given the page\'s compiled core', () => startWorker()]]) {
       const runs = [];
       for (let r = 0; r < 3; r++) {
@@ -83,7 +100,7 @@ try {
     }
     const heap = performance.memory ? performance.memory.usedJSHeapSize : null;
     return { out, heap };
-  }, { settings, paper });
+  }, { settings, paper, QUICK, REPS });
   const med = (v) => { const s = v.filter((x) => typeof x === 'number').sort((a, b) => a - b); return s.length ? s[(s.length - 1) >> 1] : NaN; };
   for (const { name, runs } of results.out) {
     const t = (k) => med(runs.map((r) => r.times?.[k])).toFixed(1);

@@ -245,6 +245,8 @@ async function main() {
       const r = await app(page, (a) => ({ ...a.reliability(), note: a.banner.textContent, backend: a.backendEl.textContent }));
       log(`device loss ${i} →`, r.note);
       check(r.backend === expect && /graphics device was lost/.test(r.note), `device loss ${i}: backend ${r.backend} (expected ${expect}), note "${r.note}"`);
+      // A settled picture is not redrawn (Renderer.draw skips it): a kick makes the new renderer draw.
+      await app(page, (a) => a.kick(0.8, 0));
       await page.waitForFunction((n) => document.querySelector('cck-lab').app.framesDrawn > n + 10, r.framesDrawn, { timeout: LONG, polling: 100 });
       const a1 = await canvasShot();
       checkNotBlank(a1, `canvas after device loss ${i} (${expect})`);
@@ -254,6 +256,34 @@ async function main() {
       check(r.framesDrawn >= drawn0, 'frame counter went back');
     }
     await page.screenshot({ path: join(ART, `reliability-${BACKEND}.png`) });
+
+    // ---------- an unchanged picture is not drawn again ----------
+    {
+      // Paused, the lab does not change: no frame is presented (Renderer.draw returns false), so
+      // an idle page costs no drawing. Moving the cart, setting the canvas size and playing draw again.
+      const drawn = () => app(page, (a) => a.framesDrawn);
+      await app(page, (a) => a.setPlaying(false));
+      await page.waitForTimeout(300);
+      const p0 = await drawn();
+      await page.waitForTimeout(1000);
+      const p1 = await drawn();
+      check(p1 === p0, `paused: ${p1 - p0} frames presented in 1 s with nothing changed`);
+      const before = await canvasShot();
+      await app(page, (a) => { const s = a.lab.state(); a.lab.set_state([s[1] + 0.05, s[2], s[3], s[4], s[5]]); });
+      await page.waitForFunction((n) => document.querySelector('cck-lab').app.framesDrawn > n, p1, { timeout: LONG, polling: 50 });
+      const moved = await canvasShot();
+      check(!moved.equals(before), 'paused: moving the cart did not change the picture');
+      const p2 = await drawn();
+      // Setting the canvas size (as the resize observer does) clears it, even to the same size.
+      await app(page, (a) => a.resizeCanvas());
+      await page.waitForFunction((n) => document.querySelector('cck-lab').app.framesDrawn > n, p2, { timeout: LONG, polling: 50 });
+      checkNotBlank(await canvasShot(), 'paused: the canvas after its size was set');
+      await app(page, (a) => a.setPlaying(true));
+      await app(page, (a) => a.kick(0.8, 0));
+      const p3 = await drawn();
+      await page.waitForFunction((n) => document.querySelector('cck-lab').app.framesDrawn > n + 10, p3, { timeout: LONG, polling: 100 });
+      log(`unchanged picture: paused, ${p1 - p0} frames in 1 s; moving the cart, setting the canvas size and playing drew again`);
+    }
 
     // ---------- hidden tab ----------
     {

@@ -22,6 +22,11 @@ const MAX_WAIT_MS = 1000;
 const WATCHDOG_MS = 60_000;
 
 
+// Sets an element's text only when it changes (a same-text assignment still repaints).
+function setText(e, text) {
+  if (e.textContent !== text) e.textContent = text;
+}
+
 function describe(cfg) {
   const sub = cfg.kmeans > 0 && cfg.kmeans < cfg.samples ? ` · k-means on ${cfg.kmeans} of ${cfg.samples} samples` : '';
   return `T=${fmt(cfg.tau)} s · M=${cfg.observables} · ε=${fmt(cfg.dilation)}${cfg.scale ? ' · scaled states' : ''}${sub}`;
@@ -236,7 +241,7 @@ export class LabApp {
       this.root.setAttribute('data-warnings', this.warnings.join('; '));
       this.note(this.warnings.join('; '));
     }
-    new ResizeObserver(() => { this.resizeCanvas(); this.drawnInfo = undefined; this.predT = -1; }).observe(this.root);
+    new ResizeObserver(() => { this.resizeCanvas(); this.drawnInfo = undefined; this.predT = -1; this.plotKey = undefined; }).observe(this.root);
     document.addEventListener('visibilitychange', () => this.onVisibility());
     this.lastFrame = performance.now();
     requestAnimationFrame((t) => this.frame(t));
@@ -249,6 +254,7 @@ export class LabApp {
     const r = this.canvas.getBoundingClientRect();
     this.canvas.width = Math.max(1, Math.round(r.width * dpr));
     this.canvas.height = Math.max(1, Math.round(r.height * dpr));
+    this.renderer?.invalidate(); // setting the size clears the canvas, even to the same size
   }
 
   // ---------- settings and retraining ----------
@@ -688,15 +694,22 @@ export class LabApp {
         const lost = this.renderer.lost();
         if (lost) this.recoverRenderer(lost);
         else {
-          try { this.renderer.draw(lab, this.canvas.width, this.canvas.height); this.framesDrawn++; } catch (e) { console.warn('draw', e); }
+          // draw() skips a frame whose picture is the one shown (paused, or settled): false.
+          try { if (this.renderer.draw(lab, this.canvas.width, this.canvas.height)) this.framesDrawn++; } catch (e) { console.warn('draw', e); }
         }
       }
       const st = lab.state();
       const sim = this.rtfWin.reduce((a, r) => a + r[1], 0), wall = this.rtfWin.reduce((a, r) => a + r[2], 0);
-      this.hudT.textContent = `t = ${(st[0] ?? 0).toFixed(2)} s`;
-      this.hudRtf.textContent = `${wall > 0 ? (sim / wall).toFixed(2) : '0.00'}× real time`;
+      // Text and plots change only when what they show does: an unchanged page then presents
+      // no frames (in software compositing each one costs most of a core).
+      setText(this.hudT, `t = ${(st[0] ?? 0).toFixed(2)} s`);
+      setText(this.hudRtf, `${wall > 0 ? (sim / wall).toFixed(2) : '0.00'}× real time`);
       this.plotCounter = (this.plotCounter ?? 0) + 1;
-      if (this.plotCounter % 3 === 0) this.drawPlots(lab, st);
+      const plotKey = `${this.version}|${st.join(',')}`;
+      if (this.plotCounter % 3 === 0 && (plotKey !== this.plotKey || this.info !== this.drawnInfo)) {
+        this.plotKey = plotKey;
+        this.drawPlots(lab, st);
+      }
     }
     this.workTimes.push(performance.now() - work0);
     if (this.workTimes.length > 600) this.workTimes.shift();
