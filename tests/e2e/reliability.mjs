@@ -202,12 +202,12 @@ async function main() {
         }
         return performance.now() - t;
       });
-      await page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.debounce; }, null, { timeout: LONG, polling: 100 });
+      await page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.debounce && !a.afterJob; }, null, { timeout: LONG, polling: 100 });
       const r = await app(page, (a) => ({ ...a.reliability(), info: JSON.parse(a.lab.model_info()), status: a.status.textContent, slider: a.inputs.tau.input.value }));
       const d = Object.fromEntries(Object.keys(before).map((k) => [k, r.jobs[k] - before[k]]));
       log(`storm: 200 changes in ${(storm / 1000).toFixed(1)} s → jobs ${JSON.stringify(d)}, max queued ${r.jobs.maxQueued}; ${r.status}`);
       check(d.requested === 200, `storm: ${d.requested} requests counted, expected 200`);
-      // A drag retrains at most once a MAX_WAIT (1 s), plus the final one: a handful, not 200.
+      // A drag retrains at most once a MAX_WAIT (250 ms), plus the final one: a handful, not 200.
       const most = Math.ceil(storm / r.maxWaitMs) + 1;
       check(d.started >= 1 && d.started <= most, `storm: ${d.started} jobs started for 200 changes in ${(storm / 1000).toFixed(1)} s (expected 1…${most})`);
       check(d.started === d.cancelled + d.done + d.failed, `storm: started ${d.started} ≠ cancelled + done + failed`);
@@ -216,7 +216,26 @@ async function main() {
     }
 
     {
-      // A change while a job runs: the pending request terminates the stale job when it fires.
+      // A request due while a short job runs waits for it (no cancel, no fresh worker) and
+      // runs right after it; the waiting is made long here so that a slow machine passes too.
+      const before = (await app(page, (a) => a.reliability())).jobs;
+      const v0 = await version(page);
+      await app(page, (a) => {
+        a.waitForJobMs = 30_000;
+        a.cfg.samples = 2000; a.cfg.observables = 6; a.retrain();
+        a.cfg.observables = 5; a.retrain(); // as the debounced request firing during the job
+      });
+      const s = await waitStatus(page, v0 + 1, /M=5\b.*LQR ok/, 'the waiting request');
+      await page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.afterJob; }, null, { timeout: LONG, polling: 50 });
+      const r = await app(page, (a) => { a.waitForJobMs = 150; return a.reliability(); });
+      const d = Object.fromEntries(Object.keys(before).map((k) => [k, r.jobs[k] - before[k]]));
+      log(`request during a short job → ${s}; jobs ${JSON.stringify(d)}`);
+      check(d.started === 2 && d.cancelled === 0 && d.done === 2 && (await version(page)) === v0 + 2, `waiting request: expected two jobs, none cancelled: ${JSON.stringify(d)}`);
+    }
+
+    {
+      // A change while a long job runs: the pending request waits WAIT_FOR_JOB_MS, then
+      // terminates the stale job.
       const before = (await app(page, (a) => a.reliability())).jobs;
       const v0 = await version(page);
       await app(page, (a) => {
@@ -245,9 +264,12 @@ async function main() {
       const r = await app(page, (a) => ({ ...a.reliability(), note: a.banner.textContent, backend: a.backendEl.textContent }));
       log(`device loss ${i} →`, r.note);
       check(r.backend === expect && /graphics device was lost/.test(r.note), `device loss ${i}: backend ${r.backend} (expected ${expect}), note "${r.note}"`);
-      // A settled picture is not redrawn (Renderer.draw skips it): a kick makes the new renderer draw.
-      await app(page, (a) => a.kick(0.8, 0));
-      await page.waitForFunction((n) => document.querySelector('cck-lab').app.framesDrawn > n + 10, r.framesDrawn, { timeout: LONG, polling: 100 });
+      // A settled picture is not redrawn (Renderer.draw skips it): a run from the seeded initial
+      // state makes the new renderer draw (the small models trained above may have let the
+      // last run diverge, which pauses it).
+      await app(page, (a) => { a.reset(); a.setPlaying(true); a.kick(0.8, 0); });
+      await page.waitForFunction((n) => document.querySelector('cck-lab').app.framesDrawn > n + 10, r.framesDrawn, { timeout: LONG, polling: 100 })
+        .catch(async (e) => { throw new Error(`device loss ${i}: the new renderer presented no frames: ${JSON.stringify(await app(page, (a) => ({ ...a.reliability(), t: a.lab.t(), lost: a.renderer?.lost() ?? null })))} (${e.message})`); });
       const a1 = await canvasShot();
       checkNotBlank(a1, `canvas after device loss ${i} (${expect})`);
       await app(page, (a) => a.kick(0.8, 0)); // a settled cart-pole draws the same picture

@@ -12,10 +12,14 @@ export { loadWasm };
 
 const DT = 0.01;
 const PRED_STEPS = 200;
-// Retrains: a change waits DEBOUNCE_MS for the next one, but a long drag still retrains at
-// least every MAX_WAIT_MS. At most one job runs and one waits (the debounced request).
-const DEBOUNCE_MS = 250;
-const MAX_WAIT_MS = 1000;
+// Retrains: a change waits DEBOUNCE_MS for the next one (a burst of input events is one
+// change), but a drag still retrains at least every MAX_WAIT_MS, so the model follows the
+// slider. A request due while a job runs waits up to WAIT_FOR_JOB_MS for it to finish (at the
+// paper's settings a retrain takes tens of ms; cancelling it would cost a fresh worker as well),
+// then cancels it. At most one job runs and one request waits.
+const DEBOUNCE_MS = 60;
+const MAX_WAIT_MS = 250;
+const WAIT_FOR_JOB_MS = 150;
 // A worker that sends nothing for this long while it trains is taken for dead. The longest
 // stage at the largest setting the page accepts (N = 400 000, M = 40: the fit) takes about 5 s
 // on a 2-core Xeon; a slow device gets ample margin.
@@ -73,6 +77,7 @@ export class LabApp {
     // Retrain bookkeeping, read by the tests (reliability()).
     this.jobs = { requested: 0, coalesced: 0, started: 0, cancelled: 0, done: 0, failed: 0, workerLost: 0, retried: 0, maxQueued: 0 };
     this.watchdogMs = WATCHDOG_MS;
+    this.waitForJobMs = WAIT_FOR_JOB_MS; // tests lengthen it
     this.pendingSince = 0;
     this.workerMemBytes = 0;
     this.renderRecoveries = [];
@@ -284,13 +289,14 @@ export class LabApp {
   }
 
   countQueued() {
-    const queued = (this.busy ? 1 : 0) + (this.debounce ? 1 : 0);
+    const queued = (this.busy ? 1 : 0) + (this.debounce || this.afterJob ? 1 : 0);
     this.jobs.maxQueued = Math.max(this.jobs.maxQueued, queued);
   }
 
   // Drops the pending request and the running job (a preset or imported model replaces them).
   cancelRetrains() {
     clearTimeout(this.debounce); this.debounce = null;
+    clearTimeout(this.afterJob); this.afterJob = null;
     clearTimeout(this.watchdog);
     if (this.busy && this.worker) { this.worker.terminate(); this.worker = null; this.jobs.cancelled++; }
     this.busy = false;
@@ -309,8 +315,31 @@ export class LabApp {
   }
 
   retrain() {
-    if (this.busy && this.worker) { this.worker.terminate(); this.worker = null; this.jobs.cancelled++; } // cancel the stale job
+    if (this.busy && this.worker) {
+      // Let the running job finish if it does so soon (then nextJob starts this one); else
+      // cancel it. A second request meanwhile changes nothing: this.cfg is read when it starts.
+      if (!this.afterJob) {
+        this.afterJob = setTimeout(() => {
+          this.afterJob = null;
+          if (this.busy && this.worker) { this.worker.terminate(); this.worker = null; this.jobs.cancelled++; } // the stale job
+          this.startJob(this.cfg);
+        }, this.waitForJobMs);
+        this.progress.textContent = 'retrain queued after the running one…';
+      }
+      this.countQueued();
+      return;
+    }
     this.startJob(this.cfg);
+  }
+
+  // A job ended (or its worker was lost): the request that waited for it starts now. True if
+  // one did.
+  nextJob() {
+    if (!this.afterJob) return false;
+    clearTimeout(this.afterJob);
+    this.afterJob = null;
+    this.startJob(this.cfg);
+    return true;
   }
 
   startJob(cfg, retried = false) {
@@ -346,6 +375,7 @@ export class LabApp {
     const job = this.job;
     if (!this.busy || !job) return; // nothing in flight: the next retrain starts a fresh worker
     this.busy = false;
+    if (this.nextJob()) return; // a newer request was waiting for this job: it runs instead
     if (!job.retried) {
       this.jobs.retried++;
       const keep = this.lastGood ? ` — still running the last good controller (${this.lastGood})` : ' — no controller yet: the cart runs open loop';
@@ -392,6 +422,7 @@ export class LabApp {
     } else {
       this.fail(cfg, msg.stage, msg.message);
     }
+    this.nextJob();
   }
 
   fail(cfg, stage, message) {
@@ -750,7 +781,7 @@ export class LabApp {
   debugTurbo(steps) { this.turbo = Math.max(0, Math.floor(steps)); }
 
   reliability() {
-    return { jobs: { ...this.jobs }, busy: this.busy, pending: !!this.debounce, maxWaitMs: MAX_WAIT_MS, workerMemBytes: this.workerMemBytes,
+    return { jobs: { ...this.jobs }, busy: this.busy, pending: !!(this.debounce || this.afterJob), maxWaitMs: MAX_WAIT_MS, workerMemBytes: this.workerMemBytes,
              wasmMemBytes: this.wasm?.memory?.buffer?.byteLength ?? 0, simSteps: this.simSteps,
              renderRecoveries: this.renderRecoveries.slice(), framesDrawn: this.framesDrawn, hiddenPaused: this.hiddenPaused, playing: this.playing,
              diverged: this.divergedShown };

@@ -1,0 +1,55 @@
+// Retraining while a slider moves, as the user sees it, for the README: a 3 s drag of the T
+// slider (every stage reruns) and of the ε slider (the fit and the DARE only), input events every
+// 16 ms as a pointer makes them. Prints per drag the models the page put in place during the
+// drag and the latency from the last input event to the model of the final value being in
+// place (medians of REPS drags). Not part of the tests.
+//   cargo xtask serve --port 8793 &   then   BASE_URL=http://127.0.0.1:8793/ node tests/e2e/bench-slider.mjs
+import { chromium } from 'playwright-core';
+import { mkdtempSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+
+const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
+const REPS = Number(process.env.REPS ?? 3);
+const args = ['--no-sandbox', '--disable-background-networking', '--disable-component-update', '--disable-sync',
+  '--no-first-run', '--disable-quic', '--disable-dev-shm-usage', '--hide-scrollbars', '--use-angle=swiftshader'];
+const dir = mkdtempSync(join(tmpdir(), 'cck-bench-slider-'));
+const ctx = await chromium.launchPersistentContext(dir, { executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium', headless: true, args, viewport: { width: 1200, height: 800 } });
+try {
+  const page = ctx.pages()[0] ?? await ctx.newPage();
+  await page.goto(`${BASE}index.html`, { waitUntil: 'load' });
+  await page.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: 300000 });
+  for (const [key, from, to, finalValue] of [['tau', 1.5, 2.5, 2], ['dilation', 0.9, 1.6, 1.1]]) {
+    const rows = [];
+    for (let r = 0; r < REPS; r++) {
+      rows.push(await page.evaluate(async ({ key, from, to, finalValue }) => {
+        const a = document.querySelector('cck-lab').app;
+        const input = a.inputs[key].input;
+        const settled = () => !a.busy && !a.debounce && !a.afterJob;
+        while (!settled()) await new Promise((res) => setTimeout(res, 20));
+        const models = () => a.jobs.done;
+        const m0 = models();
+        const steps = 188; // 3 s at 16 ms
+        for (let i = 0; i <= steps; i++) {
+          const s = i / steps;
+          const v = i === steps ? finalValue : from + (to - from) * (0.5 - 0.5 * Math.cos(2 * Math.PI * s));
+          input.value = String(Math.round(v * 100) / 100);
+          input.dispatchEvent(new Event('input', { bubbles: true }));
+          await new Promise((res) => setTimeout(res, 16));
+        }
+        const tLast = performance.now();
+        const during = models() - m0;
+        const want = key === 'tau' ? 'tau' : 'epsilon';
+        while (!(settled() && JSON.parse(a.lab.model_info())[want] === finalValue)) await new Promise((res) => setTimeout(res, 2));
+        return { during, latency: performance.now() - tLast, started: a.jobs.started, cancelled: a.jobs.cancelled };
+      }, { key, from, to, finalValue }));
+    }
+    const med = (v) => [...v].sort((x, y) => x - y)[(v.length - 1) >> 1];
+    console.log(`${key} slider, 3 s drag: ${med(rows.map((r) => r.during))} models put in place during the drag, ` +
+      `${med(rows.map((r) => r.latency)).toFixed(0)} ms from the last input to the final value's model (medians of ${REPS}; ` +
+      `jobs cancelled so far: ${rows[rows.length - 1].cancelled})`);
+  }
+} finally {
+  await ctx.close();
+  rmSync(dir, { recursive: true, force: true });
+}
