@@ -350,6 +350,10 @@ export class LabApp {
     this.job = { id, cfg: { ...cfg }, retried, start: performance.now() };
     this.progress.textContent = 'retraining: starting the worker…';
     const req = { type: 'train', id, config: trainConfig(cfg) };
+    // The worker splits the fit with a helper worker on three or more cores by itself. On two,
+    // a playing page draws on one of them (the split measured no faster then), but a paused
+    // page draws nothing: the helper gets the second core.
+    if (!this.playing && (globalThis.navigator?.hardwareConcurrency ?? 1) >= 2) req.split = true;
     if (this.debugCrashNext) { this.debugCrashNext = false; req.debug = 'crash'; }
     this.worker.postMessage(JSON.stringify(req));
     this.armWatchdog();
@@ -403,6 +407,7 @@ export class LabApp {
     this.busy = false;
     const cfg = this.job.cfg;
     if (msg.type === 'trained') this.jobs.done++; else this.jobs.failed++;
+    this.lastSplit = msg.split ?? 'no';
     if (msg.type === 'trained') {
       try {
         this.lab.set_model_json(msg.model);
@@ -414,7 +419,7 @@ export class LabApp {
         this.setStatus(`${describe(cfg)} · trained in ${Math.round(t.total_ms)} ms · LQR ok${warn}`, false);
         this.status.setAttribute('data-warnings', String(msg.warnings?.length ?? 0));
         const ms = (v, kept) => (kept ? 'kept' : `${Math.round(v)} ms`);
-        this.progress.textContent = `data ${ms(t.data_ms, msg.reused?.data)} · centres ${ms(t.centers_ms, msg.reused?.centers)} · fit ${Math.round(t.fit_ms)} ms · DARE ${Math.round(t.lqr_ms)} ms · worker round trip ${Math.round(performance.now() - this.job.start)} ms · ρ(A−BK) = ${fmt(msg.radius, 4)}`;
+        this.progress.textContent = `data ${ms(t.data_ms, msg.reused?.data)} · centres ${ms(t.centers_ms, msg.reused?.centers)} · fit ${Math.round(t.fit_ms)} ms${msg.split === 'helper' ? ' (split with a helper worker)' : ''} · DARE ${Math.round(t.lqr_ms)} ms · worker round trip ${Math.round(performance.now() - this.job.start)} ms · ρ(A−BK) = ${fmt(msg.radius, 4)}`;
         this.modelChanged();
       } catch (e) {
         this.fail(cfg, 'worker', e?.message ?? String(e));

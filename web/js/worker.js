@@ -5,6 +5,8 @@
 //                  ridge or the centring changed; "fresh": true recomputes every stage)
 //   worker → page  {"type":"progress","id":n,"stage":"data|centres|fit|lqr","t":ms}
 //                  {"type":"trained","id":n,"model":"<model JSON>","times":{…},"radius":ρ,…}
+//                  (a retrain split with the helper adds "split":"helper", or "alone" if the
+//                  helper did not answer and this worker lifted every chunk)
 //                  {"type":"failed","id":n,"stage":"config|centres|fit|lqr|worker","message":"…"}
 //                  {"type":"memory","bytes":n}  (after each job: the worker's wasm memory, for the soak test)
 //   The search panel (search.js) sends {"type":"score","id":n,"config":{…},"trials":k} to a pool of
@@ -139,7 +141,10 @@ async function trainSplit(req, progress) {
   clearTimeout(timer);
   const parts = got && got !== 'late' && got.type === 'fit-parts' ? got.parts : null;
   if (!parts) dropHelper(); else helperFails = 0;
-  return handle_request(JSON.stringify({ type: 'fit-finish', id: req.id, parts }), clock, progress);
+  const out = handle_request(JSON.stringify({ type: 'fit-finish', id: req.id, parts }), clock, progress);
+  // Say who lifted the second half of the chunks ("helper", or "alone" when this worker did).
+  const reply = safeParse(out);
+  return reply ? JSON.stringify({ ...reply, split: parts ? 'helper' : 'alone' }) : out;
 }
 
 self.postMessage(JSON.stringify({ type: 'hello' }));
