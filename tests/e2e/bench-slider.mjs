@@ -2,7 +2,8 @@
 // slider (every stage reruns) and of the ε slider (the fit and the DARE only), input events every
 // 16 ms as a pointer makes them. Prints per drag the models the page put in place during the
 // drag and the latency from the last input event to the model of the final value being in
-// place (medians of REPS drags). Not part of the tests.
+// place (medians of REPS drags). PAUSED=1 pauses the run first (the page then draws nothing
+// and splits the fit with its helper worker). Not part of the tests.
 //   cargo xtask serve --port 8793 &   then   BASE_URL=http://127.0.0.1:8793/ node tests/e2e/bench-slider.mjs
 import { chromium } from 'playwright-core';
 import { mkdtempSync, rmSync } from 'node:fs';
@@ -19,6 +20,7 @@ try {
   const page = ctx.pages()[0] ?? await ctx.newPage();
   await page.goto(`${BASE}index.html`, { waitUntil: 'load' });
   await page.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: 300000 });
+  if (process.env.PAUSED === '1') await page.getByRole('button', { name: 'pause' }).click();
   for (const [key, from, to, finalValue] of [['tau', 1.5, 2.5, 2], ['dilation', 0.9, 1.6, 1.1]]) {
     const rows = [];
     for (let r = 0; r < REPS; r++) {
