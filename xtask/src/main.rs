@@ -4,6 +4,7 @@
 //!   of the core, and whatever the browser layer adds. Installs what a fresh machine lacks.
 //! - `cargo xtask serve` — builds the browser app and serves it on http://127.0.0.1:$PORT.
 //! - `cargo xtask fuzz [SECONDS]` — every fuzz target for SECONDS each (default 60).
+//! - `cargo xtask bench-web` — the browser benchmarks (worker stage times, idle page, slider).
 //!
 //! Only std, so that the task runner itself builds in seconds.
 
@@ -71,7 +72,7 @@ fn test(args: &[String]) -> Result<(), String> {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | build-web | test-web | e2e | fuzz [SECONDS]>".into()
+    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | build-web | test-web | e2e | bench-web | fuzz [SECONDS]>".into()
 }
 
 fn main() -> ExitCode {
@@ -82,6 +83,7 @@ fn main() -> ExitCode {
         Some("test-web") => web::test(),
         Some("e2e") => web::build().and_then(|()| web::e2e()),
         Some("build-web") => web::build(),
+        Some("bench-web") => web::bench(),
         Some("fuzz") => {
             let secs = args.get(1).map(|s| s.parse::<u32>().map_err(|_| format!("cargo xtask fuzz SECONDS: '{s}' is not a whole number"))).transpose();
             secs.and_then(|s| fuzz::fuzz(s.unwrap_or(60)))

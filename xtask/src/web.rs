@@ -203,6 +203,23 @@ pub fn soak() -> Result<(), String> {
     node_script("soak.mjs", &url, &artifacts, "webgpu")
 }
 
+/// The browser benchmarks (`cargo xtask bench-web`, not part of the tests): the worker's stage
+/// times (`bench-stages.mjs`), what the idle page costs the machine (`bench-idle.mjs`) and how
+/// the model follows a dragged slider (`bench-slider.mjs`), against the page served on a free
+/// port. `node tests/e2e/bench-node.mjs` times the wasm core alone.
+pub fn bench() -> Result<(), String> {
+    chromium()?;
+    build()?;
+    let port = crate::serve::spawn_background(root().join("web"))?;
+    let url = format!("http://127.0.0.1:{port}/");
+    let artifacts = root().join("tests/artifacts");
+    std::fs::create_dir_all(&artifacts).map_err(|e| e.to_string())?;
+    for script in ["bench-stages.mjs", "bench-idle.mjs", "bench-slider.mjs"] {
+        node_script(script, &url, &artifacts, "webgpu")?;
+    }
+    Ok(())
+}
+
 /// Runs tests/e2e/SCRIPT with node against the served page, if the script exists.
 fn node_script(script: &str, url: &str, artifacts: &Path, backend: &str) -> Result<(), String> {
     let path = e2e_dir().join(script);
@@ -222,7 +239,7 @@ fn node_script(script: &str, url: &str, artifacts: &Path, backend: &str) -> Resu
     if status.success() {
         Ok(())
     } else {
-        Err(format!("the browser test {script} failed ({status})"))
+        Err(format!("tests/e2e/{script} failed ({status})"))
     }
 }
 
