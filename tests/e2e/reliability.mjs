@@ -300,17 +300,11 @@ async function main() {
       await app(page, (a) => a.resizeCanvas());
       await page.waitForFunction((n) => document.querySelector('cck-lab').app.framesDrawn > n, p2, { timeout: LONG, polling: 50 });
       checkNotBlank(await canvasShot(), 'paused: the canvas after its size was set');
-      // A paused page gives its drawing core to the retrain: the fit is split with the helper.
-      const vs = await version(page);
-      await app(page, (a) => { a.setPlaying(false); a.retrain(); });
-      await waitStatus(page, vs, /LQR ok/, 'a retrain while paused');
-      const sp = await app(page, (a) => a.lastSplit);
-      check(sp === 'helper', `paused: the retrain's fit was not split with the helper worker (${sp})`);
       await app(page, (a) => a.setPlaying(true));
       await app(page, (a) => a.kick(0.8, 0));
       const p3 = await drawn();
       await page.waitForFunction((n) => document.querySelector('cck-lab').app.framesDrawn > n + 10, p3, { timeout: LONG, polling: 100 });
-      log(`unchanged picture: paused, ${p1 - p0} frames in 1 s; moving the cart, setting the canvas size and playing drew again; a retrain while paused: fit ${sp === 'helper' ? 'split with the helper' : sp}`);
+      log(`unchanged picture: paused, ${p1 - p0} frames in 1 s; moving the cart, setting the canvas size and playing drew again`);
     }
 
     // ---------- hidden tab ----------

@@ -350,10 +350,6 @@ export class LabApp {
     this.job = { id, cfg: { ...cfg }, retried, start: performance.now() };
     this.progress.textContent = 'retraining: starting the worker…';
     const req = { type: 'train', id, config: trainConfig(cfg) };
-    // The worker splits the fit with a helper worker on three or more cores by itself. On two,
-    // a playing page draws on one of them (the split measured no faster then), but a paused
-    // page draws nothing: the helper gets the second core.
-    if (!this.playing && (globalThis.navigator?.hardwareConcurrency ?? 1) >= 2) req.split = true;
     if (this.debugCrashNext) { this.debugCrashNext = false; req.debug = 'crash'; }
     this.worker.postMessage(JSON.stringify(req));
     this.armWatchdog();
@@ -407,7 +403,6 @@ export class LabApp {
     this.busy = false;
     const cfg = this.job.cfg;
     if (msg.type === 'trained') this.jobs.done++; else this.jobs.failed++;
-    this.lastSplit = msg.split ?? 'no';
     if (msg.type === 'trained') {
       try {
         this.lab.set_model_json(msg.model);
