@@ -736,8 +736,9 @@ export class LabApp {
       setText(this.hudT, `t = ${(st[0] ?? 0).toFixed(2)} s`);
       setText(this.hudRtf, `${wall > 0 ? (sim / wall).toFixed(2) : '0.00'}× real time`);
       this.plotCounter = (this.plotCounter ?? 0) + 1;
+      // (A new model comes with a new status version; a resize clears the key.)
       const plotKey = `${this.version}|${st.join(',')}`;
-      if (this.plotCounter % 3 === 0 && (plotKey !== this.plotKey || this.info !== this.drawnInfo)) {
+      if (this.plotCounter % 3 === 0 && plotKey !== this.plotKey) {
         this.plotKey = plotKey;
         this.drawPlots(lab, st);
       }
