@@ -6,20 +6,14 @@
 // and splits the fit with its helper worker). Not part of the tests.
 //   cargo xtask serve --port 8793 &   then   BASE_URL=http://127.0.0.1:8793/ node tests/e2e/bench-slider.mjs
 import { chromium } from 'playwright-core';
-import { mkdtempSync, rmSync } from 'node:fs';
-import { tmpdir } from 'node:os';
-import { join } from 'node:path';
+import { openLab } from './common.mjs';
 
 const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
 const REPS = Number(process.env.REPS ?? 3);
-const args = ['--no-sandbox', '--disable-background-networking', '--disable-component-update', '--disable-sync',
-  '--no-first-run', '--disable-quic', '--disable-dev-shm-usage', '--hide-scrollbars', '--use-angle=swiftshader'];
-const dir = mkdtempSync(join(tmpdir(), 'cck-bench-slider-'));
-const ctx = await chromium.launchPersistentContext(dir, { executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium', headless: true, args, viewport: { width: 1200, height: 800 } });
+const BACKEND = process.env.BACKEND ?? 'webgpu';
+const { page, close } = await openLab(chromium, BASE, { backend: BACKEND });
 try {
-  const page = ctx.pages()[0] ?? await ctx.newPage();
-  await page.goto(`${BASE}index.html`, { waitUntil: 'load' });
-  await page.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: 300000 });
+  console.log(`backend ${BACKEND} (BACKEND=webgpu|webgl2)`);
   if (process.env.PAUSED === '1') await page.getByRole('button', { name: 'pause' }).click();
   for (const [key, from, to, finalValue] of [['tau', 1.5, 2.5, 2], ['dilation', 0.9, 1.6, 1.1]]) {
     const rows = [];
@@ -52,6 +46,5 @@ try {
       `jobs cancelled so far: ${rows[rows.length - 1].cancelled})`);
   }
 } finally {
-  await ctx.close();
-  rmSync(dir, { recursive: true, force: true });
+  await close();
 }

@@ -30,7 +30,12 @@ const PAUSED = process.env.PAUSED === '1';
 const settings = [
   { name: 'paper (N = 50 000, M = 9), whole retrain', config: paper, reps: REPS, fresh: true },
   { name: 'paper, ε slider (data and centres kept)', configs: [1.0, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7].map((dilation) => ({ ...paper, dilation })), fresh: false },
-  ...(QUICK ? [] : [{ name: 'N = 500 000, M = 50, whole retrain', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true }]),
+  ...(QUICK ? [] : [
+    { name: 'N = 500 000, M = 50, whole retrain', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true },
+    { name: 'N = 500 000, M = 50, whole retrain, fit split with a helper worker (forced)', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true, split: true },
+    { name: 'N = 500 000, M = 50, k-means on 10 000 samples, whole retrain', config: { ...paper, samples: 500000, observables: 50, kmeans_sample: 10000 }, reps: 2, fresh: true },
+    { name: 'N = 500 000, M = 50, k-means on 10 000 samples, fit split with a helper worker (forced)', config: { ...paper, samples: 500000, observables: 50, kmeans_sample: 10000 }, reps: 2, fresh: true, split: true },
+  ]),
   // The fit split with the worker's helper (web/js/worker.js), which the page does by itself on
   // three or more cores only: forced here, beside the page's own drawing on a 2-core machine.
   { name: 'paper, whole retrain, fit split with a helper worker (forced)', config: paper, reps: REPS, fresh: true, split: true },

@@ -9,6 +9,23 @@ export function chromiumArgs(backend) {
   return args;
 }
 
+// For the benchmarks: opens BASE's index.html in a fresh headless Chromium (the flags above for
+// `backend`, then `extra`) and waits for the page's first model. Returns the page and close().
+export async function openLab(chromium, base, { backend = 'webgpu', extra = [], viewport = { width: 1200, height: 800 } } = {}) {
+  const { mkdtempSync, rmSync } = await import('node:fs');
+  const { tmpdir } = await import('node:os');
+  const { join } = await import('node:path');
+  const dir = mkdtempSync(join(tmpdir(), 'cck-bench-'));
+  const ctx = await chromium.launchPersistentContext(dir, { executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium', headless: true, args: [...extra, ...chromiumArgs(backend)], viewport });
+  const close = async () => { await ctx.close(); rmSync(dir, { recursive: true, force: true }); };
+  try {
+    const page = ctx.pages()[0] ?? await ctx.newPage();
+    await page.goto(`${base}index.html`, { waitUntil: 'load' });
+    await page.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: 300000 });
+    return { page, close };
+  } catch (e) { await close(); throw e; }
+}
+
 // Minimal PNG decoder (8-bit RGB/RGBA, non-interlaced): enough for screenshots.
 export function decodePng(buf) {
   let pos = 8, w = 0, h = 0, ct = 0; const idat = [];
