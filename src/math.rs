@@ -26,7 +26,16 @@ pub fn exp(x: f64) -> f64 {
 pub fn exp_in_place(v: &mut [f64]) {
     // A fold, not `all`: without the early exit the range test vectorises too.
     if v.iter().fold(true, |ok, &x| ok & (x > -708.0) & (x < 709.0)) {
-        v.iter_mut().for_each(|x| *x = exp_kernel(*x));
+        // Eight at a time, step by step: each Horner step is then eight independent products
+        // (four f64x2 vectors in wasm), not one dependent chain per vector, so the loop runs at
+        // the vector units' throughput rather than their latency. Per element the operations
+        // are exactly `exp_kernel`'s.
+        let mut chunks = v.chunks_exact_mut(LANES);
+        for c in &mut chunks {
+            let x: &mut [f64; LANES] = c.try_into().unwrap();
+            *x = exp_kernel_n(*x);
+        }
+        chunks.into_remainder().iter_mut().for_each(|x| *x = exp_kernel(*x));
     } else {
         v.iter_mut().for_each(|x| *x = exp(*x));
     }
@@ -60,6 +69,45 @@ fn exp_kernel(x: f64) -> f64 {
     e * f64::from_bits(k.wrapping_add(1023) << 52)
 }
 
+/// Elements [`exp_in_place`] takes at a time.
+const LANES: usize = 16;
+
+/// [`exp_kernel`] on `LANES` values at once, the same operations per element in the same order.
+#[inline(always)]
+fn exp_kernel_n(x: [f64; LANES]) -> [f64; LANES] {
+    let shifted = x.map(|x| x * LOG2E + SHIFT);
+    let mut r = [0.0; LANES];
+    for i in 0..LANES {
+        let kf = shifted[i] - SHIFT;
+        r[i] = (x[i] - kf * LN2_HI) - kf * LN2_LO;
+    }
+    let mut p = [1.0 / 6_227_020_800.0; LANES];
+    for c in [
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+    ] {
+        for i in 0..LANES {
+            p[i] = p[i] * r[i] + c;
+        }
+    }
+    let mut out = [0.0; LANES];
+    for i in 0..LANES {
+        let e = 1.0 + (r[i] + r[i] * r[i] * p[i]);
+        let k = shifted[i].to_bits().wrapping_sub(SHIFT.to_bits());
+        out[i] = e * f64::from_bits(k.wrapping_add(1023) << 52);
+    }
+    out
+}
+
 /// The tails: overflow, underflow to subnormals or zero, NaN.
 #[cold]
 fn exp_edge(x: f64) -> f64 {
@@ -89,7 +137,8 @@ mod tests {
             worst = worst.max(ulps(exp(x), libm::exp(x)));
         }
         assert!(worst <= 1, "worst {worst} ulps");
-        let xs: Vec<f64> = (0..10_000).map(|i| -40.0 + 0.0071 * i as f64).collect();
+        // 10 007: whole groups of `LANES` and a remainder.
+        let xs: Vec<f64> = (0..10_007).map(|i| -40.0 + 0.0071 * i as f64).collect();
         let mut v = xs.clone();
         exp_in_place(&mut v);
         for (x, e) in xs.iter().zip(&v) {

@@ -3,7 +3,8 @@
 // 16 ms as a pointer makes them. Prints per drag the models the page put in place during the
 // drag and the latency from the last input event to the model of the final value being in
 // place (medians of REPS drags). PAUSED=1 pauses the run first (the page then draws nothing
-// and splits the fit with its helper worker). Not part of the tests.
+// and splits the fit with its helper worker). Then one change after a quiet spell, started at
+// once and, beside it, after the debounce. Not part of the tests.
 //   cargo xtask serve --port 8793 &   then   BASE_URL=http://127.0.0.1:8793/ node tests/e2e/bench-slider.mjs
 import { chromium } from 'playwright-core';
 import { openLab } from './common.mjs';
@@ -44,6 +45,33 @@ try {
     console.log(`${key} slider, 3 s drag: ${med(rows.map((r) => r.during))} models put in place during the drag, ` +
       `${med(rows.map((r) => r.latency)).toFixed(0)} ms from the last input to the final value's model (medians of ${REPS}; ` +
       `jobs cancelled so far: ${rows[rows.length - 1].cancelled})`);
+  }
+  // One change after a quiet spell (a click on the track, an arrow key): the time until its
+  // model is in place. LEADING=0 reports the page's old behaviour beside it (the change waits
+  // the debounce), by marking the spell as not quiet.
+  for (const [key, values] of [['tau', [2.5, 2]], ['dilation', [1.2, 1.1]]]) {
+    for (const leading of [true, false]) {
+      const rows = [];
+      for (let r = 0; r < 2 * REPS; r++) {
+        rows.push(await page.evaluate(async ({ key, v, leading }) => {
+          const a = document.querySelector('cck-lab').app;
+          const settled = () => !a.busy && !a.debounce && !a.afterJob;
+          while (!settled()) await new Promise((res) => setTimeout(res, 20));
+          await new Promise((res) => setTimeout(res, 200));
+          if (!leading) a.lastRequest = performance.now() + 1000;
+          const want = key === 'tau' ? 'tau' : 'epsilon';
+          const t0 = performance.now();
+          const input = a.inputs[key].input;
+          input.value = String(v);
+          input.dispatchEvent(new Event('input', { bubbles: true }));
+          while (!(settled() && JSON.parse(a.lab.model_info())[want] === v)) await new Promise((res) => setTimeout(res, 2));
+          return performance.now() - t0;
+        }, { key, v: values[r % 2], leading }));
+      }
+      const s = [...rows].sort((x, y) => x - y);
+      console.log(`${key}, one change ${leading ? 'started at once (leading)' : 'after the 60 ms debounce'}: ` +
+        `${s[(s.length - 1) >> 1].toFixed(0)} ms to its model (median of ${rows.length}; ${s[0].toFixed(0)}–${s[s.length - 1].toFixed(0)})`);
+    }
   }
 } finally {
   await close();

@@ -207,12 +207,35 @@ async function main() {
       const d = Object.fromEntries(Object.keys(before).map((k) => [k, r.jobs[k] - before[k]]));
       log(`storm: 200 changes in ${(storm / 1000).toFixed(1)} s → jobs ${JSON.stringify(d)}, max queued ${r.jobs.maxQueued}; ${r.status}`);
       check(d.requested === 200, `storm: ${d.requested} requests counted, expected 200`);
-      // A drag retrains at most once a MAX_WAIT (250 ms), plus the final one: a handful, not 200.
-      const most = Math.ceil(storm / r.maxWaitMs) + 1;
+      // A drag retrains at most once a MAX_WAIT (250 ms), plus the leading one (the first change
+      // after a quiet spell starts at once) and the final one: a handful, not 200.
+      const most = Math.ceil(storm / r.maxWaitMs) + 2;
       check(d.started >= 1 && d.started <= most, `storm: ${d.started} jobs started for 200 changes in ${(storm / 1000).toFixed(1)} s (expected 1…${most})`);
       check(d.started === d.cancelled + d.done + d.failed, `storm: started ${d.started} ≠ cancelled + done + failed`);
       check(r.jobs.maxQueued <= 2, `storm: ${r.jobs.maxQueued} jobs queued at once (at most one running and one pending)`);
       check(r.slider === '2.37' && r.info.tau === 2.37 && /T=2.37 s .*LQR ok/.test(r.status), `storm: the final model is not the final slider value's (slider ${r.slider}, model T=${r.info.tau}, ${r.status})`);
+    }
+
+    {
+      // The first change after a quiet spell starts its job at once, without the debounce; two
+      // sliders moved in one task still make one job, with both values.
+      await page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.debounce && !a.afterJob; }, null, { timeout: LONG, polling: 100 });
+      await page.waitForTimeout(150);
+      const before = (await app(page, (a) => a.reliability())).jobs;
+      const v0 = await version(page);
+      const r = await app(page, async (a) => {
+        const move = (key, v) => { const input = a.inputs[key].input; input.value = String(v); input.dispatchEvent(new Event('input', { bubbles: true })); };
+        const t0 = performance.now();
+        move('tau', 2.5); move('dilation', 1.2);
+        await new Promise((res) => setTimeout(res, 0));
+        return { busy: a.busy, ms: performance.now() - t0, jobs: { ...a.jobs } };
+      });
+      const s = await waitStatus(page, v0, /T=2.5 s .*ε=1.2\b.*LQR ok/, 'the leading change');
+      const after = (await app(page, (a) => a.reliability())).jobs;
+      const d = Object.fromEntries(Object.keys(before).map((k) => [k, after[k] - before[k]]));
+      log(`leading change: job running ${r.busy} after ${r.ms.toFixed(1)} ms → ${s}; jobs ${JSON.stringify(d)}`);
+      check(r.busy && r.jobs.started - before.started === 1 && r.jobs.leading - before.leading === 1, `leading change: the job did not start at once (${JSON.stringify(r)})`);
+      check(d.started === 1 && d.requested === 2 && d.coalesced === 1 && d.done === 1 && (await version(page)) === v0 + 1, `leading change: expected one job for both sliders: ${JSON.stringify(d)}`);
     }
 
     {

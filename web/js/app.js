@@ -16,7 +16,9 @@ const PRED_STEPS = 200;
 // change), but a drag still retrains at least every MAX_WAIT_MS, so the model follows the
 // slider. A request due while a job runs waits up to WAIT_FOR_JOB_MS for it to finish (at the
 // paper's settings a retrain takes tens of ms; cancelling it would cost a fresh worker as well),
-// then cancels it. At most one job runs and one request waits.
+// then cancels it. At most one job runs and one request waits. The first change after a quiet
+// spell (no change for DEBOUNCE_MS, no job running or waiting) starts at once instead: a click
+// on a slider's track or an arrow key costs the retrain alone, not the debounce as well.
 const DEBOUNCE_MS = 60;
 const MAX_WAIT_MS = 250;
 const WAIT_FOR_JOB_MS = 150;
@@ -75,10 +77,12 @@ export class LabApp {
     this.divergedShown = false;
     this.hiddenPaused = false; // paused because the tab was hidden (resumes when visible)
     // Retrain bookkeeping, read by the tests (reliability()).
-    this.jobs = { requested: 0, coalesced: 0, started: 0, cancelled: 0, done: 0, failed: 0, workerLost: 0, retried: 0, maxQueued: 0 };
+    this.jobs = { requested: 0, coalesced: 0, leading: 0, started: 0, cancelled: 0, done: 0, failed: 0, workerLost: 0, retried: 0, maxQueued: 0 };
     this.watchdogMs = WATCHDOG_MS;
     this.waitForJobMs = WAIT_FOR_JOB_MS; // tests lengthen it
     this.pendingSince = 0;
+    this.lastRequest = -Infinity; // when the last change asked for a retrain
+    this.leading = false; // the pending request is a leading one (it fires at the end of this task)
     this.workerMemBytes = 0;
     this.renderRecoveries = [];
     this.webgpuRetries = 3; // device losses WebGPU is re-created after; then WebGL2 takes over
@@ -278,13 +282,19 @@ export class LabApp {
 
   // The one pending request: a newer change replaces it (coalesced), it fires after `delay`
   // without changes or MAX_WAIT_MS after it was first queued, whichever comes first.
+  // The first change after a quiet spell, with nothing running or waiting, is a leading one: it
+  // fires at the end of the current task (so settings changed together still make one job),
+  // and the changes after it are debounced as usual.
   scheduleRetrain(delay = DEBOUNCE_MS) {
     const now = performance.now();
     this.jobs.requested++;
+    const quiet = now - this.lastRequest >= DEBOUNCE_MS;
+    this.lastRequest = now;
+    if (!this.debounce && !this.busy && !this.afterJob && quiet) { this.leading = true; this.jobs.leading++; }
     if (this.debounce) { clearTimeout(this.debounce); this.jobs.coalesced++; } else this.pendingSince = now;
-    const wait = Math.max(0, Math.min(delay, this.pendingSince + MAX_WAIT_MS - now));
+    const wait = this.leading ? 0 : Math.max(0, Math.min(delay, this.pendingSince + MAX_WAIT_MS - now));
     this.progress.textContent = 'retrain queued…';
-    this.debounce = setTimeout(() => { this.debounce = null; this.retrain(); }, wait);
+    this.debounce = setTimeout(() => { this.debounce = null; this.leading = false; this.retrain(); }, wait);
     this.countQueued();
   }
 
@@ -295,7 +305,7 @@ export class LabApp {
 
   // Drops the pending request and the running job (a preset or imported model replaces them).
   cancelRetrains() {
-    clearTimeout(this.debounce); this.debounce = null;
+    clearTimeout(this.debounce); this.debounce = null; this.leading = false;
     clearTimeout(this.afterJob); this.afterJob = null;
     clearTimeout(this.watchdog);
     if (this.busy && this.worker) { this.worker.terminate(); this.worker = null; this.jobs.cancelled++; }
