@@ -99,6 +99,21 @@ pub fn passive_pairs(p: &Params, integrator: Integrator, dt: f64, ranges: &DataR
     Pairs { x_t, x_tp1, u: vec![0.0; n] }
 }
 
+/// The pairs' data for another pre-filter time constant T (`p.tau`), as if generated afresh:
+/// under forward Euler the draws and the mechanical rows of a step do not depend on T, only the
+/// filter row does (F⁺ = F + Δt·(u − F)/T, SPEC §3), so that row alone is recomputed, with
+/// `step`'s exact operations (the same bits as a fresh generation; tested). Under RK4 the stages
+/// couple F into every row: `None`, generate the data again.
+pub fn refilter(pairs: &mut Pairs, p: &Params, integrator: Integrator, dt: f64) -> Option<()> {
+    if integrator != Integrator::Euler {
+        return None;
+    }
+    for ((z, z1), &u) in pairs.x_t.iter().zip(pairs.x_tp1.iter_mut()).zip(&pairs.u) {
+        z1[4] = z[4] + dt * ((u - z[4]) / p.tau);
+    }
+    Some(())
+}
+
 /// `out[i]` = one step from `z[i]` with command `u[i]` (0 without `u`).
 #[inline]
 fn step_rows(p: &Params, integrator: Integrator, dt: f64, z: &[State], u: Option<&[f64]>, out: &mut [State]) {
@@ -275,6 +290,24 @@ mod tests {
         let c = DataRanges::paper(&Params::scenario(Scenario::Canonical, 2.0));
         let d = passive_pairs(&p, Integrator::Euler, DT, &c, 10, &mut MatlabRng::new(3));
         assert!(d.x_t.iter().all(|z| z[0] == 0.0));
+    }
+
+    #[test]
+    fn refiltered_pairs_equal_pairs_generated_for_the_new_t() {
+        let r = DataRanges::paper(&Params::scenario(Scenario::WallsSpring, 2.0));
+        for (from, to) in [(2.0, 3.5), (2.0, 0.05), (7.0, 1.0)] {
+            let (p0, p1) = (Params::scenario(Scenario::WallsSpring, from), Params::scenario(Scenario::WallsSpring, to));
+            let mut d = passive_pairs(&p0, Integrator::Euler, DT, &r, 3000, &mut MatlabRng::new(4));
+            assert_eq!(refilter(&mut d, &p1, Integrator::Euler, DT), Some(()));
+            assert_eq!(d, passive_pairs(&p1, Integrator::Euler, DT, &r, 3000, &mut MatlabRng::new(4)), "passive, T {from} → {to}");
+            let mut a = actuated_pairs(&p0, Integrator::Euler, DT, &r, (-5.0, 5.0), 3000, &mut MatlabRng::new(4));
+            assert!(a.u.iter().any(|&u| u != 0.0));
+            refilter(&mut a, &p1, Integrator::Euler, DT).unwrap();
+            assert_eq!(a, actuated_pairs(&p1, Integrator::Euler, DT, &r, (-5.0, 5.0), 3000, &mut MatlabRng::new(4)), "actuated, T {from} → {to}");
+        }
+        let p = Params::scenario(Scenario::WallsSpring, 2.0);
+        let mut d = passive_pairs(&p, Integrator::Rk4, DT, &r, 10, &mut MatlabRng::new(4));
+        assert_eq!(refilter(&mut d, &p, Integrator::Rk4, DT), None);
     }
 
     /// The block-wise, pipelined generation equals the plain loop (draw z0 [and u], step) bit for

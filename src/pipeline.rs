@@ -388,14 +388,25 @@ impl Reuse {
         *self = Reuse::default();
     }
 
-    /// Makes sure the kept data are those of `cfg` (generating them, and forgetting the
-    /// centres, when they are not); true when they were kept.
+    /// Makes sure the kept data are those of `cfg` (generating them, or for a new T alone
+    /// recomputing their filter row, and forgetting the centres, when they are not); true when
+    /// they were kept as they were.
     pub fn ensure_data(&mut self, cfg: &TrainConfig) -> bool {
         let data_key = Reuse::data_key(cfg);
         if self.data.as_ref().is_some_and(|(k, _, _)| *k == data_key) {
             return true;
         }
         self.centers = None;
+        // A new T alone (the slider the paper is about): the kept draws and plant steps stand,
+        // and only the filter row of the next states is recomputed (`data::refilter`).
+        if let Some((k, pairs, _)) = self.data.as_mut() {
+            let mut same_but_tau = k.clone();
+            same_but_tau.params.tau = cfg.params.tau;
+            if same_but_tau == data_key && crate::data::refilter(pairs, &cfg.params, cfg.integrator, DT).is_some() {
+                *k = data_key;
+                return false;
+            }
+        }
         self.data = None; // free the old data before making the new
         let mut rng = MatlabRng::new(cfg.seed);
         let pairs = training_data(cfg, &mut rng);

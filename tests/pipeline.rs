@@ -324,6 +324,19 @@ fn a_retrain_that_reuses_data_and_centres_gives_the_fresh_model() {
         (with(&|c| c.params = Params::scenario(Scenario::Walls, 3.0)), no),
         (with(&|c| c.method = FitMethod::Dmdc), no),
         (with(&|c| c.samples = 2_999), no),
+        // A new T alone recomputes the kept data's filter row (also for actuated DMDc data);
+        // under RK4 the data are generated again. Either way, the fresh model.
+        (with(&|c| c.params = Params::scenario(Scenario::Walls, 0.7)), no),
+        (with(&|c| c.method = FitMethod::Dmdc), no),
+        (with(&|c| {
+            c.method = FitMethod::Dmdc;
+            c.params = Params::scenario(Scenario::Walls, 3.0);
+        }), no),
+        (with(&|c| c.integrator = Integrator::Rk4), no),
+        (with(&|c| {
+            c.integrator = Integrator::Rk4;
+            c.params = Params::scenario(Scenario::Walls, 3.0);
+        }), no),
     ];
     let mut reuse = Reuse::default();
     for (i, (cfg, want)) in steps.iter().enumerate() {
