@@ -26,10 +26,10 @@ pub fn exp(x: f64) -> f64 {
 pub fn exp_in_place(v: &mut [f64]) {
     // A fold, not `all`: without the early exit the range test vectorises too.
     if v.iter().fold(true, |ok, &x| ok & (x > -708.0) & (x < 709.0)) {
-        // Eight at a time, step by step: each Horner step is then eight independent products
-        // (four f64x2 vectors in wasm), not one dependent chain per vector, so the loop runs at
-        // the vector units' throughput rather than their latency. Per element the operations
-        // are exactly `exp_kernel`'s.
+        // `LANES` (16) at a time, step by step: each Horner step is then sixteen independent
+        // products (eight f64x2 vectors in wasm, two zmm registers with AVX-512), not one
+        // dependent chain per vector, so the loop runs at the vector units' throughput rather
+        // than their latency. Per element the operations are exactly `exp_kernel`'s.
         let mut chunks = v.chunks_exact_mut(LANES);
         for c in &mut chunks {
             let x: &mut [f64; LANES] = c.try_into().unwrap();

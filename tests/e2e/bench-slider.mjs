@@ -47,8 +47,8 @@ try {
       `jobs cancelled so far: ${rows[rows.length - 1].cancelled})`);
   }
   // One change after a quiet spell (a click on the track, an arrow key): the time until its
-  // model is in place. LEADING=0 reports the page's old behaviour beside it (the change waits
-  // the debounce), by marking the spell as not quiet.
+  // model is in place, started at once and, beside it, as the page did before (the change waits
+  // the debounce), forced by marking the spell as not quiet.
   for (const [key, values] of [['tau', [2.5, 2]], ['dilation', [1.2, 1.1]]]) {
     for (const leading of [true, false]) {
       const rows = [];
