@@ -4,7 +4,8 @@
 // It opens index.html (same origin, so a module Worker of js/worker.js may start), starts its own
 // worker beside the page's and sends it the worker protocol's {"type":"train",…} requests:
 // the paper's settings (walls-spring, T = 2, M = 9, ε = 1.1, N = 50 000) REPS times, ε alone moved
-// seven times (the worker keeps data and centres), then N = 500 000
+// seven times (the worker keeps data and centres), T alone moved seven times (the worker keeps
+// the data and recomputes their filter row), then N = 500 000
 // with M = 50 (where the DARE finds no stabilizing gain: the worker's progress stamps give the
 // stages before it). It prints, per setting, the median of the stage times the worker measures with
 // performance.now around pipeline::train (data, k-means++, fit, DARE, total), the round trip seen
@@ -30,6 +31,7 @@ const PAUSED = process.env.PAUSED === '1';
 const settings = [
   { name: 'paper (N = 50 000, M = 9), whole retrain', config: paper, reps: REPS, fresh: true },
   { name: 'paper, ε slider (data and centres kept)', configs: [1.0, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7].map((dilation) => ({ ...paper, dilation })), fresh: false },
+  { name: 'paper, T slider (data kept, their filter row recomputed; centres made again)', configs: [1.5, 2.5, 3.0, 1.8, 2.2, 2.7, 2.0].map((tau) => ({ ...paper, tau })), fresh: false },
   ...(QUICK ? [] : [
     { name: 'N = 500 000, M = 50, whole retrain', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true },
     { name: 'N = 500 000, M = 50, whole retrain, fit split with a helper worker (forced)', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true, split: true },

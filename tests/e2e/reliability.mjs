@@ -24,6 +24,7 @@ import { mkdtempSync, rmSync, mkdirSync, readFileSync, readdirSync } from 'node:
 import { tmpdir } from 'node:os';
 import { join, dirname } from 'node:path';
 import { fileURLToPath } from 'node:url';
+import { spawnSync } from 'node:child_process';
 import { chromiumArgs, decodePng } from './common.mjs';
 
 const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
@@ -38,7 +39,35 @@ mkdirSync(ART, { recursive: true });
 const args = chromiumArgs(BACKEND);
 
 const t0 = Date.now();
-function log(...a) { console.log(`[reliability ${BACKEND} ${((Date.now() - t0) / 1000).toFixed(1)} s]`, ...a); }
+// A page that stops answering must end the run, not hang it. Once, in CI, after a WebGPU device
+// loss, the page and Chromium's GPU process went idle and the next call into the page never
+// returned (not reproduced in the runs since). So: no progress (no log line) for STALL_MS ends
+// the run with STALL_EXIT, which `cargo xtask test` takes as a stalled headless browser and
+// answers by running this script once more. A failed check still fails at once.
+const STALL_MS = 240_000;
+const STALL_EXIT = 75;
+let lastLine = '(the start)';
+let userDataDir = ''; // the browser's profile directory (its processes name it)
+let stall;
+function armStall() {
+  clearTimeout(stall);
+  stall = setTimeout(() => {
+    console.error(`[reliability ${BACKEND}] STALLED: no progress for ${STALL_MS / 1000} s after ${lastLine}`);
+    if (userDataDir) {
+      spawnSync('pkill', ['-f', userDataDir]); // the stalled browser, whatever it waits on
+      rmSync(userDataDir, { recursive: true, force: true });
+    }
+    process.exit(STALL_EXIT);
+  }, STALL_MS);
+  stall.unref(); // it does not keep a finished run alive
+}
+armStall();
+function log(...a) {
+  const head = `[reliability ${BACKEND} ${((Date.now() - t0) / 1000).toFixed(1)} s]`;
+  console.log(head, ...a);
+  lastLine = `${head} ${a.join(' ').slice(0, 200)}`;
+  armStall();
+}
 function check(ok, what) { if (!ok) throw new Error(what); }
 
 
@@ -75,6 +104,7 @@ async function app(page, fn, arg) {
 
 async function main() {
   const dir = mkdtempSync(join(tmpdir(), 'cck-rel-'));
+  userDataDir = dir;
   const ctx = await chromium.launchPersistentContext(dir, { executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium', headless: true, args, viewport: { width: 1360, height: 900 } });
   const errors = [];
   // Console errors the checks provoke on purpose: the refused eval, the worker told to crash.

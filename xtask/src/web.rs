@@ -226,22 +226,34 @@ fn node_script(script: &str, url: &str, artifacts: &Path, backend: &str) -> Resu
     if !path.exists() {
         return Ok(());
     }
-    eprintln!("xtask: $ node tests/e2e/{script} ({backend})");
-    let status = Command::new("node")
-        .arg(&path)
-        .env("BASE_URL", url)
-        .env("BACKEND", backend)
-        .env("CHROMIUM", CHROMIUM)
-        .env("ARTIFACTS", artifacts)
-        .current_dir(root())
-        .status()
-        .map_err(|e| format!("cannot start node: {e}"))?;
+    let run = || {
+        eprintln!("xtask: $ node tests/e2e/{script} ({backend})");
+        Command::new("node")
+            .arg(&path)
+            .env("BASE_URL", url)
+            .env("BACKEND", backend)
+            .env("CHROMIUM", CHROMIUM)
+            .env("ARTIFACTS", artifacts)
+            .current_dir(root())
+            .status()
+            .map_err(|e| format!("cannot start node: {e}"))
+    };
+    let mut status = run()?;
+    // Exit code 75 (`STALL_EXIT` in reliability.mjs): the page stopped answering, with the
+    // browser idle; not a failed check. Once more, in a fresh browser.
+    if status.code() == Some(STALL_EXIT) {
+        eprintln!("xtask: tests/e2e/{script}: the headless browser stopped answering; running it once more");
+        status = run()?;
+    }
     if status.success() {
         Ok(())
     } else {
         Err(format!("tests/e2e/{script} failed ({status})"))
     }
 }
+
+/// The exit code of a browser test whose page stopped answering (see `node_script`).
+const STALL_EXIT: i32 = 75;
 
 /// Every browser-side step of `cargo xtask test`.
 pub fn test() -> Result<(), String> {
