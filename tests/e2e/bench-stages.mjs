@@ -33,9 +33,10 @@ const settings = [
   { name: 'paper, ε slider (data and centres kept)', configs: [1.0, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7].map((dilation) => ({ ...paper, dilation })), fresh: false },
   { name: 'paper, T slider (data kept, their filter row recomputed; centres made again)', configs: [1.5, 2.5, 3.0, 1.8, 2.2, 2.7, 2.0].map((tau) => ({ ...paper, tau })), fresh: false },
   ...(QUICK ? [] : [
-    { name: 'N = 500 000, M = 50, whole retrain', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true },
+    // split: false, the one-worker rows: on two cores the page itself now splits fits this large.
+    { name: 'N = 500 000, M = 50, whole retrain, one worker', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true, split: false },
     { name: 'N = 500 000, M = 50, whole retrain, fit split with a helper worker (forced)', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true, split: true },
-    { name: 'N = 500 000, M = 50, k-means on 10 000 samples, whole retrain', config: { ...paper, samples: 500000, observables: 50, kmeans_sample: 10000 }, reps: 2, fresh: true },
+    { name: 'N = 500 000, M = 50, k-means on 10 000 samples, whole retrain, one worker', config: { ...paper, samples: 500000, observables: 50, kmeans_sample: 10000 }, reps: 2, fresh: true, split: false },
     { name: 'N = 500 000, M = 50, k-means on 10 000 samples, fit split with a helper worker (forced)', config: { ...paper, samples: 500000, observables: 50, kmeans_sample: 10000 }, reps: 2, fresh: true, split: true },
   ]),
   // The fit split with the worker's helper (web/js/worker.js), which the page does by itself on

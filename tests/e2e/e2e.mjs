@@ -192,11 +192,15 @@ async function main() {
         const two = await job({ split: true });
         const crashed = await job({ split: true, debug: 'helper-lost' });
         const again = await job({ split: true });
+        // A large fit (N·(5 + M)² ≥ 4·10⁸) splits by itself on two cores or more: no "split" asked.
+        const large = await job({ config: { scenario: 'walls-spring', tau: 2, observables: 60, dilation: 1.1, samples: 100000, seed: 2, method: 'cck', kmeans_sample: 2000 } });
         w.terminate();
-        return { types: [one, two, crashed, again].map((m) => m.type), same: [two, crashed, again].every((m) => m.model === one.model), fit: [one, two].map((m) => m.times?.fit_ms) };
+        return { types: [one, two, crashed, again].map((m) => m.type), same: [two, crashed, again].every((m) => m.model === one.model), fit: [one, two].map((m) => m.times?.fit_ms),
+          large: { type: large.type, split: large.split ?? 'not split', fit: large.times?.fit_ms, cores: navigator.hardwareConcurrency } };
       });
       log('fit split', JSON.stringify(split));
       if (!split.types.every((t) => t === 'trained') || !split.same) throw new Error(`fit split: ${JSON.stringify(split)}`);
+      if (split.large.cores >= 2 && split.large.split !== 'helper') throw new Error(`fit split: a large fit on ${split.large.cores} cores was not split: ${JSON.stringify(split.large)}`);
 
       // The embedding example: two independent labs.
       const p2 = await ctx.newPage();

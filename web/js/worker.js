@@ -13,8 +13,8 @@
 //   these workers → {"type":"scored","id":n,"row":{…search row},"model":"<model JSON>"|null,"ms":t}.
 // A stale job is cancelled by terminating the worker (the page starts a fresh one).
 //
-// With three or more cores (or "split": true in the request) a retrain splits its fit with a
-// helper: a second copy of this worker,
+// With three or more cores, for a large fit on two (or with "split": true in the request) a
+// retrain splits its fit with a helper: a second copy of this worker,
 // started by this one (so it dies with it). While this worker clusters, the helper makes the
 // same training data ({"type":"prepare"}); given the centres ({"type":"fit-part"}) it lifts the
 // second half of the fit's chunks while this worker lifts the first ("fit-local"); "fit-finish"
@@ -80,13 +80,25 @@ function safeParse(text) {
 
 // The helper: only the page's retrain worker starts one (a helper never gets train requests),
 // where nested workers exist and there are cores for the page and both workers (three or more:
-// on two cores the page's own drawing takes one, and measured slower with the split), or when
-// the request asks for it ("split": true; false never splits).
+// on two cores the page's own drawing takes one, and the paper's settings measured no faster
+// with the split), or on two cores for a large fit (LARGE_FIT), or when the request asks for it
+// ("split": true; false never splits).
 let helper = null;
 let helperFails = 0;
 function helperWanted(req) {
   if (req.split === false || helperFails >= 3 || typeof Worker === 'undefined') return false;
-  return req.split === true || (self.navigator?.hardwareConcurrency ?? 1) >= 3;
+  const cores = self.navigator?.hardwareConcurrency ?? 1;
+  return req.split === true || cores >= 3 || (cores >= 2 && largeFit(req.config));
+}
+
+// Samples × (lifted dimension)² from which a fit splits on two cores as well. Measured on two
+// cores, the page playing: N = 500 000 with M = 50 took 5.1 s split against 6.5 s (1.9 against
+// 2.6 s with the k-means subsample), N = 300 000 with M = 40 fitted in 0.58 against 0.98 s,
+// while N ≤ 200 000 with M ≤ 25 (at most 1.8·10⁸) gained nothing.
+const LARGE_FIT = 4e8;
+function largeFit(config) {
+  const n = Number(config?.samples), m = Number(config?.observables);
+  return Number.isFinite(n) && Number.isFinite(m) && n * (5 + m) ** 2 >= LARGE_FIT;
 }
 
 function startHelper() {
