@@ -1286,13 +1286,13 @@ pub fn kmeans_isa(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRn
     }
     // The RBF inputs are 4- or 5-dimensional: fix those at compile time.
     match d {
-        4 => kmeans_n::<4>(data, d, cfg, rng, isa),
-        5 => kmeans_n::<5>(data, d, cfg, rng, isa),
-        _ => kmeans_n::<0>(data, d, cfg, rng, isa),
+        4 => kmeans_n::<4>(data, d, cfg, rng, isa, None),
+        5 => kmeans_n::<5>(data, d, cfg, rng, isa, None),
+        _ => kmeans_n::<0>(data, d, cfg, rng, isa, None),
     }
 }
 
-fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng, isa: Isa) -> Result<KMeansResult, String> {
+fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng, isa: Isa, mut split: Option<&mut Split>) -> Result<KMeansResult, String> {
     if d == 0 || !data.len().is_multiple_of(d) {
         return Err("k-means: data must have a positive number of columns".into());
     }
@@ -1310,6 +1310,18 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
     let hamerly = cfg.assignment == Assignment::Hamerly;
     let mut centers = seed_pp::<D>(data, d, k, rng, isa);
     let mut chunks = (0..n.div_ceil(CHUNK)).map(|c| Chunk::new(CHUNK.min(n - c * CHUNK), k, d)).collect::<Vec<_>>();
+    // The chunks this side passes over: all of them, or its half of a split.
+    let n_chunks = chunks.len();
+    if n_chunks < 2 {
+        split = None; // both sides cluster everything, identically
+    }
+    // Side 0 takes the chunks that hold about half of the points (the last chunk is short).
+    let half = ((n as f64 / CHUNK as f64 / 2.0).round() as usize).clamp(1, n_chunks.max(2) - 1);
+    let own = match &split {
+        None => 0..n_chunks,
+        Some(s) if s.side == 0 => 0..half,
+        Some(_) => half..n_chunks,
+    };
     let (mut drift, mut drift_max) = (vec![0.0f64; k], 0.0f64);
     let (mut horizon, mut g_last) = (f64::NEG_INFINITY, 0.0f64);
     let mut full_search = true;
@@ -1334,11 +1346,31 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
         let pass = Pass { data, d, centers: &centers, drift: &drift, drift_max, full, rebuild, batch: hamerly, isa };
         // A light pass (few candidates left) runs on this thread: waking the pool costs more
         // than the pass. The chunks and their merge are the same either way.
-        let light = !full && rebuild.is_none() && chunks.iter().map(|c| c.cand.len()).sum::<usize>() < LIGHT_PASS;
-        let changed: usize = if light {
-            chunks.iter_mut().enumerate().map(|(ci, ch)| pass.run::<D>(ci, ch)).sum()
+        let mine = &mut chunks[own.clone()];
+        let light = !full && rebuild.is_none() && mine.iter().map(|c| c.cand.len()).sum::<usize>() < LIGHT_PASS;
+        let mut changed: usize = if light {
+            mine.iter_mut().enumerate().map(|(ci, ch)| pass.run::<D>(own.start + ci, ch)).sum()
         } else {
-            crate::par::map_mut(&mut chunks, |ci, ch| pass.run::<D>(ci, ch)).into_iter().sum()
+            crate::par::map_mut(mine, |ci, ch| pass.run::<D>(own.start + ci, ch)).into_iter().sum()
+        };
+        // A split: this side's move count and its chunks' counts and sums for the other's.
+        let theirs = match split.as_mut() {
+            None => Vec::new(),
+            Some(s) => {
+                let mut msg = Vec::with_capacity(1 + own.len() * k * (d + 1));
+                msg.push(changed as f64);
+                for ch in &chunks[own.clone()] {
+                    msg.extend(ch.counts.iter().map(|&c| c as f64));
+                    msg.extend_from_slice(&ch.sums);
+                }
+                let theirs = s.partner.swap(&msg)?;
+                let their_chunks = n_chunks - own.len();
+                if theirs.len() != 1 + their_chunks * k * (d + 1) || theirs.iter().any(|v| !v.is_finite()) {
+                    return Err(format!("k-means split: the other side sent {} values, not {}", theirs.len(), 1 + their_chunks * k * (d + 1)));
+                }
+                changed += theirs[0] as usize;
+                theirs
+            }
         };
         if changed == 0 {
             converged = true;
@@ -1347,11 +1379,19 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
         let old = centers.clone();
         let mut counts = vec![0usize; k];
         let mut sums = vec![0.0; k * d];
-        for ch in &chunks {
+        // All chunks in chunk order, this side's from `chunks` and the other's from `theirs`.
+        let mut rest = theirs.get(1..).unwrap_or(&[]).chunks_exact(k * (d + 1));
+        for (ci, ch) in chunks.iter().enumerate() {
+            let (ch_counts, ch_sums): (Vec<usize>, &[f64]) = if own.contains(&ci) {
+                (ch.counts.clone(), &ch.sums)
+            } else {
+                let v = rest.next().expect("the length was checked");
+                (v[..k].iter().map(|&c| c as usize).collect(), &v[k..])
+            };
             for c in 0..k {
-                counts[c] += ch.counts[c];
+                counts[c] += ch_counts[c];
             }
-            for (s, v) in sums.iter_mut().zip(&ch.sums) {
+            for (s, v) in sums.iter_mut().zip(ch_sums) {
                 *s += v;
             }
         }
@@ -1368,7 +1408,9 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
                 // MATLAB's 'singleton': the point farthest from its centroid starts the cluster.
                 let mut far = None;
                 let mut best = -1.0;
-                for (i, x) in data.chunks_exact(d).enumerate() {
+                let rows = own.start * CHUNK..(own.end * CHUNK).min(n);
+                for (i, x) in data[rows.start * d..rows.end * d].chunks_exact(d).enumerate() {
+                    let i = rows.start + i;
                     let a = chunks[i / CHUNK].assign[i % CHUNK] as usize;
                     if counts[a] < 2 {
                         continue;
@@ -1379,13 +1421,32 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
                         far = Some(i);
                     }
                 }
-                let Some(i) = far else { continue };
+                // A split: the farthest point of either side, the earlier index on a tie (side
+                // 0 holds the earlier points), with the centre it leaves.
+                let mut from = far.map(|i| chunks[i / CHUNK].assign[i % CHUNK] as usize);
+                if let Some(s) = split.as_mut() {
+                    let mine = [far.map_or(-1.0, |i| i as f64), best, from.map_or(-1.0, |a| a as f64)];
+                    let theirs = s.partner.swap(&mine)?;
+                    let [ti, tbest, ta] = theirs[..] else {
+                        return Err(format!("k-means split: the other side sent {} values for a re-seed, not 3", theirs.len()));
+                    };
+                    let valid = ti >= 0.0 && (ti as usize) < n && ta >= 0.0 && (ta as usize) < k && !own.contains(&(ti as usize / CHUNK));
+                    if ti >= 0.0 && !valid {
+                        return Err("k-means split: the other side named an impossible farthest point".into());
+                    }
+                    let theirs_wins = valid && (far.is_none() || if s.side == 0 { tbest > best } else { tbest >= best });
+                    if theirs_wins {
+                        (far, from) = (Some(ti as usize), Some(ta as usize));
+                    }
+                }
+                let (Some(i), Some(a)) = (far, from) else { continue };
                 let x = &data[i * d..(i + 1) * d];
-                let ch = &mut chunks[i / CHUNK];
-                let a = ch.assign[i % CHUNK] as usize;
-                ch.add(a, x, -1.0);
-                ch.add(c, x, 1.0);
-                ch.assign[i % CHUNK] = c as u32;
+                if own.contains(&(i / CHUNK)) {
+                    let ch = &mut chunks[i / CHUNK];
+                    ch.add(a, x, -1.0);
+                    ch.add(c, x, 1.0);
+                    ch.assign[i % CHUNK] = c as u32;
+                }
                 counts[a] -= 1;
                 counts[c] = 1;
                 centers[c * d..(c + 1) * d].copy_from_slice(x);
@@ -1402,6 +1463,44 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
         drift_max += largest;
     }
     Ok(KMeansResult { centers, d, iterations, converged, reseeds })
+}
+
+/// The other side of a k-means split over two workers ([`kmeans_split`]).
+pub trait Partner {
+    /// Hands this side's values for one step to the other side and returns the other side's
+    /// values for the same step (waiting for them). An error (the other side is gone or too
+    /// slow) ends the split clustering with that error.
+    fn swap(&mut self, mine: &[f64]) -> Result<Vec<f64>, String>;
+}
+
+/// One side of a k-means split: `side` 0 runs the assignment pass on the first half of the
+/// chunks, side 1 on the rest; `partner` connects it with the other side.
+pub struct Split<'a> {
+    pub side: usize,
+    pub partner: &'a mut dyn Partner,
+}
+
+/// [`kmeans`] split over two workers that hold the same data and the same RNG state: both
+/// seed (k-means++ is sequential and cheap) and each runs the Lloyd passes on its half of the
+/// chunks. After every pass the sides swap their chunks' cluster counts and sums and both merge
+/// all chunks in chunk order, as [`kmeans`] does, so each side returns the one-worker result bit
+/// for bit (`tests/kmeans_equivalence.rs`). An empty cluster's farthest point is found the
+/// same way (each side scans its chunks, the earlier index wins ties). One swap an iteration:
+/// in the page, through a SharedArrayBuffer (web/js/worker.js). With fewer than two chunks
+/// (n ≤ 2048) both sides cluster everything alone and never swap.
+pub fn kmeans_split(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng, split: &mut Split) -> Result<KMeansResult, String> {
+    if split.side > 1 {
+        return Err(format!("k-means split: side {} (allowed: 0, 1)", split.side));
+    }
+    if cfg.assignment != Assignment::Hamerly {
+        return Err("k-means split: only the bounds-based assignment splits".into());
+    }
+    let isa = Isa::best();
+    match d {
+        4 => kmeans_n::<4>(data, d, cfg, rng, isa, Some(split)),
+        5 => kmeans_n::<5>(data, d, cfg, rng, isa, Some(split)),
+        _ => kmeans_n::<0>(data, d, cfg, rng, isa, Some(split)),
+    }
 }
 
 /// The candidate rebuild and the due scan of build `isa` against their definitions, on chunks

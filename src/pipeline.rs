@@ -3,7 +3,7 @@
 
 use crate::data::{actuated_pairs, passive_pairs, DataRanges, Pairs};
 use crate::fit::{fit_cck, fit_dmdc, Fit, FitMethod, FitOptions};
-use crate::kmeans::{kmeans, Assignment, KMeansConfig, KMeansResult};
+use crate::kmeans::{kmeans, kmeans_split, Assignment, KMeansConfig, KMeansResult, Split};
 use crate::lqr::{dlqr, paper_q_diag, LqrError, LqrSolution, PAPER_R};
 use crate::model::{rows_of, Diagnostics, Model, TrainingSettings, FORMAT};
 use crate::observables::{Kernel, Observables};
@@ -227,6 +227,19 @@ pub fn centers(
     rng: &mut MatlabRng,
     assignment: Assignment,
 ) -> Result<KMeansResult, String> {
+    centers_with(cfg, pairs, rng, assignment, None)
+}
+
+/// [`centers`], with the Lloyd passes split over two workers when `split` is given
+/// ([`crate::kmeans::kmeans_split`]; the same centres bit for bit, or an error when the other
+/// side fails).
+pub fn centers_with(
+    cfg: &TrainConfig,
+    pairs: &Pairs,
+    rng: &mut MatlabRng,
+    assignment: Assignment,
+    split: Option<&mut Split>,
+) -> Result<KMeansResult, String> {
     let src = match cfg.centers_from {
         CentersFrom::NextStates => &pairs.x_tp1,
         CentersFrom::States => &pairs.x_t,
@@ -251,16 +264,11 @@ pub fn centers(
         }
         flat.into()
     };
-    kmeans(
-        &flat,
-        d,
-        &KMeansConfig {
-            k: cfg.observables,
-            max_iter: cfg.kmeans_max_iter,
-            assignment,
-        },
-        rng,
-    )
+    let kcfg = KMeansConfig { k: cfg.observables, max_iter: cfg.kmeans_max_iter, assignment };
+    match split {
+        Some(split) => kmeans_split(&flat, d, &kcfg, rng, split),
+        None => kmeans(&flat, d, &kcfg, rng),
+    }
 }
 
 /// The per-coordinate scale of the RBF input when `cfg.scale_states` is set: the standard
@@ -414,6 +422,23 @@ impl Reuse {
         false
     }
 
+    /// Whether a retrain of `cfg` would take over the kept centres (no k-means to run).
+    pub fn keeps_centers(&self, cfg: &TrainConfig) -> bool {
+        let data_key = Reuse::data_key(cfg);
+        self.data.as_ref().is_some_and(|(k, _, _)| *k == data_key)
+            && self.centers.as_ref().is_some_and(|(k, _)| *k == Reuse::centers_key(cfg))
+    }
+
+    /// The other side of a split clustering ([`prepare_split`] runs side 0): makes sure the
+    /// data are those of `cfg`, then runs side `split.side` of their k-means. The centres are
+    /// not kept (side 0's retrain owns them).
+    pub fn cluster_side(&mut self, cfg: &TrainConfig, split: &mut Split) -> Result<KMeansResult, String> {
+        cfg.validate()?;
+        self.ensure_data(cfg);
+        let Some((_, pairs, rng_after_data)) = self.data.as_ref() else { unreachable!() };
+        centers_with(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly, Some(split))
+    }
+
     /// The kept training data.
     pub fn pairs(&self) -> Option<&Pairs> {
         self.data.as_ref().map(|(_, p, _)| p)
@@ -457,6 +482,9 @@ pub struct Prepared {
     pub obs: Observables,
     pub kmeans: KMeansResult,
     pub reused: Reused,
+    /// A k-means split over two workers ([`prepare_split`]): Some(Ok) when it ran split,
+    /// Some(Err(why)) when it failed and ran here alone; None without a split (or no k-means).
+    pub kmeans_split: Option<Result<(), String>>,
     warnings: Vec<String>,
     scale: Vec<f64>,
     /// Clock readings at the start of the data, the centres and the fit.
@@ -473,6 +501,20 @@ pub fn prepare_reusing(
     clock: &dyn Fn() -> f64,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<Prepared, TrainError> {
+    prepare_split(cfg, reuse, clock, progress, None)
+}
+
+/// [`prepare_reusing`], with its k-means (when it runs one) split over two workers as side 0
+/// of `split` ([`Reuse::cluster_side`] runs side 1 on the other worker). If the split fails
+/// (the other side is gone, slow or out of step) the k-means runs again here alone, which gives
+/// the same centres; [`Prepared::kmeans_split`] says which happened.
+pub fn prepare_split(
+    cfg: &TrainConfig,
+    reuse: &mut Reuse,
+    clock: &dyn Fn() -> f64,
+    progress: &mut dyn FnMut(Stage),
+    mut split: Option<&mut Split>,
+) -> Result<Prepared, TrainError> {
     cfg.validate().map_err(TrainError::Config)?;
     let t0 = clock();
     progress(Stage::Data);
@@ -481,13 +523,28 @@ pub fn prepare_reusing(
     let t1 = clock();
     progress(Stage::Centers);
     let centers_key = Reuse::centers_key(cfg);
+    let mut kmeans_split = None;
     let km = match &reuse.centers {
         Some((k, km)) if *k == centers_key => {
             reused.centers = true;
             km.clone()
         }
         _ => {
-            let km = centers(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly).map_err(TrainError::Centers)?;
+            let km = match split.as_mut() {
+                Some(split) => match centers_with(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly, Some(split)) {
+                    Ok(km) => {
+                        kmeans_split = Some(Ok(()));
+                        km
+                    }
+                    Err(e) => {
+                        // Alone: a real error of the data comes back the same; a failed
+                        // split leaves the one-worker centres.
+                        kmeans_split = Some(Err(e));
+                        centers(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly).map_err(TrainError::Centers)?
+                    }
+                },
+                None => centers(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly).map_err(TrainError::Centers)?,
+            };
             reuse.centers = Some((centers_key, km.clone()));
             km
         }
@@ -512,7 +569,7 @@ pub fn prepare_reusing(
     crate::fit::check_data(&obs, pairs, cfg.method == FitMethod::Dmdc).map_err(TrainError::Fit)?;
     let t2 = clock();
     progress(Stage::Fit);
-    Ok(Prepared { obs, kmeans: km, reused, warnings, scale, t: [t0, t1, t2] })
+    Ok(Prepared { obs, kmeans: km, reused, kmeans_split, warnings, scale, t: [t0, t1, t2] })
 }
 
 /// The observables of a retrain from its centres (and, with `scale_states`, the data's
@@ -536,7 +593,7 @@ pub fn finish(
     clock: &dyn Fn() -> f64,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<Trained, TrainError> {
-    let Prepared { obs, kmeans: km, reused, mut warnings, scale, t: [t0, t1, t2] } = prep;
+    let Prepared { obs, kmeans: km, reused, kmeans_split: _, mut warnings, scale, t: [t0, t1, t2] } = prep;
     let clustered = if cfg.kmeans_sample > 0 { cfg.kmeans_sample.min(pairs.len()) } else { pairs.len() };
     let fit = match cfg.method {
         FitMethod::Cck => crate::fit::fit_cck_from(&obs, qr, cfg.params.tau, DT, &cfg.fit),

@@ -1,7 +1,8 @@
 //! The accelerated k-means (Hamerly's bounds) gives exactly the clustering of the
 //! straightforward assignment: same centres bit for bit, same iteration count.
 
-use cck_lab::kmeans::{kmeans, kmeans_isa, kmeans_with, Assignment, Isa, KMeansConfig};
+use cck_lab::kmeans::{kmeans, kmeans_isa, kmeans_split, kmeans_with, Assignment, Isa, KMeansConfig, KMeansResult, Partner, Split};
+use std::sync::mpsc::{channel, Receiver, Sender};
 use cck_lab::rng::MatlabRng;
 
 fn data(n: usize, d: usize, seed: u32, clustered: bool) -> Vec<f64> {
@@ -126,4 +127,115 @@ fn a_build_the_cpu_lacks_is_refused() {
         let r = kmeans_isa(&v, 4, &KMeansConfig { k: 2, max_iter: 10, assignment: Assignment::Hamerly }, &mut MatlabRng::new(1), isa);
         assert_eq!(r.is_ok(), Isa::available().contains(&isa), "{isa:?}");
     }
+}
+
+/// One side's end of a split: what it sends goes to the other side's receiver. `fail_after`
+/// swaps succeed that often, then the side is gone (its messages stop).
+struct Channel {
+    tx: Sender<Vec<f64>>,
+    rx: Receiver<Vec<f64>>,
+    swaps: usize,
+    fail_after: usize,
+}
+
+impl Partner for Channel {
+    fn swap(&mut self, mine: &[f64]) -> Result<Vec<f64>, String> {
+        if self.swaps == self.fail_after {
+            return Err("this side stopped (a test asked it to)".into());
+        }
+        self.swaps += 1;
+        self.tx.send(mine.to_vec()).map_err(|_| "the other side is gone".to_string())?;
+        self.rx.recv().map_err(|_| "the other side is gone".to_string())
+    }
+}
+
+/// Both sides of a split clustering, each on its own thread; side 1 stops after `fail_after`
+/// swaps. Returns both results and how many swaps side 0 made.
+fn split_run(data: &[f64], d: usize, k: usize, seed: u32, fail_after: usize) -> [(Result<KMeansResult, String>, usize); 2] {
+    let cfg = KMeansConfig { k, max_iter: 100, assignment: Assignment::Hamerly };
+    let (tx0, rx1) = channel();
+    let (tx1, rx0) = channel();
+    let mut ends = [Some(Channel { tx: tx0, rx: rx0, swaps: 0, fail_after: usize::MAX }), Some(Channel { tx: tx1, rx: rx1, swaps: 0, fail_after })];
+    std::thread::scope(|s| {
+        let handles = [0, 1].map(|side| {
+            let mut end = ends[side].take().unwrap();
+            s.spawn(move || {
+                let r = kmeans_split(data, d, &cfg, &mut MatlabRng::new(seed), &mut Split { side, partner: &mut end });
+                (r, end.swaps)
+            })
+        });
+        handles.map(|h| h.join().unwrap())
+    })
+}
+
+#[test]
+fn a_split_over_two_workers_gives_the_one_worker_centres() {
+    // Uniform and clustered data, 4 and 5 dimensions, chunk counts odd and even (2048 points a
+    // chunk), and one chunk only (no swaps: both sides cluster everything).
+    let cases = [(20_000, 5, 9, 2, false), (20_000, 4, 25, 3, false), (8_000, 5, 4, 11, true), (6_145, 5, 50, 5, false), (2_000, 5, 9, 1, false)];
+    for (n, d, k, seed, clustered) in cases {
+        let v = data(n, d, seed, clustered);
+        let one = kmeans(&v, d, &KMeansConfig { k, max_iter: 100, assignment: Assignment::Hamerly }, &mut MatlabRng::new(seed)).unwrap();
+        let [(a, swaps), (b, _)] = split_run(&v, d, k, seed, usize::MAX);
+        assert_eq!(a.unwrap(), one, "side 0, n = {n}, d = {d}, k = {k}");
+        assert_eq!(b.unwrap(), one, "side 1, n = {n}, d = {d}, k = {k}");
+        let expected = if n > 2048 { one.iterations } else { 0 };
+        assert_eq!(swaps, expected, "one swap a pass, n = {n}");
+    }
+    // The paper's clustering input (walls-spring next states, N = 50 000, M = 9).
+    use cck_lab::pipeline::{training_data, TrainConfig};
+    use cck_lab::plant::Scenario;
+    let cfg = TrainConfig::paper(Scenario::WallsSpring, 2.0, 9, 1.1, 50_000, 1);
+    let mut rng = MatlabRng::new(1);
+    let pairs = training_data(&cfg, &mut rng);
+    let flat: Vec<f64> = pairs.x_tp1.as_flattened().to_vec();
+    let run = |r: &mut MatlabRng| kmeans(&flat, 5, &KMeansConfig { k: 9, max_iter: 100, assignment: Assignment::Hamerly }, r).unwrap();
+    let one = run(&mut rng.clone());
+    let (tx0, rx1) = channel();
+    let (tx1, rx0) = channel();
+    let mut ends = [Channel { tx: tx0, rx: rx0, swaps: 0, fail_after: usize::MAX }, Channel { tx: tx1, rx: rx1, swaps: 0, fail_after: usize::MAX }];
+    let results: Vec<KMeansResult> = std::thread::scope(|s| {
+        let hs: Vec<_> = ends
+            .iter_mut()
+            .enumerate()
+            .map(|(side, end)| {
+                let (flat, mut r) = (&flat, rng.clone());
+                s.spawn(move || kmeans_split(flat, 5, &KMeansConfig { k: 9, max_iter: 100, assignment: Assignment::Hamerly }, &mut r, &mut Split { side, partner: end }).unwrap())
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    assert_eq!(results, vec![one.clone(), one]);
+}
+
+#[test]
+fn a_split_reseeds_empty_clusters_as_one_worker_does() {
+    // Three distinct points repeated over three chunks, five clusters: k-means++ picks
+    // duplicates, and the farthest point that starts an empty cluster may lie on either side
+    // (or tie across them).
+    for (n, k, seed) in [(5_000, 5, 4), (6_000, 6, 2), (4_500, 4, 9)] {
+        let mut v = Vec::new();
+        for i in 0..n {
+            let p = ((i * 7) % 3) as f64;
+            v.extend_from_slice(&[p, 2.0 * p, 0.0, 0.0, 1.0]);
+        }
+        let one = kmeans(&v, 5, &KMeansConfig { k, max_iter: 100, assignment: Assignment::Hamerly }, &mut MatlabRng::new(seed)).unwrap();
+        assert!(one.reseeds > 0, "n = {n}, k = {k}: the case must re-seed");
+        let [(a, _), (b, _)] = split_run(&v, 5, k, seed, usize::MAX);
+        assert_eq!(a.unwrap(), one);
+        assert_eq!(b.unwrap(), one);
+    }
+}
+
+#[test]
+fn a_side_that_stops_ends_the_split_with_an_error_not_a_hang() {
+    let v = data(10_000, 5, 3, false);
+    let [(a, _), (b, _)] = split_run(&v, 5, 9, 3, 2);
+    assert!(a.unwrap_err().contains("gone"));
+    assert!(b.unwrap_err().contains("stopped"));
+    let cfg = KMeansConfig { k: 3, max_iter: 10, assignment: Assignment::Naive };
+    let (tx, rx) = channel();
+    let mut end = Channel { tx, rx, swaps: 0, fail_after: usize::MAX };
+    assert!(kmeans_split(&v, 5, &cfg, &mut MatlabRng::new(1), &mut Split { side: 0, partner: &mut end }).unwrap_err().contains("bounds"));
+    assert!(kmeans_split(&v, 5, &KMeansConfig { assignment: Assignment::Hamerly, ..cfg }, &mut MatlabRng::new(1), &mut Split { side: 2, partner: &mut end }).unwrap_err().contains("side 2"));
 }

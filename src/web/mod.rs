@@ -6,7 +6,7 @@ use crate::closed_loop::Controller;
 use crate::fit::FitMethod;
 use crate::metrics::eigenvalues;
 use crate::model::Model;
-use crate::pipeline::{train_reusing, Prepared, Reuse, Stage, TrainConfig, Trained};
+use crate::pipeline::{Prepared, Reuse, Stage, TrainConfig, Trained};
 
 thread_local! {
     /// What the next retrain of this worker may take over (see [`Reuse`]).
@@ -177,6 +177,25 @@ pub fn handle_request_with(
     clock: &dyn Fn() -> f64,
     progress: &mut dyn FnMut(&str),
 ) -> String {
+    handle_request_split_with(request, clock, progress, None)
+}
+
+/// [`handle_request_with`], with the other side of a k-means split over two workers
+/// ([`crate::kmeans::kmeans_split`]; in the page, a SharedArrayBuffer shared with the helper
+/// worker, see web/js/worker.js). `{"type":"train",…,"kmeans_split":true}` runs its k-means (if
+/// it runs one) as side 0 with `partner`, and its answer carries `"kmeans_split":"helper"`, or
+/// `"alone"` with `"kmeans_split_error"` when the split failed and the k-means ran here alone
+/// (the same centres either way). `{"type":"kmeans-part","id":n,"config":{…}}` runs side 1 on
+/// this worker's data for the config (made or kept) and answers `{"type":"kmeans-done","id":n}`
+/// (its centres are side 0's, so they are not sent back) or `failed`; with `"split":true` it
+/// goes on with the second half of the fit's chunks and answers as `fit-part` does
+/// (`fit-parts`), for side 0's `fit-finish`.
+pub fn handle_request_split_with(
+    request: &str,
+    clock: &dyn Fn() -> f64,
+    progress: &mut dyn FnMut(&str),
+    mut partner: Option<&mut dyn crate::kmeans::Partner>,
+) -> String {
     #[derive(Deserialize)]
     struct Req {
         #[serde(rename = "type")]
@@ -195,6 +214,9 @@ pub fn handle_request_with(
         lo: Option<usize>,
         hi: Option<usize>,
         parts: Option<Vec<Vec<f64>>>,
+        /// Split the k-means with the partner (side 0).
+        #[serde(default)]
+        kmeans_split: bool,
     }
     let fail = |id: u64, stage: &str, message: String| {
         json!({"type": "failed", "id": id, "stage": stage, "message": message}).to_string()
@@ -203,7 +225,7 @@ pub fn handle_request_with(
         Ok(r) => r,
         Err(e) => return fail(0, "config", format!("malformed request: {e}")),
     };
-    const KINDS: [&str; 6] = ["train", "score", "prepare", "fit-part", "fit-local", "fit-finish"];
+    const KINDS: [&str; 7] = ["train", "score", "prepare", "fit-part", "fit-local", "fit-finish", "kmeans-part"];
     if !KINDS.contains(&req.kind.as_str()) {
         return fail(req.id, "config", format!("unknown request type '{}' (allowed: {})", req.kind, KINDS.join(", ")));
     }
@@ -249,7 +271,8 @@ pub fn handle_request_with(
                 parts.extend(remote);
                 let qr = crate::fit::merge_parts(&job.prep.obs, with_u, parts);
                 let mut prog = |s: Stage| progress(stage_name(s));
-                trained_reply(req.id, crate::pipeline::finish(&job.cfg, job.prep, pairs, qr, clock, &mut prog))
+                let split = job.prep.kmeans_split.clone();
+                trained_reply(req.id, crate::pipeline::finish(&job.cfg, job.prep, pairs, qr, clock, &mut prog), split)
             })
         });
     }
@@ -287,6 +310,37 @@ pub fn handle_request_with(
         REUSE.with(|r| r.borrow_mut().ensure_data(&cfg));
         return json!({"type": "prepared", "id": req.id}).to_string();
     }
+    if req.kind == "kmeans-part" {
+        let Some(partner) = partner else {
+            return fail(req.id, "config", "a kmeans-part request needs the other side of the split".into());
+        };
+        let mut split = crate::kmeans::Split { side: 1, partner };
+        return REUSE.with(|r| {
+            let mut r = r.borrow_mut();
+            let km = match r.cluster_side(&cfg, &mut split) {
+                Ok(km) => km,
+                Err(e) => return fail(req.id, "centres", e),
+            };
+            if !req.split {
+                return json!({"type": "kmeans-done", "id": req.id}).to_string();
+            }
+            // The fit split too: this side has the data and the centres (side 0's, bit for
+            // bit), so it lifts the second half of the fit's chunks at once, as `fit-part`
+            // does with the same split point (`fit-split`'s lo).
+            let pairs = r.pairs().expect("cluster_side keeps the data");
+            let chunks = crate::fit::chunk_count(pairs);
+            match crate::pipeline::observables_for(&cfg, pairs, &km) {
+                Ok((obs, _)) => {
+                    let parts: Vec<Vec<f64>> = crate::fit::accumulate_part(&obs, pairs, cfg.method == FitMethod::Dmdc, chunks.div_ceil(2)..chunks)
+                        .iter_mut()
+                        .map(crate::fit::StreamQr::to_flat)
+                        .collect();
+                    json!({"type": "fit-parts", "id": req.id, "parts": parts}).to_string()
+                }
+                Err(e) => fail(req.id, "fit", e.to_string()),
+            }
+        });
+    }
     if req.kind == "fit-part" {
         let (Some(rows), Some(lo), Some(hi)) = (req.centres.as_ref(), req.lo, req.hi) else {
             return fail(req.id, "config", "a fit-part request needs centres, lo and hi".into());
@@ -321,16 +375,22 @@ pub fn handle_request_with(
             if req.fresh {
                 r.clear();
             }
-            crate::pipeline::prepare_reusing(&cfg, &mut r, clock, &mut prog).map(|prep| (prep, crate::fit::chunk_count(r.pairs().unwrap())))
+            let mut split = kmeans_side0(req.kmeans_split, &mut partner);
+            crate::pipeline::prepare_split(&cfg, &mut r, clock, &mut prog, split.as_mut()).map(|prep| (prep, crate::fit::chunk_count(r.pairs().unwrap())))
         });
         return match prepared {
             Ok((prep, chunks)) => {
                 let centres = prep.kmeans.rows();
+                let kmeans_split = match &prep.kmeans_split {
+                    Some(Ok(())) => json!("helper"),
+                    Some(Err(_)) => json!("alone"),
+                    None => json!(null),
+                };
                 let split = chunks.div_ceil(2);
                 PENDING.with(|p| *p.borrow_mut() = Some(Pending { id: req.id, cfg, prep, local: Vec::new(), split, chunks }));
-                json!({"type": "fit-split", "id": req.id, "centres": centres, "lo": split, "hi": chunks}).to_string()
+                json!({"type": "fit-split", "id": req.id, "centres": centres, "lo": split, "hi": chunks, "kmeans_split": kmeans_split}).to_string()
             }
-            Err(e) => trained_reply(req.id, Err(e)),
+            Err(e) => trained_reply(req.id, Err(e), None),
         };
     }
     // The worker keeps the last retrain's data and centres: a slider that moves only ε (or the
@@ -340,18 +400,35 @@ pub fn handle_request_with(
         if req.fresh {
             r.clear();
         }
-        train_reusing(&cfg, &mut r, clock, &mut prog)
+        let mut split = kmeans_side0(req.kmeans_split, &mut partner);
+        let prep = crate::pipeline::prepare_split(&cfg, &mut r, clock, &mut prog, split.as_mut())?;
+        let kmeans_split = prep.kmeans_split.clone();
+        let pairs = r.pairs().expect("prepare_split keeps the data");
+        let qr = crate::fit::accumulate(&prep.obs, pairs, cfg.method == FitMethod::Dmdc);
+        crate::pipeline::finish(&cfg, prep, pairs, qr, clock, &mut prog).map(|t| (t, kmeans_split))
     });
-    trained_reply(req.id, result)
+    match result {
+        Ok((t, split)) => trained_reply(req.id, Ok(t), split),
+        Err(e) => trained_reply(req.id, Err(e), None),
+    }
+}
+
+/// Side 0 of a k-means split with `partner`, when the request asks for one and has it.
+fn kmeans_side0<'a>(wanted: bool, partner: &'a mut Option<&mut dyn crate::kmeans::Partner>) -> Option<crate::kmeans::Split<'a>> {
+    match partner {
+        Some(p) if wanted => Some(crate::kmeans::Split { side: 0, partner: &mut **p }),
+        _ => None,
+    }
 }
 
 /// The `trained` or `failed` answer to a retrain.
-fn trained_reply(id: u64, result: Result<Trained, crate::pipeline::TrainError>) -> String {
+fn trained_reply(id: u64, result: Result<Trained, crate::pipeline::TrainError>, kmeans_split: Option<Result<(), String>>) -> String {
     let fail = |id: u64, stage: &str, message: String| {
         json!({"type": "failed", "id": id, "stage": stage, "message": message}).to_string()
     };
     match result {
-        Ok(t) => json!({
+        Ok(t) => {
+            let mut v = json!({
             "type": "trained",
             "id": id,
             "model": t.model.to_json(),
@@ -367,8 +444,17 @@ fn trained_reply(id: u64, result: Result<Trained, crate::pipeline::TrainError>) 
             "kmeans_iterations": t.kmeans.iterations,
             "warnings": t.warnings,
             "reused": t.reused,
-        })
-        .to_string(),
+        });
+            match kmeans_split {
+                Some(Ok(())) => v["kmeans_split"] = json!("helper"),
+                Some(Err(why)) => {
+                    v["kmeans_split"] = json!("alone");
+                    v["kmeans_split_error"] = json!(why);
+                }
+                None => {}
+            }
+            v.to_string()
+        }
         Err(e) => {
             let stage = match &e {
                 crate::pipeline::TrainError::Config(_) => "config",
@@ -379,6 +465,52 @@ fn trained_reply(id: u64, result: Result<Trained, crate::pipeline::TrainError>) 
             fail(id, stage, e.to_string())
         }
     }
+}
+
+/// The other side of a k-means split as a JS function `(mine: Float64Array) => Float64Array
+/// | null` (web/js/worker.js: through a SharedArrayBuffer; null or a throw when the other
+/// worker is gone or too slow).
+struct JsPartner<'a>(&'a js_sys::Function);
+
+impl crate::kmeans::Partner for JsPartner<'_> {
+    fn swap(&mut self, mine: &[f64]) -> Result<Vec<f64>, String> {
+        match self.0.call1(&JsValue::NULL, &js_sys::Float64Array::from(mine)) {
+            Ok(v) => match v.dyn_into::<js_sys::Float64Array>() {
+                Ok(a) => Ok(a.to_vec()),
+                Err(_) => Err("the other worker of the k-means split did not answer in time".into()),
+            },
+            Err(e) => Err(format!("the k-means swap failed: {}", e.as_string().unwrap_or_else(|| format!("{e:?}")))),
+        }
+    }
+}
+
+/// [`handle_request`] with the other side of a k-means split (see
+/// [`handle_request_split_with`]): `exchange(mine)` hands this worker's values to the other
+/// worker and returns the other's.
+#[wasm_bindgen]
+pub fn handle_request_split(request: &str, clock: &js_sys::Function, progress: &js_sys::Function, exchange: &js_sys::Function) -> String {
+    let this = JsValue::NULL;
+    let clock_fn = || clock.call0(&this).ok().and_then(|v| v.as_f64()).unwrap_or(0.0);
+    let mut prog = |s: &str| {
+        let _ = progress.call1(&this, &JsValue::from_str(s));
+    };
+    let mut partner = JsPartner(exchange);
+    handle_request_split_with(request, &clock_fn, &mut prog, Some(&mut partner))
+}
+
+/// Whether the retrain `request` asks for would run a k-means here (false when it takes over
+/// the kept centres, or the request is not a valid retrain): the worker splits only those.
+#[wasm_bindgen]
+pub fn runs_kmeans(request: &str) -> bool {
+    #[derive(Deserialize)]
+    struct Req {
+        config: WebConfig,
+        #[serde(default)]
+        fresh: bool,
+    }
+    let Ok(req) = serde_json::from_str::<Req>(request) else { return false };
+    let Ok(cfg) = req.config.to_train_config() else { return false };
+    cfg.validate().is_ok() && (req.fresh || !REUSE.with(|r| r.borrow().keeps_centers(&cfg)))
 }
 
 /// The worker's entry point: [`handle_request_with`] with JS callbacks

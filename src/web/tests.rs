@@ -321,6 +321,66 @@ fn a_fit_split_with_a_helper_gives_the_whole_retrains_model() {
     assert!(stale["message"].as_str().unwrap().contains("no split retrain 61"), "{stale}");
 }
 
+/// The other side of a k-means split as a test sees it: gone at the first swap, or answering
+/// values of the wrong length.
+struct Broken(&'static str);
+
+impl crate::kmeans::Partner for Broken {
+    fn swap(&mut self, _mine: &[f64]) -> Result<Vec<f64>, String> {
+        match self.0 {
+            "gone" => Err("the other worker of the k-means split did not answer in time".into()),
+            _ => Ok(vec![1.0, 2.0, 3.0]),
+        }
+    }
+}
+
+#[wasm_bindgen_test]
+fn a_failed_kmeans_split_clusters_alone_and_gives_the_same_model() {
+    // Both sides of a working split run in the browser end-to-end test (two workers); here the
+    // protocol's failure paths, in one worker: the retrain falls back to its own k-means.
+    use crate::web::{handle_request_split_with, runs_kmeans};
+    let config = r#"{"scenario":"walls-spring","tau":2,"observables":9,"dilation":1.1,"samples":12000,"seed":5,"method":"cck"}"#;
+    let call = |text: String, partner: Option<&mut dyn crate::kmeans::Partner>| -> Value {
+        serde_json::from_str(&handle_request_split_with(&text, &|| 0.0, &mut |_| {}, partner)).unwrap()
+    };
+    let model = |v: &Value| Model::from_json(v["model"].as_str().unwrap()).unwrap();
+    let whole = call(format!(r#"{{"type":"train","id":70,"fresh":true,"config":{config}}}"#), None);
+    assert_eq!(whole["type"], "trained", "{whole}");
+    assert!(whole.get("kmeans_split").is_none(), "no split asked: {whole}");
+    for how in ["gone", "nonsense"] {
+        let out = call(format!(r#"{{"type":"train","id":71,"fresh":true,"kmeans_split":true,"config":{config}}}"#), Some(&mut Broken(how)));
+        assert_eq!(out["type"], "trained", "{out}");
+        assert_eq!(out["kmeans_split"], "alone", "{out}");
+        let why = out["kmeans_split_error"].as_str().unwrap();
+        assert!(why.contains(if how == "gone" { "did not answer" } else { "sent 3 values" }), "{why}");
+        assert_eq!(model(&out), model(&whole), "partner {how}");
+        // With the fit split as well, the worker learns of the failure before it waits for
+        // the helper's half of the fit.
+        let begun = call(format!(r#"{{"type":"train","id":72,"fresh":true,"split":true,"kmeans_split":true,"config":{config}}}"#), Some(&mut Broken(how)));
+        assert_eq!(begun["type"], "fit-split", "{begun}");
+        assert_eq!(begun["kmeans_split"], "alone", "{begun}");
+        assert_eq!(call(r#"{"type":"fit-local","id":72}"#.into(), None)["type"], "fit-local-done");
+        let done = call(r#"{"type":"fit-finish","id":72,"parts":null}"#.into(), None);
+        assert_eq!(model(&done), model(&whole));
+    }
+    // An ε change keeps the centres: no k-means runs, so none splits.
+    let eps = config.replace("1.1", "1.3");
+    let req = format!(r#"{{"type":"train","id":73,"kmeans_split":true,"config":{eps}}}"#);
+    assert!(!runs_kmeans(&req));
+    assert!(runs_kmeans(&format!(r#"{{"type":"train","id":73,"fresh":true,"config":{eps}}}"#)));
+    let out = call(req, Some(&mut Broken("gone")));
+    assert_eq!(out["type"], "trained", "{out}");
+    assert_eq!(out["reused"]["centers"], true, "{out}");
+    assert!(out.get("kmeans_split").is_none(), "{out}");
+    assert!(!runs_kmeans("{not json"));
+    // The helper's side: named failures, without a partner or with one that is gone.
+    let part = format!(r#"{{"type":"kmeans-part","id":74,"config":{config}}}"#);
+    let none = call(part.clone(), None);
+    assert_eq!((none["type"].as_str(), none["stage"].as_str()), (Some("failed"), Some("config")), "{none}");
+    let gone = call(part, Some(&mut Broken("gone")));
+    assert_eq!((gone["type"].as_str(), gone["stage"].as_str()), (Some("failed"), Some("centres")), "{gone}");
+}
+
 #[wasm_bindgen_test]
 fn every_kmeans_scan_build_follows_its_definition_in_wasm() {
     // The simd128 candidate rebuild and dense due scan (k ≤ 64) and the portable ones.

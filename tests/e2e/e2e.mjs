@@ -202,6 +202,41 @@ async function main() {
       if (!split.types.every((t) => t === 'trained') || !split.same) throw new Error(`fit split: ${JSON.stringify(split)}`);
       if (split.large.cores >= 2 && split.large.split !== 'helper') throw new Error(`fit split: a large fit on ${split.large.cores} cores was not split: ${JSON.stringify(split.large)}`);
 
+      // The k-means split: the worker and its helper each run the Lloyd passes on half of the
+      // chunks and swap their cluster sums once a pass through a SharedArrayBuffer (the page is
+      // cross-origin isolated by the server's COOP/COEP headers), then the helper lifts half of
+      // the fit. Forced on ("kmeans_split": true), without and with the fit split after it;
+      // with a helper that never takes its side (the worker waits 2 s, then clusters alone);
+      // and by the page's own rule (on two cores: only while the page is not playing). Each
+      // gives the one-worker model.
+      const km = await page.evaluate(async () => {
+        const { startWorker } = await import('./js/wasm.js');
+        const w = startWorker();
+        let id = 0;
+        const job = (extra) => new Promise((resolve) => {
+          const my = ++id;
+          w.onmessage = (ev) => { const m = JSON.parse(ev.data); if ((m.type === 'trained' || m.type === 'failed') && m.id === my) resolve(m); };
+          w.postMessage(JSON.stringify({ type: 'train', id: my, fresh: true, config: { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 12000, seed: 2, method: 'cck' }, ...extra }));
+        });
+        const pause = () => new Promise((r) => setTimeout(r, 500)); // a new helper says hello
+        const one = await job({ split: false });
+        await pause();
+        const runs = { kmeans: await job({ kmeans_split: true, fit_split: false }), both: await job({ kmeans_split: true }), lost: await job({ kmeans_split: true, debug: 'kmeans-helper-silent' }) };
+        await pause();
+        runs.idle = await job({ page_playing: false });
+        runs.playing = await job({ page_playing: true });
+        w.terminate();
+        const brief = Object.fromEntries(Object.entries(runs).map(([k, m]) => [k, { type: m.type, kmeans: m.kmeans_split ?? 'one worker', fit: m.split ?? 'one worker', same: m.model === one.model, why: m.kmeans_split_error }]));
+        return { isolated: self.crossOriginIsolated, cores: navigator.hardwareConcurrency, one: one.type, runs: brief };
+      });
+      log('k-means split', JSON.stringify(km));
+      const want = { kmeans: ['helper', 'one worker'], both: ['helper', 'helper'], lost: ['alone', 'alone'], idle: ['helper', 'helper'], playing: km.cores >= 3 ? ['helper', 'helper'] : ['one worker', 'one worker'] };
+      if (!km.isolated) throw new Error('k-means split: the page is not cross-origin isolated (COOP/COEP headers)');
+      for (const [k, [kmeans, fit]] of Object.entries(want)) {
+        const r = km.runs[k];
+        if (r.type !== 'trained' || !r.same || r.kmeans !== kmeans || r.fit !== fit) throw new Error(`k-means split, ${k}: want k-means ${kmeans}, fit ${fit}, the one-worker model; got ${JSON.stringify(r)}`);
+      }
+
       // The embedding example: two independent labs.
       const p2 = await ctx.newPage();
       watch(p2);

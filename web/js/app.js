@@ -359,7 +359,8 @@ export class LabApp {
     this.jobs.started++;
     this.job = { id, cfg: { ...cfg }, retried, start: performance.now() };
     this.progress.textContent = 'retraining: starting the worker…';
-    const req = { type: 'train', id, config: trainConfig(cfg) };
+    // page_playing: on two cores the worker splits its k-means only while the page is not drawing.
+    const req = { type: 'train', id, config: trainConfig(cfg), page_playing: this.playing };
     if (this.debugCrashNext) { this.debugCrashNext = false; req.debug = 'crash'; }
     this.worker.postMessage(JSON.stringify(req));
     this.armWatchdog();

@@ -219,7 +219,7 @@ export class SearchPanel {
 
   spawn(index) {
     const slot = { index, worker: null, job: null };
-    const w = startWorker();
+    const w = startWorker('cck-search');
     w.onmessage = (ev) => this.onMessage(slot, ev.data);
     w.onerror = (ev) => { ev.preventDefault?.(); this.onWorkerDied(slot, ev.message || 'the worker could not start'); };
     slot.worker = w;

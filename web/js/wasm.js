@@ -29,9 +29,10 @@ export function loadWasm() {
 }
 
 // Starts a worker of js/worker.js and hands it the compiled core (when the page has it; the
-// worker loads the core itself otherwise).
-export function startWorker() {
-  const w = new Worker(new URL('./worker.js', import.meta.url), { type: 'module' });
+// worker loads the core itself otherwise). `name` is the worker's role: 'cck-search' for the
+// search pool (its workers never start a helper), 'cck-retrain' for the lab's retrain worker.
+export function startWorker(name = 'cck-retrain') {
+  const w = new Worker(new URL('./worker.js', import.meta.url), { type: 'module', name });
   if (compiled) w.postMessage({ type: 'module', module: compiled });
   return w;
 }

@@ -6,22 +6,36 @@
 //   worker → page  {"type":"progress","id":n,"stage":"data|centres|fit|lqr","t":ms}
 //                  {"type":"trained","id":n,"model":"<model JSON>","times":{…},"radius":ρ,…}
 //                  (a retrain split with the helper adds "split":"helper", or "alone" if the
-//                  helper did not answer and this worker lifted every chunk)
+//                  helper did not answer and this worker lifted every chunk; a k-means split adds
+//                  "kmeans_split":"helper", or "alone" with "kmeans_split_error", and the time this
+//                  worker waited for the helper, "swap_wait_ms", "swap_sleeps")
 //                  {"type":"failed","id":n,"stage":"config|centres|fit|lqr|worker","message":"…"}
 //                  {"type":"memory","bytes":n}  (after each job: the worker's wasm memory, for the soak test)
 //   The search panel (search.js) sends {"type":"score","id":n,"config":{…},"trials":k} to a pool of
 //   these workers → {"type":"scored","id":n,"row":{…search row},"model":"<model JSON>"|null,"ms":t}.
+//   Train requests may also carry "page_playing" (app.js), "kmeans_split" and "fit_split" (true forces,
+//   false forbids; benchmarks and tests), "swap_spins" (benchmarks), "debug" (test hooks).
 // A stale job is cancelled by terminating the worker (the page starts a fresh one).
 //
-// With three or more cores, for a large fit on two (or with "split": true in the request) a
-// retrain splits its fit with a helper: a second copy of this worker,
+// The k-means splits with the helper (below) where the page is cross-origin isolated (the server
+// sends COOP/COEP headers, as `cargo xtask serve` does) and a core is free: three or more cores,
+// or two while the page is not playing. The helper makes the same data and runs the Lloyd passes
+// on the second half of the chunks while this worker runs the first ({type:'kmeans-part', sab});
+// after every pass the two swap their chunks' cluster counts and sums through a SharedArrayBuffer
+// and both merge them in chunk order (src/kmeans.rs kmeans_split), so the centres are the
+// one-worker centres bit for bit. The helper then lifts half of the fit's chunks at once (it has
+// the data and the same centres) and this worker merges them as below. A helper that does not
+// keep step within SWAP_WAIT_MS is dropped and this worker clusters alone (same centres).
+//
+// With three or more cores, for a large fit on two, after a k-means split (or with "split": true
+// in the request) a retrain splits its fit with a helper: a second copy of this worker,
 // started by this one (so it dies with it). While this worker clusters, the helper makes the
 // same training data ({"type":"prepare"}); given the centres ({"type":"fit-part"}) it lifts the
 // second half of the fit's chunks while this worker lifts the first ("fit-local"); "fit-finish"
 // merges them in chunk order (the same model bit for bit as one worker computes; see
 // handle_request_with in src/web/mod.rs). A helper that fails or is slow is dropped and this
 // worker lifts its chunks itself. {"split": false} in a train request keeps the fit here.
-import init, { handle_request, last_panic } from '../pkg/cck_lab.js';
+import init, { handle_request, handle_request_split, runs_kmeans, last_panic } from '../pkg/cck_lab.js';
 
 let wasm = null;
 let ready = null;
@@ -32,7 +46,10 @@ function start(module) {
   if (module) {
     moduleObj = module;
     // Where retrains will split, start the helper now: its start-up is then off the first job.
-    if (helperWanted({})) startHelper();
+    // Not in a helper (it would start a helper of its own, and so on) or a search worker.
+    // (On two cores the k-means splits only while the page is not playing: the helper is
+    // started all the same, so that a paused page's first retrain splits.)
+    if (!NO_HELPER.includes(self.name) && (helperWanted({}) || kmeansSplitWanted({ page_playing: false }))) startHelper();
   }
   if (!ready) ready = init(module ? { module_or_path: module } : undefined).then((w) => { wasm = w; return true; }, (e) => String(e));
   return ready;
@@ -44,6 +61,11 @@ self.onmessage = async (ev) => {
     return;
   }
   start();
+  // The helper's side of a k-means split (sent by the retrain worker with the swap buffer).
+  if (ev.data && typeof ev.data === 'object' && ev.data.type === 'kmeans-part' && ev.data.sab instanceof SharedArrayBuffer) {
+    await clusterSide(ev.data);
+    return;
+  }
   const text = typeof ev.data === 'string' ? ev.data : JSON.stringify(ev.data);
   let id = 0, debug;
   try { const r = JSON.parse(text); id = r?.id ?? 0; debug = r?.debug; } catch (_) { /* handle_request reports it */ }
@@ -63,8 +85,14 @@ async function work(text, id) {
   try {
     const progress = (stage) => self.postMessage(JSON.stringify({ type: 'progress', id, stage, t: performance.now() }));
     const req = safeParse(text);
-    const out = req?.type === 'train' && helperWanted(req)
-      ? await trainSplit(req, progress)
+    // The helper must be running before a k-means split: while this worker is busy in the core,
+    // Chromium cannot start a nested worker (the script load needs this worker's event loop),
+    // so a split would wait for a helper that never comes. A job that finds none starts one.
+    const kmeans = req?.type === 'train' && kmeansSplitWanted(req) && runs_kmeans(text) && helperStarted();
+    // After a k-means split the helper holds the data and the centres: the fit splits too.
+    const fit = req?.type === 'train' && req.fit_split !== false && (helperWanted(req) || kmeans);
+    const out = kmeans || fit
+      ? await trainSplit(req, progress, { kmeans, fit })
       : handle_request(text, () => performance.now(), progress);
     self.postMessage(out);
   } catch (e) {
@@ -102,13 +130,117 @@ function largeFit(config) {
   return Number.isFinite(n) && Number.isFinite(m) && n * (5 + m) ** 2 >= LARGE_FIT;
 }
 
+// A k-means split (its Lloyd passes over two workers, the helper taking the second half of the
+// chunks) needs cross-origin isolation for the SharedArrayBuffer (`cargo xtask serve` sends the
+// COOP/COEP headers; an embedding page without them gets the one-worker k-means).
+// "kmeans_split": true or false in a train request forces it either way.
+// On two cores it splits only while the page is not playing ("page_playing": false in the
+// request, from app.js): a playing page's drawing takes a core there (in software, without a
+// GPU), and the split was then slower (bench-split.mjs).
+function kmeansSplitWanted(req) {
+  if (req.split === false || req.kmeans_split === false || helperFails >= 3 || typeof Worker === 'undefined') return false;
+  if (!self.crossOriginIsolated || typeof SharedArrayBuffer === 'undefined') return false;
+  const cores = self.navigator?.hardwareConcurrency ?? 1;
+  return req.kmeans_split === true || cores >= 3 || (cores >= 2 && req.page_playing === false);
+}
+
+// The swap buffer: a control block (Int32: the step each side has published, and an end flag)
+// and four slots (two per side, used alternately by step, so a side never overwrites values
+// the other may still be reading), each a length and up to `cap` values: one move count and,
+// per chunk of 2048 clustered samples on a side, M counts and 5·M sums (DMDc clusters two
+// sets of samples).
+const SWAP_WAIT_MS = 2000;
+const SWAP_SPINS = 4000;
+function swapBuffer(config) {
+  const rows = 2 * Math.max(1, Math.floor(Number(config?.samples)) || 1);
+  const k = Math.max(1, Math.floor(Number(config?.observables)) || 1);
+  const cap = 4 + (Math.ceil(Math.ceil(rows / 2048) / 2) + 1) * k * 6;
+  return new SharedArrayBuffer(16 + 4 * (cap + 1) * 8);
+}
+
+// The swap function of `side` for the core (kmeans::Partner in src/kmeans.rs): publishes this
+// side's values for the next step, waits (spinning briefly, then Atomics.wait) until the other
+// side has published the same step, and returns a copy of its values; null when the other side
+// is gone or slower than SWAP_WAIT_MS, or the split was ended (the core then says why, and the
+// retrain worker clusters alone).
+function swapper(sab, side, maxSpins = SWAP_SPINS) {
+  const ctl = new Int32Array(sab, 0, 4);
+  const f = new Float64Array(sab, 16);
+  const cap = f.length / 4 - 1;
+  const other = 1 - side;
+  let step = 0;
+  const swap = (mine) => {
+    step += 1;
+    if (mine.length > cap || Atomics.load(ctl, 2) !== 0) { endSwaps(sab); return null; }
+    const slot = (s) => (2 * s + (step & 1)) * (cap + 1);
+    f[slot(side)] = mine.length;
+    f.set(mine, slot(side) + 1);
+    Atomics.store(ctl, side, step);
+    Atomics.notify(ctl, side);
+    const t0 = performance.now();
+    const deadline = t0 + SWAP_WAIT_MS;
+    for (let spins = 0; ; spins++) {
+      const seen = Atomics.load(ctl, other);
+      if (seen >= step) break;
+      if (Atomics.load(ctl, 2) !== 0) return null;
+      if (spins < maxSpins) continue;
+      const left = deadline - performance.now();
+      if (left <= 0) { endSwaps(sab); return null; }
+      if (spins === maxSpins) swap.sleeps += 1;
+      Atomics.wait(ctl, other, seen, Math.min(left, 50));
+    }
+    swap.waited += performance.now() - t0;
+    const at = slot(other);
+    return f.slice(at + 1, at + 1 + f[at]);
+  };
+  // What the benchmarks report: time spent waiting for the other side, and how many of the
+  // waits ended in Atomics.wait rather than in the spin.
+  swap.waited = 0;
+  swap.sleeps = 0;
+  return swap;
+}
+
+function endSwaps(sab) {
+  const ctl = new Int32Array(sab, 0, 4);
+  Atomics.store(ctl, 2, 1);
+  Atomics.notify(ctl, 0);
+  Atomics.notify(ctl, 1);
+}
+
+// The helper's half of a k-means split (its centres are the retrain worker's, so they are not
+// sent back) and, when asked, its half of the fit: the core's answer goes back (kmeans-done,
+// fit-parts or failed).
+async function clusterSide({ sab, request, spins }) {
+  const ok = await ready;
+  const id = safeParse(request)?.id ?? 0;
+  let out;
+  if (ok !== true) out = JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the wasm core did not load in the helper: ${ok}` });
+  else {
+    try {
+      out = handle_request_split(request, () => performance.now(), () => {}, swapper(sab, 1, spins));
+    } catch (e) {
+      out = JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the helper stopped: ${e}` });
+    }
+  }
+  endSwaps(sab);
+  self.postMessage(out);
+}
+
+function helperStarted() {
+  return startHelper().started === true;
+}
+
+// The roles (Worker names) that never start a helper.
+const NO_HELPER = ['cck-helper', 'cck-search'];
+
 function startHelper() {
   if (helper) return helper;
-  const w = new Worker(new URL('./worker.js', import.meta.url), { type: 'module' });
+  const w = new Worker(new URL('./worker.js', import.meta.url), { type: 'module', name: 'cck-helper' });
   if (moduleObj) w.postMessage({ type: 'module', module: moduleObj });
   const waiting = new Map();
   w.onmessage = (ev) => {
     const m = safeParse(ev.data);
+    if (m?.type === 'hello' && helper?.worker === w) helper.started = true;
     if ((m?.type === 'fit-parts' || m?.type === 'failed') && waiting.has(m.id)) {
       waiting.get(m.id)(m);
       waiting.delete(m.id);
@@ -121,26 +253,74 @@ function startHelper() {
   };
   w.onerror = (e) => { e.preventDefault?.(); lost(); };
   w.onmessageerror = lost;
-  helper = { worker: w, ask: (msg) => new Promise((resolve) => { waiting.set(msg.id, resolve); w.postMessage(JSON.stringify(msg)); }) };
+  // ask: posts `message` (if any); with `answer`, resolves with the helper's fit-parts or failed reply
+  // to job `id` (null if the helper is lost), else at once.
+  const ask = ({ id, message, answer }) => new Promise((resolve) => {
+    if (answer) waiting.set(id, resolve);
+    if (message) w.postMessage(message);
+    if (!answer) resolve(null);
+  });
+  helper = { worker: w, ask };
   return helper;
 }
 
+// A helper that failed is replaced at once (until three failures in a row), so that the next
+// job finds the new one started.
 function dropHelper() {
   if (!helper) return;
   helper.worker.terminate();
   helper = null;
   helperFails += 1;
+  if (helperFails < 3) startHelper();
 }
 
-// One retrain with the fit split: data and centres here (the helper makes the data meanwhile),
-// then each worker lifts half of the fit's chunks; merged here in chunk order.
-async function trainSplit(req, progress) {
+// One retrain split with the helper. With `kmeans`, the helper makes the same data and runs
+// the other half of the k-means' Lloyd passes beside this worker (the two swap their chunks'
+// cluster sums through a SharedArrayBuffer once a pass). With `fit`, the helper makes the data
+// (or keeps them from its k-means half) and, given the centres, lifts half of the fit's
+// chunks; merged here in chunk order. Either way the model is the one-worker model, bit for bit.
+async function trainSplit(req, progress, { kmeans, fit }) {
   const clock = () => performance.now();
   const h = startHelper();
-  h.worker.postMessage(JSON.stringify({ type: 'prepare', id: req.id, config: req.config }));
-  const begun = safeParse(handle_request(JSON.stringify({ ...req, split: true }), clock, progress));
-  if (begun?.type !== 'fit-split') return JSON.stringify(begun);
-  const theirs = h.ask({ type: 'fit-part', id: req.id, config: req.config, centres: begun.centres, lo: begun.lo, hi: begun.hi });
+  let exchange = null, sab = null;
+  let theirs = null;
+  if (kmeans) {
+    sab = swapBuffer(req.config);
+    // "swap_spins" (benchmarks only): how long a side spins before it sleeps in Atomics.wait.
+    const spins = Number.isInteger(req.swap_spins) && req.swap_spins >= 0 ? req.swap_spins : SWAP_SPINS;
+    exchange = swapper(sab, 0, spins);
+    const part = JSON.stringify({ type: 'kmeans-part', id: req.id, config: req.config, split: fit });
+    // With the fit split, the helper's answer is its half of the fit (or why it failed).
+    // Test hook: a helper that never takes its side (this worker waits SWAP_WAIT_MS at its first
+    // swap, then clusters alone).
+    const message = req.debug === 'kmeans-helper-silent' ? null : { type: 'kmeans-part', sab, spins, request: part };
+    theirs = h.ask({ id: req.id, message, answer: fit });
+  } else {
+    h.worker.postMessage(JSON.stringify({ type: 'prepare', id: req.id, config: req.config }));
+  }
+  const text = JSON.stringify({ ...req, split: fit, kmeans_split: kmeans });
+  let first;
+  try {
+    first = exchange ? handle_request_split(text, clock, progress, exchange) : handle_request(text, clock, progress);
+  } finally {
+    // Whatever happened here, the helper must not wait for another swap.
+    if (sab) endSwaps(sab);
+  }
+  const begun = safeParse(first);
+  const swaps = exchange ? { swap_wait_ms: exchange.waited, swap_sleeps: exchange.sleeps } : {};
+  // A k-means split that failed ran here alone (same centres): the helper is dropped, and this
+  // worker lifts every chunk of a split fit.
+  const lost = begun?.kmeans_split === 'alone';
+  if (lost) dropHelper();
+  else if (begun?.kmeans_split === 'helper') helperFails = 0;
+  if (begun?.type !== 'fit-split') return begun && exchange ? JSON.stringify({ ...begun, ...swaps }) : first;
+  if (lost) {
+    handle_request(JSON.stringify({ type: 'fit-local', id: req.id }), clock, progress);
+    const out = handle_request(JSON.stringify({ type: 'fit-finish', id: req.id, parts: null }), clock, progress);
+    const reply = safeParse(out);
+    return reply ? JSON.stringify({ ...reply, ...swaps, split: 'alone' }) : out;
+  }
+  theirs ??= h.ask({ id: req.id, message: JSON.stringify({ type: 'fit-part', id: req.id, config: req.config, centres: begun.centres, lo: begun.lo, hi: begun.hi }), answer: true });
   // Test hook: the helper is lost mid-job without a word (this worker must lift its chunks).
   if (req.debug === 'helper-lost') h.worker.terminate();
   const t0 = performance.now();
@@ -157,7 +337,7 @@ async function trainSplit(req, progress) {
   const out = handle_request(JSON.stringify({ type: 'fit-finish', id: req.id, parts }), clock, progress);
   // Say who lifted the second half of the chunks ("helper", or "alone" when this worker did).
   const reply = safeParse(out);
-  return reply ? JSON.stringify({ ...reply, split: parts ? 'helper' : 'alone' }) : out;
+  return reply ? JSON.stringify({ ...reply, ...swaps, split: parts ? 'helper' : 'alone' }) : out;
 }
 
 self.postMessage(JSON.stringify({ type: 'hello' }));

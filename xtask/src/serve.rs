@@ -126,6 +126,7 @@ fn handle(stream: TcpStream, root: &Path) -> std::io::Result<()> {
         let head = format!(
             "HTTP/1.1 {status}\r\nContent-Type: {ctype}\r\nContent-Length: {}\r\n\
              Content-Security-Policy: {CSP}\r\nX-Content-Type-Options: nosniff\r\n\
+             Cross-Origin-Opener-Policy: same-origin\r\nCross-Origin-Embedder-Policy: require-corp\r\n\
              Cache-Control: no-cache\r\nConnection: {}\r\n\r\n",
             body.len(),
             if keep_alive { "keep-alive" } else { "close" }
