@@ -16,7 +16,7 @@ const { page, close } = await openLab(chromium, BASE, { backend: BACKEND });
 try {
   console.log(`backend ${BACKEND} (BACKEND=webgpu|webgl2)`);
   if (process.env.PAUSED === '1') await page.getByRole('button', { name: 'pause' }).click();
-  for (const [key, from, to, finalValue] of [['tau', 1.5, 2.5, 2], ['dilation', 0.9, 1.6, 1.1]]) {
+  for (const [key, from, to, finalValue] of process.env.SPLIT_AB === '1' ? [] : [['tau', 1.5, 2.5, 2], ['dilation', 0.9, 1.6, 1.1]]) {
     const rows = [];
     for (let r = 0; r < REPS; r++) {
       rows.push(await page.evaluate(async ({ key, from, to, finalValue }) => {
@@ -45,6 +45,37 @@ try {
     console.log(`${key} slider, 3 s drag: ${med(rows.map((r) => r.during))} models put in place during the drag, ` +
       `${med(rows.map((r) => r.latency)).toFixed(0)} ms from the last input to the final value's model (medians of ${REPS}; ` +
       `jobs cancelled so far: ${rows[rows.length - 1].cancelled})`);
+  }
+  // SPLIT_AB=1: one T or ε change after a quiet spell with the k-means (and then the fit) split
+  // with the worker's helper, forced (kmeans_split: true), against one worker (kmeans_split:
+  // false), alternating; then the rest is skipped.
+  if (process.env.SPLIT_AB === '1') {
+    for (const key of ['tau', 'dilation']) {
+      const rows = { split: [], one: [] };
+      for (let r = 0; r < 4 * REPS; r++) {
+        const way = r % 2 ? 'one' : 'split';
+        rows[way].push(await page.evaluate(async ({ key, v, way }) => {
+          const a = document.querySelector('cck-lab').app;
+          const settled = () => !a.busy && !a.debounce && !a.afterJob;
+          while (!settled()) await new Promise((res) => setTimeout(res, 20));
+          await new Promise((res) => setTimeout(res, 200));
+          a.requestExtra = { kmeans_split: way === 'split' };
+          const want = key === 'tau' ? 'tau' : 'epsilon';
+          const t0 = performance.now();
+          const input = a.inputs[key].input;
+          input.value = String(v);
+          input.dispatchEvent(new Event('input', { bubbles: true }));
+          while (!(settled() && JSON.parse(a.lab.model_info())[want] === v)) await new Promise((res) => setTimeout(res, 2));
+          a.requestExtra = null;
+          return performance.now() - t0;
+        }, { key, v: key === 'tau' ? [2.5, 2.5, 2, 2][r % 4] : [1.2, 1.2, 1.1, 1.1][r % 4], way }));
+      }
+      for (const [way, v] of Object.entries(rows)) {
+        const s = [...v].sort((x, y) => x - y);
+        console.log(`${key}, one change, ${way === 'split' ? 'k-means and fit split with the helper (forced)' : 'one worker'}: ${s[(s.length - 1) >> 1].toFixed(0)} ms to its model (median of ${s.length}; ${s[0].toFixed(0)}–${s[s.length - 1].toFixed(0)})`);
+      }
+    }
+    process.exit(0);
   }
   // One change after a quiet spell (a click on the track, an arrow key): the time until its
   // model is in place, started at once and, beside it, as the page did before (the change waits

@@ -1,11 +1,14 @@
-// The k-means split over the retrain worker and its helper (web/js/worker.js, src/kmeans.rs
-// kmeans_split) against one worker, in the page's own worker protocol, alternating in the same
-// minutes. Not part of `cargo xtask test`.
+// The k-means split over a retrain worker and its helper (web/js/worker.js, src/kmeans.rs
+// kmeans_split) against one worker, in the worker protocol, from a worker of its own beside the
+// page (the page's retrain worker stays idle), alternating in the same minutes: one worker; the
+// k-means split alone (fit_split: false); the k-means and then the fit split (the helper lifts
+// half of the fit's chunks). Not part of `cargo xtask test`.
 //   cargo xtask serve --port 8793 &   then   BASE_URL=http://127.0.0.1:8793/ node tests/e2e/bench-split.mjs
 // PAUSED=1 pauses the page first; REPS (default 8) alternations of a whole retrain at the paper's
 // settings and of a T change; LARGE=1 adds N = 500 000, M = 50 with the k-means subsample of
-// 10 000 and on all samples. Prints medians and ranges of the worker's stage times, and checks
-// that both ways give the same model.
+// 10 000 and on all samples (two each); SPINS=n adds a row whose workers spin n times before
+// they sleep in Atomics.wait. Prints medians and ranges of the worker's stage times and of the
+// time it waited for the helper, and checks that every way gives the same model.
 import { chromium } from 'playwright-core';
 import { openLab } from './common.mjs';
 
@@ -21,9 +24,14 @@ try {
     const job = (config, extra) => new Promise((resolve) => {
       const my = ++id;
       const t0 = performance.now();
+      const stamps = {};
       worker.onmessage = (ev) => {
         const m = JSON.parse(ev.data);
-        if ((m.type === 'trained' || m.type === 'failed') && m.id === my) resolve({ ...m, roundtrip: performance.now() - t0 });
+        if (m.type === 'progress' && m.id === my) stamps[m.stage] = m.t;
+        // A failed job (N = 500 000, M = 50: the DARE finds no stabilizing gain) has no times:
+        // the worker's progress stamps give the stages before it.
+        const times = m.times ?? { data_ms: stamps.centres - stamps.data, centers_ms: stamps.fit - stamps.centres, fit_ms: stamps.lqr - stamps.fit, total_ms: stamps.lqr - stamps.data };
+        if ((m.type === 'trained' || m.type === 'failed') && m.id === my) resolve({ ...m, times, roundtrip: performance.now() - t0 });
       };
       worker.postMessage(JSON.stringify({ type: 'train', id: my, config, ...extra }));
     });
@@ -61,10 +69,10 @@ try {
     const waits = runs.filter((m) => m.swap_wait_ms !== undefined);
     const wait = waits.length ? ` · waiting for the helper ${fmt(waits.map((m) => m.swap_wait_ms))} ms, ${fmt(waits.map((m) => m.swap_sleeps))} sleeps` : '';
     console.log(`${name}: total ${fmt(t('total_ms'))} ms · k-means ${fmt(t('centers_ms'))} · fit ${fmt(t('fit_ms'))} · data ${fmt(t('data_ms'))}${wait} [${how}; ${runs[0].type}]`);
-    const key = name.replace(/, (k-means.*|one worker)$/, '');
+    const key = name.replace(/, (one worker|k-means split|k-means and fit split.*)$/, '');
     (models[key] ??= new Set()).add(runs.map((m) => m.model ?? m.message).join('|'));
   }
-  for (const [key, set] of Object.entries(models)) if (set.size !== 1) throw new Error(`${key}: the split gave another model than one worker`);
+  for (const [key, set] of Object.entries(models)) if (set.size !== 1) throw new Error(`${key}: the split gave another model than one worker: ${[...set].map((m) => m.slice(0, 300)).join(' ≠ ')}`);
   console.log('same models both ways: yes');
 } finally {
   await close();

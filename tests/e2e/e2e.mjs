@@ -207,8 +207,7 @@ async function main() {
       // cross-origin isolated by the server's COOP/COEP headers), then the helper lifts half of
       // the fit. Forced on ("kmeans_split": true), without and with the fit split after it;
       // with a helper that never takes its side (the worker waits 2 s, then clusters alone);
-      // and by the page's own rule (on two cores: only while the page is not playing). Each
-      // gives the one-worker model.
+      // and by the worker's own rule (four or more cores). Each gives the one-worker model.
       const km = await page.evaluate(async () => {
         const { startWorker } = await import('./js/wasm.js');
         const w = startWorker();
@@ -220,17 +219,20 @@ async function main() {
         });
         const pause = () => new Promise((r) => setTimeout(r, 500)); // a new helper says hello
         const one = await job({ split: false });
+        // A forced split's first job starts the helper (a worker busy in the core cannot start
+        // one) and clusters alone.
+        const first = await job({ kmeans_split: true });
         await pause();
-        const runs = { kmeans: await job({ kmeans_split: true, fit_split: false }), both: await job({ kmeans_split: true }), lost: await job({ kmeans_split: true, debug: 'kmeans-helper-silent' }) };
+        const runs = { first, kmeans: await job({ kmeans_split: true, fit_split: false }), both: await job({ kmeans_split: true }), lost: await job({ kmeans_split: true, debug: 'kmeans-helper-silent' }) };
         await pause();
-        runs.idle = await job({ page_playing: false });
-        runs.playing = await job({ page_playing: true });
+        runs.rule = await job({});
         w.terminate();
         const brief = Object.fromEntries(Object.entries(runs).map(([k, m]) => [k, { type: m.type, kmeans: m.kmeans_split ?? 'one worker', fit: m.split ?? 'one worker', same: m.model === one.model, why: m.kmeans_split_error }]));
         return { isolated: self.crossOriginIsolated, cores: navigator.hardwareConcurrency, one: one.type, runs: brief };
       });
       log('k-means split', JSON.stringify(km));
-      const want = { kmeans: ['helper', 'one worker'], both: ['helper', 'helper'], lost: ['alone', 'alone'], idle: ['helper', 'helper'], playing: km.cores >= 3 ? ['helper', 'helper'] : ['one worker', 'one worker'] };
+      // (On four or more cores the helper starts with the worker, and the first job splits too.)
+      const want = { first: km.cores >= 4 ? ['helper', 'helper'] : ['one worker', 'one worker'], kmeans: ['helper', 'one worker'], both: ['helper', 'helper'], lost: ['alone', 'alone'], rule: km.cores >= 4 ? ['helper', 'helper'] : km.cores >= 3 ? ['one worker', 'helper'] : ['one worker', 'one worker'] };
       if (!km.isolated) throw new Error('k-means split: the page is not cross-origin isolated (COOP/COEP headers)');
       for (const [k, [kmeans, fit]] of Object.entries(want)) {
         const r = km.runs[k];

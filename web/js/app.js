@@ -76,6 +76,7 @@ export class LabApp {
     this.predT = -1;
     this.divergedShown = false;
     this.hiddenPaused = false; // paused because the tab was hidden (resumes when visible)
+    this.requestExtra = null; // benchmarks: fields added to every train request
     // Retrain bookkeeping, read by the tests (reliability()).
     this.jobs = { requested: 0, coalesced: 0, leading: 0, started: 0, cancelled: 0, done: 0, failed: 0, workerLost: 0, retried: 0, maxQueued: 0 };
     this.watchdogMs = WATCHDOG_MS;
@@ -359,8 +360,8 @@ export class LabApp {
     this.jobs.started++;
     this.job = { id, cfg: { ...cfg }, retried, start: performance.now() };
     this.progress.textContent = 'retraining: starting the worker…';
-    // page_playing: on two cores the worker splits its k-means only while the page is not drawing.
-    const req = { type: 'train', id, config: trainConfig(cfg), page_playing: this.playing };
+    // requestExtra: worker-protocol fields a benchmark adds (e.g. {kmeans_split: true}).
+    const req = { type: 'train', id, config: trainConfig(cfg), ...this.requestExtra };
     if (this.debugCrashNext) { this.debugCrashNext = false; req.debug = 'crash'; }
     this.worker.postMessage(JSON.stringify(req));
     this.armWatchdog();

@@ -13,13 +13,13 @@
 //                  {"type":"memory","bytes":n}  (after each job: the worker's wasm memory, for the soak test)
 //   The search panel (search.js) sends {"type":"score","id":n,"config":{…},"trials":k} to a pool of
 //   these workers → {"type":"scored","id":n,"row":{…search row},"model":"<model JSON>"|null,"ms":t}.
-//   Train requests may also carry "page_playing" (app.js), "kmeans_split" and "fit_split" (true forces,
-//   false forbids; benchmarks and tests), "swap_spins" (benchmarks), "debug" (test hooks).
+//   Train requests may also carry "kmeans_split" and "fit_split" (true forces, false forbids;
+//   benchmarks and tests), "swap_spins" (benchmarks), "debug" (test hooks).
 // A stale job is cancelled by terminating the worker (the page starts a fresh one).
 //
 // The k-means splits with the helper (below) where the page is cross-origin isolated (the server
-// sends COOP/COEP headers, as `cargo xtask serve` does) and a core is free: three or more cores,
-// or two while the page is not playing. The helper makes the same data and runs the Lloyd passes
+// sends COOP/COEP headers, as `cargo xtask serve` does) and there are four or more cores (see
+// KMEANS_SPLIT_CORES). The helper makes the same data and runs the Lloyd passes
 // on the second half of the chunks while this worker runs the first ({type:'kmeans-part', sab});
 // after every pass the two swap their chunks' cluster counts and sums through a SharedArrayBuffer
 // and both merge them in chunk order (src/kmeans.rs kmeans_split), so the centres are the
@@ -47,9 +47,7 @@ function start(module) {
     moduleObj = module;
     // Where retrains will split, start the helper now: its start-up is then off the first job.
     // Not in a helper (it would start a helper of its own, and so on) or a search worker.
-    // (On two cores the k-means splits only while the page is not playing: the helper is
-    // started all the same, so that a paused page's first retrain splits.)
-    if (!NO_HELPER.includes(self.name) && (helperWanted({}) || kmeansSplitWanted({ page_playing: false }))) startHelper();
+    if (!NO_HELPER.includes(self.name) && (helperWanted({}) || kmeansSplitWanted({}))) startHelper();
   }
   if (!ready) ready = init(module ? { module_or_path: module } : undefined).then((w) => { wasm = w; return true; }, (e) => String(e));
   return ready;
@@ -134,14 +132,17 @@ function largeFit(config) {
 // chunks) needs cross-origin isolation for the SharedArrayBuffer (`cargo xtask serve` sends the
 // COOP/COEP headers; an embedding page without them gets the one-worker k-means).
 // "kmeans_split": true or false in a train request forces it either way.
-// On two cores it splits only while the page is not playing ("page_playing": false in the
-// request, from app.js): a playing page's drawing takes a core there (in software, without a
-// GPU), and the split was then slower (bench-split.mjs).
+// Unasked, it splits on four or more cores only: the two workers meet a hundred times a
+// k-means, so a third busy thread on their cores (the page's drawing and compositing, in
+// software without a GPU) delays every meeting. On this project's two-core machine the page's
+// own T change took 160 ms split against 40 ms in one worker, paused (bench-slider.mjs
+// SPLIT_AB=1), although a worker beside an idle page gained (bench-split.mjs).
+const KMEANS_SPLIT_CORES = 4;
 function kmeansSplitWanted(req) {
   if (req.split === false || req.kmeans_split === false || helperFails >= 3 || typeof Worker === 'undefined') return false;
   if (!self.crossOriginIsolated || typeof SharedArrayBuffer === 'undefined') return false;
   const cores = self.navigator?.hardwareConcurrency ?? 1;
-  return req.kmeans_split === true || cores >= 3 || (cores >= 2 && req.page_playing === false);
+  return req.kmeans_split === true || cores >= KMEANS_SPLIT_CORES;
 }
 
 // The swap buffer: a control block (Int32: the step each side has published, and an end flag)
@@ -210,20 +211,27 @@ function endSwaps(sab) {
 // The helper's half of a k-means split (its centres are the retrain worker's, so they are not
 // sent back) and, when asked, its half of the fit: the core's answer goes back (kmeans-done,
 // fit-parts or failed).
-async function clusterSide({ sab, request, spins }) {
+async function clusterSide({ sab, request, spins, sent }) {
+  const got = performance.timeOrigin + performance.now();
   const ok = await ready;
   const id = safeParse(request)?.id ?? 0;
   let out;
+  const swap = swapper(sab, 1, spins);
+  const t0 = performance.now();
   if (ok !== true) out = JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the wasm core did not load in the helper: ${ok}` });
   else {
     try {
-      out = handle_request_split(request, () => performance.now(), () => {}, swapper(sab, 1, spins));
+      out = handle_request_split(request, () => performance.now(), () => {}, swap);
     } catch (e) {
       out = JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the helper stopped: ${e}` });
     }
   }
   endSwaps(sab);
-  self.postMessage(out);
+  // For the benchmarks: how late the request arrived, how long the helper took, how long it
+  // waited for this side's swaps.
+  const r = safeParse(out);
+  const helper = { arrived_ms: got - sent, ms: performance.now() - t0, swap_wait_ms: swap.waited };
+  self.postMessage(r ? JSON.stringify({ ...r, helper }) : out);
 }
 
 function helperStarted() {
@@ -293,7 +301,7 @@ async function trainSplit(req, progress, { kmeans, fit }) {
     // With the fit split, the helper's answer is its half of the fit (or why it failed).
     // Test hook: a helper that never takes its side (this worker waits SWAP_WAIT_MS at its first
     // swap, then clusters alone).
-    const message = req.debug === 'kmeans-helper-silent' ? null : { type: 'kmeans-part', sab, spins, request: part };
+    const message = req.debug === 'kmeans-helper-silent' ? null : { type: 'kmeans-part', sab, spins, request: part, sent: performance.timeOrigin + performance.now() };
     theirs = h.ask({ id: req.id, message, answer: fit });
   } else {
     h.worker.postMessage(JSON.stringify({ type: 'prepare', id: req.id, config: req.config }));
@@ -337,7 +345,7 @@ async function trainSplit(req, progress, { kmeans, fit }) {
   const out = handle_request(JSON.stringify({ type: 'fit-finish', id: req.id, parts }), clock, progress);
   // Say who lifted the second half of the chunks ("helper", or "alone" when this worker did).
   const reply = safeParse(out);
-  return reply ? JSON.stringify({ ...reply, ...swaps, split: parts ? 'helper' : 'alone' }) : out;
+  return reply ? JSON.stringify({ ...reply, ...swaps, split: parts ? 'helper' : 'alone', ...(got?.helper ? { helper: got.helper } : {}) }) : out;
 }
 
 self.postMessage(JSON.stringify({ type: 'hello' }));
