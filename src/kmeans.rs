@@ -863,15 +863,46 @@ fn block_sum(w: &[f64]) -> f64 {
 
 /// k-means++ seeding: first centre uniform, then each with probability ∝ D². The pick walks
 /// the block sums to the block where the running total reaches the target, then that block's
-/// weights one by one.
-fn seed_pp<const D: usize>(data: &[f64], d: usize, k: usize, rng: &mut MatlabRng, isa: Isa) -> Vec<f64> {
+/// weights one by one ([`walk`]).
+///
+/// Split over two workers (`split`, see [`kmeans_split`]), each side keeps the weights of its
+/// rows `own` only (a multiple of the block size from the start, so the blocks are the
+/// one-worker blocks): the sides swap their block sums, and the side that holds the target's
+/// block walks it and tells the other the pick (if the walk runs off its rows, the next side
+/// goes on from there). Every centre is the one-worker centre.
+fn seed_pp<const D: usize>(
+    data: &[f64],
+    d: usize,
+    k: usize,
+    rng: &mut MatlabRng,
+    isa: Isa,
+    own: std::ops::Range<usize>,
+    mut split: Option<(&mut Split, usize)>,
+) -> Result<Vec<f64>, String> {
     let n = data.len() / d;
+    let (lo, hi) = (own.start, own.end);
     let mut centers = Vec::with_capacity(k * d);
     let first = rng.index(n);
     centers.extend_from_slice(&data[first * d..(first + 1) * d]);
     let mut d2 = vec![f64::INFINITY; n];
-    let mut sums = seed_update::<D>(data, d, &centers[..d], &mut d2, isa);
+    let mut mine = seed_update::<D>(&data[lo * d..hi * d], d, &centers[..d], &mut d2[lo..hi], isa);
     for _ in 1..k {
+        // Every block's sum, in block order.
+        let sums = match split.as_mut() {
+            None => std::mem::take(&mut mine),
+            Some((s, at)) => {
+                let theirs = s.partner.swap(&mine)?;
+                let want = if s.side == 0 { (n - *at).div_ceil(SEED_BLOCK) } else { *at / SEED_BLOCK };
+                if theirs.len() != want || theirs.iter().any(|v| !v.is_finite()) {
+                    return Err(format!("k-means split: the other side sent {} block sums, not {want}", theirs.len()));
+                }
+                if s.side == 0 {
+                    [std::mem::take(&mut mine), theirs].concat()
+                } else {
+                    [theirs, std::mem::take(&mut mine)].concat()
+                }
+            }
+        };
         let total: f64 = sums.iter().sum();
         let pick = if total > 0.0 {
             let target = rng.rand() * total;
@@ -881,24 +912,69 @@ fn seed_pp<const D: usize>(data: &[f64], d: usize, k: usize, rng: &mut MatlabRng
                 acc += sums[b];
                 b += 1;
             }
-            let mut pick = n - 1;
-            for (i, &w) in d2.iter().enumerate().skip(b * SEED_BLOCK) {
-                acc += w;
-                if acc >= target && w > 0.0 {
-                    pick = i;
-                    break;
-                }
+            let start = b * SEED_BLOCK;
+            match split.as_mut() {
+                None => walk(&d2, start..n, acc, target).unwrap_or(n - 1),
+                Some((s, at)) => pick_split(&d2, (lo, hi), *at, n, start, acc, target, s)?,
             }
-            pick
         } else {
             rng.index(n) // all points coincide with a centre already
         };
         let c = data[pick * d..(pick + 1) * d].to_vec();
-        sums = seed_update::<D>(data, d, &c, &mut d2, isa);
+        mine = seed_update::<D>(&data[lo * d..hi * d], d, &c, &mut d2[lo..hi], isa);
         centers.extend_from_slice(&c);
     }
     let _ = D;
-    centers
+    Ok(centers)
+}
+
+/// The first index i in `rows` at which the running total `acc` + D²[rows.start..=i] reaches
+/// `target` on a positive weight; Err(the running total at the end) if there is none.
+fn walk(d2: &[f64], rows: std::ops::Range<usize>, mut acc: f64, target: f64) -> Result<usize, f64> {
+    for (i, &w) in d2[rows.clone()].iter().enumerate() {
+        acc += w;
+        if acc >= target && w > 0.0 {
+            return Ok(rows.start + i);
+        }
+    }
+    Err(acc)
+}
+
+/// [`seed_pp`]'s pick from row `start` on when the weights are split at row `at` (side 0 holds
+/// rows 0..at, side 1 at..n; this side `lo..hi`): the side holding `start` walks, and both get
+/// its answer; if side 0's walk runs off its rows, side 1 goes on from `at`.
+#[allow(clippy::too_many_arguments)]
+fn pick_split(d2: &[f64], (lo, hi): (usize, usize), at: usize, n: usize, start: usize, acc: f64, target: f64, s: &mut Split) -> Result<usize, String> {
+    let mut exchange = |mine: [f64; 2], owner: usize| -> Result<[f64; 2], String> {
+        let theirs = s.partner.swap(&mine)?;
+        let &[a, b] = &theirs[..] else {
+            return Err(format!("k-means split: the other side sent {} values for a k-means++ pick, not 2", theirs.len()));
+        };
+        let said = if s.side == owner { mine } else { [a, b] };
+        // Found: an index on the owner's rows; not found: a finite running total.
+        let (rows_lo, rows_hi) = if owner == 0 { (0, at) } else { (at, n) };
+        let ok = (said[0] == 1.0 && said[1] >= rows_lo as f64 && said[1] < rows_hi as f64 && said[1].fract() == 0.0) || (said[0] == 0.0 && said[1].is_finite());
+        if !ok {
+            return Err("k-means split: the other side named an impossible k-means++ pick".into());
+        }
+        Ok(said)
+    };
+    let answer = |r: Result<usize, f64>| match r {
+        Ok(i) => [1.0, i as f64],
+        Err(acc) => [0.0, acc],
+    };
+    let owner = usize::from(start >= at);
+    let mine = if s.side == owner { answer(walk(d2, start..hi, acc, target)) } else { [-1.0, 0.0] };
+    let said = exchange(mine, owner)?;
+    if said[0] == 1.0 {
+        return Ok(said[1] as usize);
+    }
+    if owner == 1 {
+        return Ok(n - 1); // the walk ran off the last row, as one worker's does
+    }
+    // Side 0's walk ran off its rows: side 1 goes on from `at` with side 0's running total.
+    let mine = if s.side == 1 { answer(walk(d2, lo..hi, said[1], target).or(Ok::<usize, f64>(n - 1))) } else { [-1.0, 0.0] };
+    Ok(exchange(mine, 1)?[1] as usize)
 }
 
 const UNASSIGNED: u32 = u32::MAX;
@@ -1308,7 +1384,6 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
         return Err("k-means: the data contain NaN or infinite values".into());
     }
     let hamerly = cfg.assignment == Assignment::Hamerly;
-    let mut centers = seed_pp::<D>(data, d, k, rng, isa);
     let mut chunks = (0..n.div_ceil(CHUNK)).map(|c| Chunk::new(CHUNK.min(n - c * CHUNK), k, d)).collect::<Vec<_>>();
     // The chunks this side passes over: all of them, or its half of a split.
     let n_chunks = chunks.len();
@@ -1322,6 +1397,8 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
         Some(s) if s.side == 0 => 0..half,
         Some(_) => half..n_chunks,
     };
+    let own_rows = own.start * CHUNK..(own.end * CHUNK).min(n);
+    let mut centers = seed_pp::<D>(data, d, k, rng, isa, own_rows, split.as_mut().map(|s| (&mut **s, half * CHUNK)))?;
     let (mut drift, mut drift_max) = (vec![0.0f64; k], 0.0f64);
     let (mut horizon, mut g_last) = (f64::NEG_INFINITY, 0.0f64);
     let mut full_search = true;
@@ -1480,15 +1557,16 @@ pub struct Split<'a> {
     pub partner: &'a mut dyn Partner,
 }
 
-/// [`kmeans`] split over two workers that hold the same data and the same RNG state: both
-/// seed (k-means++ picks its centres one after another; both sides making the same picks costs
-/// no meetings, 12–18 % of the one-worker k-means natively at N = 50 000–200 000) and each
-/// runs the Lloyd passes on its half of the chunks. After every pass the sides swap their chunks' cluster counts and sums and both merge
-/// all chunks in chunk order, as [`kmeans`] does, so each side returns the one-worker result bit
-/// for bit (`tests/kmeans_equivalence.rs`). An empty cluster's farthest point is found the
-/// same way (each side scans its chunks, the earlier index wins ties). One swap an iteration:
-/// in the page, through a SharedArrayBuffer (web/js/worker.js). With fewer than two chunks
-/// (n ≤ 2048) both sides cluster everything alone and never swap.
+/// [`kmeans`] split over two workers that hold the same data and the same RNG state. Each
+/// side keeps the k-means++ weights and runs the Lloyd passes for its half of the chunks. For
+/// each k-means++ pick the sides swap their block sums, and the side holding the target walks
+/// to the pick and tells the other ([`seed_pp`]): two swaps a centre. After every Lloyd pass
+/// they swap their chunks' cluster counts and sums, and both merge all chunks in chunk order,
+/// as [`kmeans`] does. So each side returns the one-worker result bit for bit
+/// (`tests/kmeans_equivalence.rs`). An empty cluster's farthest point is found the same way
+/// (each side scans its chunks; the earlier index wins a tie). In the page the swaps go
+/// through a SharedArrayBuffer (web/js/worker.js). With fewer than two chunks (n ≤ 2048) both
+/// sides cluster everything alone and never swap.
 pub fn kmeans_split(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng, split: &mut Split) -> Result<KMeansResult, String> {
     if split.side > 1 {
         return Err(format!("k-means split: side {} (allowed: 0, 1)", split.side));
@@ -1560,10 +1638,51 @@ pub(crate) fn check_scans(isa: Isa) -> Result<(), String> {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
     #[test]
     fn every_build_of_the_scans_follows_their_definitions() {
         for isa in super::Isa::available() {
             super::check_scans(isa).unwrap();
+        }
+    }
+
+    struct Ends(std::sync::mpsc::Sender<Vec<f64>>, std::sync::mpsc::Receiver<Vec<f64>>);
+
+    impl Partner for Ends {
+        fn swap(&mut self, mine: &[f64]) -> Result<Vec<f64>, String> {
+            self.0.send(mine.to_vec()).map_err(|e| e.to_string())?;
+            self.1.recv().map_err(|e| e.to_string())
+        }
+    }
+
+    #[test]
+    fn a_split_pick_is_the_one_worker_pick_where_the_walk_runs_off_a_side() {
+        // k-means++ picks by walking the weights from the target's block on; split at row
+        // `at`, each side holds its rows' weights only. Targets inside side 0, past its rows
+        // (side 1 goes on), inside side 1, past the last row (n − 1, as one worker), and zero
+        // weights where the running total reaches the target (skipped).
+        let (n, at) = (6000, 4096);
+        let d2: Vec<f64> = (0..n).map(|i| if (4090..4110).contains(&i) { 0.0 } else { 1.0 + (i % 7) as f64 }).collect();
+        let total: f64 = d2.iter().sum();
+        let before_at: f64 = d2[..at].iter().sum();
+        for (start, target) in [(0, 100.5), (1024, before_at - 3.0), (2048, before_at + 0.5), (3072, before_at + 40.0), (4096, 57.0), (5120, total * 2.0), (0, before_at - 0.5)] {
+            let acc = 3.25; // the running total of the blocks before `start` (any value will do)
+            let one = walk(&d2, start..n, acc, target).unwrap_or(n - 1);
+            let (tx0, rx1) = std::sync::mpsc::channel();
+            let (tx1, rx0) = std::sync::mpsc::channel();
+            let got: Vec<usize> = std::thread::scope(|sc| {
+                let sides = [(0, 0..at, Ends(tx0, rx0)), (1, at..n, Ends(tx1, rx1))].map(|(side, rows, mut end)| {
+                    let mut mine = vec![f64::NAN; n];
+                    mine[rows.clone()].copy_from_slice(&d2[rows.clone()]);
+                    sc.spawn(move || {
+                        let mut s = Split { side, partner: &mut end };
+                        pick_split(&mine, (rows.start, rows.end), at, n, start, acc, target, &mut s).unwrap()
+                    })
+                });
+                sides.map(|h| h.join().unwrap()).to_vec()
+            });
+            assert_eq!(got, vec![one, one], "start {start}, target {target}");
         }
     }
 }

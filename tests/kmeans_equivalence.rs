@@ -179,8 +179,14 @@ fn a_split_over_two_workers_gives_the_one_worker_centres() {
         let [(a, swaps), (b, _)] = split_run(&v, d, k, seed, usize::MAX);
         assert_eq!(a.unwrap(), one, "side 0, n = {n}, d = {d}, k = {k}");
         assert_eq!(b.unwrap(), one, "side 1, n = {n}, d = {d}, k = {k}");
-        let expected = if n > 2048 { one.iterations } else { 0 };
-        assert_eq!(swaps, expected, "one swap a pass, n = {n}");
+        // One swap a pass, and for each k-means++ pick after the first two (the block sums, then
+        // the pick; a third when a walk runs off side 0's rows).
+        if n > 2048 {
+            let least = one.iterations + 2 * (k - 1);
+            assert!((least..=least + k - 1).contains(&swaps), "{swaps} swaps, n = {n}, k = {k}");
+        } else {
+            assert_eq!(swaps, 0, "one chunk: no swaps");
+        }
     }
     // The paper's clustering input (walls-spring next states, N = 50 000, M = 9).
     use cck_lab::pipeline::{training_data, TrainConfig};

@@ -19,9 +19,10 @@
 //
 // The k-means splits with the helper (below) where the page is cross-origin isolated (the server
 // sends COOP/COEP headers, as `cargo xtask serve` does) and there are four or more cores (see
-// KMEANS_SPLIT_CORES). The helper makes the same data and runs the Lloyd passes
-// on the second half of the chunks while this worker runs the first ({type:'kmeans-part', sab});
-// after every pass the two swap their chunks' cluster counts and sums through a SharedArrayBuffer
+// KMEANS_SPLIT_CORES). The helper makes the same data and runs the k-means++ seeding and the
+// Lloyd passes for the second half of the chunks while this worker does the first
+// ({type:'kmeans-part', sab}); they swap block sums and picks for each k-means++ centre, and
+// after every pass their chunks' cluster counts and sums, through a SharedArrayBuffer
 // and both merge them in chunk order (src/kmeans.rs kmeans_split), so the centres are the
 // one-worker centres bit for bit. The helper then lifts half of the fit's chunks at once (it has
 // the data and the same centres) and this worker merges them as below. A helper that does not
