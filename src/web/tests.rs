@@ -352,7 +352,7 @@ fn a_failed_kmeans_split_clusters_alone_and_gives_the_same_model() {
         assert_eq!(out["type"], "trained", "{out}");
         assert_eq!(out["kmeans_split"], "alone", "{out}");
         let why = out["kmeans_split_error"].as_str().unwrap();
-        assert!(why.contains(if how == "gone" { "did not answer" } else { "sent 3 values" }), "{why}");
+        assert!(why.contains(if how == "gone" { "did not answer" } else { "the other side sent 3" }), "{why}");
         assert_eq!(model(&out), model(&whole), "partner {how}");
         // With the fit split as well, the worker learns of the failure before it waits for
         // the helper's half of the fit.
