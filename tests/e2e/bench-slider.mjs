@@ -46,62 +46,52 @@ try {
       `${med(rows.map((r) => r.latency)).toFixed(0)} ms from the last input to the final value's model (medians of ${REPS}; ` +
       `jobs cancelled so far: ${rows[rows.length - 1].cancelled})`);
   }
-  // SPLIT_AB=1: one T or ε change after a quiet spell with the k-means (and then the fit) split
-  // with the worker's helper, forced (kmeans_split: true), against one worker (kmeans_split:
-  // false), alternating; then the rest is skipped.
+  // One change after a quiet spell (a click on the track, an arrow key): the time until its
+  // model is in place. `leading: false` makes the change wait the debounce, as the page did
+  // before, by marking the spell as not quiet; `extra` is added to the page's train request.
+  const oneChange = (key, v, { leading = true, extra = null } = {}) => page.evaluate(async ({ key, v, leading, extra }) => {
+    const a = document.querySelector('cck-lab').app;
+    const settled = () => !a.busy && !a.debounce && !a.afterJob;
+    while (!settled()) await new Promise((res) => setTimeout(res, 20));
+    await new Promise((res) => setTimeout(res, 200));
+    if (!leading) a.lastRequest = performance.now() + 1000;
+    a.requestExtra = extra;
+    const want = key === 'tau' ? 'tau' : 'epsilon';
+    const t0 = performance.now();
+    const input = a.inputs[key].input;
+    input.value = String(v);
+    input.dispatchEvent(new Event('input', { bubbles: true }));
+    while (!(settled() && JSON.parse(a.lab.model_info())[want] === v)) await new Promise((res) => setTimeout(res, 2));
+    a.requestExtra = null;
+    return performance.now() - t0;
+  }, { key, v, leading, extra });
+  const summary = (v) => {
+    const s = [...v].sort((x, y) => x - y);
+    return `${s[(s.length - 1) >> 1].toFixed(0)} ms to its model (median of ${s.length}; ${s[0].toFixed(0)}–${s[s.length - 1].toFixed(0)})`;
+  };
+  // SPLIT_AB=1: one T or ε change with the k-means (and then the fit) split with the worker's
+  // helper, forced (kmeans_split: true), against one worker (kmeans_split: false), alternating,
+  // in place of the single changes below.
   if (process.env.SPLIT_AB === '1') {
     for (const key of ['tau', 'dilation']) {
       const rows = { split: [], one: [] };
       for (let r = 0; r < 4 * REPS; r++) {
         const way = r % 2 ? 'one' : 'split';
-        rows[way].push(await page.evaluate(async ({ key, v, way }) => {
-          const a = document.querySelector('cck-lab').app;
-          const settled = () => !a.busy && !a.debounce && !a.afterJob;
-          while (!settled()) await new Promise((res) => setTimeout(res, 20));
-          await new Promise((res) => setTimeout(res, 200));
-          a.requestExtra = { kmeans_split: way === 'split' };
-          const want = key === 'tau' ? 'tau' : 'epsilon';
-          const t0 = performance.now();
-          const input = a.inputs[key].input;
-          input.value = String(v);
-          input.dispatchEvent(new Event('input', { bubbles: true }));
-          while (!(settled() && JSON.parse(a.lab.model_info())[want] === v)) await new Promise((res) => setTimeout(res, 2));
-          a.requestExtra = null;
-          return performance.now() - t0;
-        }, { key, v: key === 'tau' ? [2.5, 2.5, 2, 2][r % 4] : [1.2, 1.2, 1.1, 1.1][r % 4], way }));
+        const v = key === 'tau' ? [2.5, 2.5, 2, 2][r % 4] : [1.2, 1.2, 1.1, 1.1][r % 4];
+        rows[way].push(await oneChange(key, v, { extra: { kmeans_split: way === 'split' } }));
       }
       for (const [way, v] of Object.entries(rows)) {
-        const s = [...v].sort((x, y) => x - y);
-        console.log(`${key}, one change, ${way === 'split' ? 'k-means and fit split with the helper (forced)' : 'one worker'}: ${s[(s.length - 1) >> 1].toFixed(0)} ms to its model (median of ${s.length}; ${s[0].toFixed(0)}–${s[s.length - 1].toFixed(0)})`);
+        console.log(`${key}, one change, ${way === 'split' ? 'k-means and fit split with the helper (forced)' : 'one worker'}: ${summary(v)}`);
       }
     }
-    process.exit(0);
-  }
-  // One change after a quiet spell (a click on the track, an arrow key): the time until its
-  // model is in place, started at once and, beside it, as the page did before (the change waits
-  // the debounce), forced by marking the spell as not quiet.
-  for (const [key, values] of [['tau', [2.5, 2]], ['dilation', [1.2, 1.1]]]) {
-    for (const leading of [true, false]) {
-      const rows = [];
-      for (let r = 0; r < 2 * REPS; r++) {
-        rows.push(await page.evaluate(async ({ key, v, leading }) => {
-          const a = document.querySelector('cck-lab').app;
-          const settled = () => !a.busy && !a.debounce && !a.afterJob;
-          while (!settled()) await new Promise((res) => setTimeout(res, 20));
-          await new Promise((res) => setTimeout(res, 200));
-          if (!leading) a.lastRequest = performance.now() + 1000;
-          const want = key === 'tau' ? 'tau' : 'epsilon';
-          const t0 = performance.now();
-          const input = a.inputs[key].input;
-          input.value = String(v);
-          input.dispatchEvent(new Event('input', { bubbles: true }));
-          while (!(settled() && JSON.parse(a.lab.model_info())[want] === v)) await new Promise((res) => setTimeout(res, 2));
-          return performance.now() - t0;
-        }, { key, v: values[r % 2], leading }));
+  } else {
+    // Started at once and, beside it, after the debounce.
+    for (const [key, values] of [['tau', [2.5, 2]], ['dilation', [1.2, 1.1]]]) {
+      for (const leading of [true, false]) {
+        const rows = [];
+        for (let r = 0; r < 2 * REPS; r++) rows.push(await oneChange(key, values[r % 2], { leading }));
+        console.log(`${key}, one change ${leading ? 'started at once (leading)' : 'after the 60 ms debounce'}: ${summary(rows)}`);
       }
-      const s = [...rows].sort((x, y) => x - y);
-      console.log(`${key}, one change ${leading ? 'started at once (leading)' : 'after the 60 ms debounce'}: ` +
-        `${s[(s.length - 1) >> 1].toFixed(0)} ms to its model (median of ${rows.length}; ${s[0].toFixed(0)}–${s[s.length - 1].toFixed(0)})`);
     }
   }
 } finally {

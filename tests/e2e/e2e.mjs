@@ -175,19 +175,28 @@ async function main() {
     }
 
     if (BACKEND === 'webgpu') {
+      // The split checks' worker: a retrain worker of the page's own kind (js/wasm.js), and
+      // job(extra), a fresh retrain of a small setting (extra's fields added) that resolves with
+      // the reply.
+      await page.evaluate(() => {
+        window.cckSplitJobs = async () => {
+          const { startWorker } = await import('./js/wasm.js');
+          const w = startWorker();
+          let id = 0;
+          const job = (extra) => new Promise((resolve) => {
+            const my = ++id;
+            w.onmessage = (ev) => { const m = JSON.parse(ev.data); if ((m.type === 'trained' || m.type === 'failed') && m.id === my) resolve(m); };
+            w.postMessage(JSON.stringify({ type: 'train', id: my, fresh: true, config: { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 12000, seed: 2, method: 'cck' }, ...extra }));
+          });
+          return { job, w };
+        };
+      });
       // The retrain worker's fit split with a helper worker (web/js/worker.js): forced on (this
       // machine has too few cores for the page to split by itself), with a helper that answers
       // and one that is lost mid-job (the worker waits a second, then lifts its chunks itself); each
       // gives the one-worker model.
       const split = await page.evaluate(async () => {
-        const { startWorker } = await import('./js/wasm.js');
-        const w = startWorker();
-        let id = 0;
-        const job = (extra) => new Promise((resolve) => {
-          const my = ++id;
-          w.onmessage = (ev) => { const m = JSON.parse(ev.data); if ((m.type === 'trained' || m.type === 'failed') && m.id === my) resolve(m); };
-          w.postMessage(JSON.stringify({ type: 'train', id: my, fresh: true, config: { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 12000, seed: 2, method: 'cck' }, ...extra }));
-        });
+        const { job, w } = await window.cckSplitJobs();
         const one = await job({ split: false });
         const two = await job({ split: true });
         const crashed = await job({ split: true, debug: 'helper-lost' });
@@ -209,14 +218,7 @@ async function main() {
       // with a helper that never takes its side (the worker waits 2 s, then clusters alone);
       // and by the worker's own rule (four or more cores). Each gives the one-worker model.
       const km = await page.evaluate(async () => {
-        const { startWorker } = await import('./js/wasm.js');
-        const w = startWorker();
-        let id = 0;
-        const job = (extra) => new Promise((resolve) => {
-          const my = ++id;
-          w.onmessage = (ev) => { const m = JSON.parse(ev.data); if ((m.type === 'trained' || m.type === 'failed') && m.id === my) resolve(m); };
-          w.postMessage(JSON.stringify({ type: 'train', id: my, fresh: true, config: { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 12000, seed: 2, method: 'cck' }, ...extra }));
-        });
+        const { job, w } = await window.cckSplitJobs();
         const pause = () => new Promise((r) => setTimeout(r, 500)); // a new helper says hello
         const one = await job({ split: false });
         // A forced split's first job starts the helper (a worker busy in the core cannot start
