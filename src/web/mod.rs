@@ -329,16 +329,7 @@ pub fn handle_request_split_with(
             // does with the same split point (`fit-split`'s lo).
             let pairs = r.pairs().expect("cluster_side keeps the data");
             let chunks = crate::fit::chunk_count(pairs);
-            match crate::pipeline::observables_for(&cfg, pairs, &km) {
-                Ok((obs, _)) => {
-                    let parts: Vec<Vec<f64>> = crate::fit::accumulate_part(&obs, pairs, cfg.method == FitMethod::Dmdc, chunks.div_ceil(2)..chunks)
-                        .iter_mut()
-                        .map(crate::fit::StreamQr::to_flat)
-                        .collect();
-                    json!({"type": "fit-parts", "id": req.id, "parts": parts}).to_string()
-                }
-                Err(e) => fail(req.id, "fit", e.to_string()),
-            }
+            fit_parts_reply(req.id, &cfg, pairs, &km, chunks.div_ceil(2)..chunks)
         });
     }
     if req.kind == "fit-part" {
@@ -355,16 +346,7 @@ pub fn handle_request_split_with(
             if rows.len() != cfg.observables || d != d_want || rows.iter().any(|c| c.len() != d) || hi > crate::fit::chunk_count(pairs) || lo > hi {
                 return fail(req.id, "config", "a fit-part request with malformed centres or chunk range".into());
             }
-            match crate::pipeline::observables_for(&cfg, pairs, &km) {
-                Ok((obs, _)) => {
-                    let parts: Vec<Vec<f64>> = crate::fit::accumulate_part(&obs, pairs, cfg.method == FitMethod::Dmdc, lo..hi)
-                        .iter_mut()
-                        .map(crate::fit::StreamQr::to_flat)
-                        .collect();
-                    json!({"type": "fit-parts", "id": req.id, "parts": parts}).to_string()
-                }
-                Err(e) => fail(req.id, "fit", e.to_string()),
-            }
+            fit_parts_reply(req.id, &cfg, pairs, &km, lo..hi)
         });
     }
     let mut prog = |s: Stage| progress(stage_name(s));
@@ -410,6 +392,21 @@ pub fn handle_request_split_with(
     match result {
         Ok((t, split)) => trained_reply(req.id, Ok(t), split),
         Err(e) => trained_reply(req.id, Err(e), None),
+    }
+}
+
+/// A helper's half of a split fit: the regression of chunks `range` of `pairs` with the
+/// observables of centres `km`, as `{"type":"fit-parts","id":n,"parts":[…]}` (or `failed`).
+fn fit_parts_reply(id: u64, cfg: &TrainConfig, pairs: &crate::data::Pairs, km: &crate::kmeans::KMeansResult, range: std::ops::Range<usize>) -> String {
+    match crate::pipeline::observables_for(cfg, pairs, km) {
+        Ok((obs, _)) => {
+            let parts: Vec<Vec<f64>> = crate::fit::accumulate_part(&obs, pairs, cfg.method == FitMethod::Dmdc, range)
+                .iter_mut()
+                .map(crate::fit::StreamQr::to_flat)
+                .collect();
+            json!({"type": "fit-parts", "id": id, "parts": parts}).to_string()
+        }
+        Err(e) => json!({"type": "failed", "id": id, "stage": "fit", "message": e.to_string()}).to_string(),
     }
 }
 

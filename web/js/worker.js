@@ -129,15 +129,15 @@ function largeFit(config) {
   return Number.isFinite(n) && Number.isFinite(m) && n * (5 + m) ** 2 >= LARGE_FIT;
 }
 
-// A k-means split (its Lloyd passes over two workers, the helper taking the second half of the
-// chunks) needs cross-origin isolation for the SharedArrayBuffer (`cargo xtask serve` sends the
+// A k-means split (its seeding and Lloyd passes over two workers, the helper taking the second
+// half of the chunks) needs cross-origin isolation for the SharedArrayBuffer (`cargo xtask serve` sends the
 // COOP/COEP headers; an embedding page without them gets the one-worker k-means).
 // "kmeans_split": true or false in a train request forces it either way.
-// Unasked, it splits on four or more cores only: the two workers meet a hundred times a
-// k-means, so a third busy thread on their cores (the page's drawing and compositing, in
-// software without a GPU) delays every meeting. On this project's two-core machine the page's
-// own T change took 160 ms split against 40 ms in one worker, paused (bench-slider.mjs
-// SPLIT_AB=1), although a worker beside an idle page gained (bench-split.mjs).
+// Unasked, it splits on four or more cores only: the two workers meet over a hundred times a
+// k-means, so a third busy thread on their cores delays every meeting. On this project's
+// two-core machine (no GPU) the page's own T change took 121–160 ms split against 40–43 ms in
+// one worker, paused (bench-slider.mjs SPLIT_AB=1), although a worker beside an idle page
+// gained (bench-split.mjs); which thread got in the way was not pinned down.
 const KMEANS_SPLIT_CORES = 4;
 function kmeansSplitWanted(req) {
   if (req.split === false || req.kmeans_split === false || helperFails >= 3 || typeof Worker === 'undefined') return false;
@@ -150,7 +150,7 @@ function kmeansSplitWanted(req) {
 // and four slots (two per side, used alternately by step, so a side never overwrites values
 // the other may still be reading), each a length and up to `cap` values: one move count and,
 // per chunk of 2048 clustered samples on a side, M counts and 5·M sums (DMDc clusters two
-// sets of samples).
+// sets of samples); the seeding's block sums and picks are smaller.
 const SWAP_WAIT_MS = 2000;
 const SWAP_SPINS = 4000;
 function swapBuffer(config) {
@@ -284,8 +284,9 @@ function dropHelper() {
 }
 
 // One retrain split with the helper. With `kmeans`, the helper makes the same data and runs
-// the other half of the k-means' Lloyd passes beside this worker (the two swap their chunks'
-// cluster sums through a SharedArrayBuffer once a pass). With `fit`, the helper makes the data
+// the other half of the k-means beside this worker (the two swap block sums and picks for
+// each k-means++ centre and their chunks' cluster sums after each pass, through a
+// SharedArrayBuffer). With `fit`, the helper makes the data
 // (or keeps them from its k-means half) and, given the centres, lifts half of the fit's
 // chunks; merged here in chunk order. Either way the model is the one-worker model, bit for bit.
 async function trainSplit(req, progress, { kmeans, fit }) {
