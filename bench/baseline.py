@@ -3,7 +3,8 @@
 
 Same settings and same stages as cck-lab's `benches/pipeline.rs`: passive one-step pairs of the
 walls-spring cart-pole (T = 2, N = 50 000), k-means++ centres on the next states (M = 9,
-scikit-learn KMeans, one init, at most 100 Lloyd iterations), the authors' lift
+scikit-learn KMeans, one init, Lloyd iterations until no assignment changes, at most 100: the
+stopping rule of MATLAB's kmeans, which the authors used, and of cck-lab), the authors' lift
 exp(-||v - c|| / eps^2), least squares for A (numpy lstsq), B analytic, the DARE by
 scipy.linalg.solve_discrete_are, and 100 closed-loop trials of 12 s vectorised over trials.
 
@@ -11,7 +12,12 @@ Prints one JSON object with the median time (ms) of each stage over --repeat run
 fraction of trials whose full-state MSE over the last second ends below 1 (a correctness check
 that the baseline is a working pipeline, not only a timing loop).
 
-    python3 bench/baseline.py [--samples 50000] [--observables 9] [--repeat 5]
+    python3 bench/baseline.py [--samples 50000] [--observables 9] [--repeat 5] [--kmeans-tol 0]
+
+scikit-learn's own default tolerance (--kmeans-tol 1e-4) also stops once the centres move little:
+at the paper's settings after about 21 iterations instead of 100, less work than the method asks
+for, so it is not the default here. `cargo xtask bench-baseline` installs numpy, scipy and
+scikit-learn in a virtual environment and runs this beside cck-lab's criterion benches.
 """
 
 import argparse
@@ -20,6 +26,7 @@ import time
 
 import numpy as np
 import scipy.linalg
+import sklearn
 from sklearn.cluster import KMeans
 
 DT = 0.01
@@ -51,13 +58,14 @@ def lift(z, centers, eps):
     return np.hstack([z, np.exp(-d / eps**2)])
 
 
-def pipeline(n, m, eps, tau, seed):
+def pipeline(n, m, eps, tau, seed, tol):
     t = {}
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     x_t, x_tp1 = data(n, tau, rng)
     t1 = time.perf_counter()
-    centers = KMeans(n_clusters=m, init="k-means++", n_init=1, max_iter=100, algorithm="lloyd", random_state=seed).fit(x_tp1).cluster_centers_
+    km = KMeans(n_clusters=m, init="k-means++", n_init=1, max_iter=100, algorithm="lloyd", random_state=seed, tol=tol).fit(x_tp1)
+    centers = km.cluster_centers_
     t2 = time.perf_counter()
     y0, y1 = lift(x_t, centers, eps), lift(x_tp1, centers, eps)
     a = np.linalg.lstsq(y0, y1, rcond=None)[0].T
@@ -69,7 +77,7 @@ def pipeline(n, m, eps, tau, seed):
     s = scipy.linalg.solve_discrete_are(a, b, q, r)
     k = np.linalg.solve(r + b.T @ s @ b, b.T @ s @ a)
     t4 = time.perf_counter()
-    t.update(data_ms=1e3 * (t1 - t0), kmeans_ms=1e3 * (t2 - t1), fit_ms=1e3 * (t3 - t2), dare_ms=1e3 * (t4 - t3), retrain_ms=1e3 * (t4 - t0))
+    t.update(data_ms=1e3 * (t1 - t0), kmeans_ms=1e3 * (t2 - t1), fit_ms=1e3 * (t3 - t2), dare_ms=1e3 * (t4 - t3), retrain_ms=1e3 * (t4 - t0), kmeans_iterations=km.n_iter_)
     return t, centers, k
 
 
@@ -95,17 +103,18 @@ def main():
     p.add_argument("--tau", type=float, default=2.0)
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--trials", type=int, default=100)
+    p.add_argument("--kmeans-tol", type=float, default=0.0, help="KMeans tol: 0 = until no assignment changes (the method's rule); scikit-learn's default is 1e-4")
     a = p.parse_args()
     runs = []
     for rep in range(a.repeat):
-        t, centers, k = pipeline(a.samples, a.observables, a.dilation, a.tau, seed=rep + 1)
+        t, centers, k = pipeline(a.samples, a.observables, a.dilation, a.tau, seed=rep + 1, tol=a.kmeans_tol)
         t0 = time.perf_counter()
         ok = closed_loop(centers, k, a.dilation, a.tau, a.trials, 1200, seed=rep)
         t["closed_loop_ms"] = 1e3 * (time.perf_counter() - t0)
         t["success"] = ok
         runs.append(t)
     med = {key: float(np.median([r[key] for r in runs])) for key in runs[0]}
-    med.update(samples=a.samples, observables=a.observables, repeat=a.repeat, numpy=np.__version__, scipy=scipy.__version__)
+    med.update(samples=a.samples, observables=a.observables, repeat=a.repeat, kmeans_tol=a.kmeans_tol, numpy=np.__version__, scipy=scipy.__version__, sklearn=sklearn.__version__)
     print(json.dumps(med, indent=1))
 
 

@@ -75,9 +75,11 @@ try {
   if (process.env.SPLIT_AB === '1') {
     for (const key of ['tau', 'dilation']) {
       const rows = { split: [], one: [] };
+      // Every run a real change (a value equal to the current one retrains nothing new), and
+      // each way in both directions: split up, one down, one up, split down.
       for (let r = 0; r < 4 * REPS; r++) {
-        const way = r % 2 ? 'one' : 'split';
-        const v = key === 'tau' ? [2.5, 2.5, 2, 2][r % 4] : [1.2, 1.2, 1.1, 1.1][r % 4];
+        const way = ['split', 'one', 'one', 'split'][r % 4];
+        const v = key === 'tau' ? [2.5, 2, 2.5, 2][r % 4] : [1.2, 1.1, 1.2, 1.1][r % 4];
         rows[way].push(await oneChange(key, v, { extra: { kmeans_split: way === 'split' } }));
       }
       for (const [way, v] of Object.entries(rows)) {

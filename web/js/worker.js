@@ -135,9 +135,10 @@ function largeFit(config) {
 // "kmeans_split": true or false in a train request forces it either way.
 // Unasked, it splits on four or more cores only: the two workers meet over a hundred times a
 // k-means, so a third busy thread on their cores delays every meeting. On this project's
-// two-core machine (no GPU) the page's own T change took 121–160 ms split against 40–43 ms in
-// one worker, paused (bench-slider.mjs SPLIT_AB=1), although a worker beside an idle page
-// gained (bench-split.mjs); which thread got in the way was not pinned down.
+// two-core machine (no GPU) a worker beside an idle page gained (bench-split.mjs: 34–38 ms
+// against 53 ms), but the page's own T change did not (bench-slider.mjs SPLIT_AB=1: 79–92 ms
+// split against 77–81 ms): the browser's software rasteriser repaints the page's text on the
+// same two cores meanwhile (README, tenth session).
 const KMEANS_SPLIT_CORES = 4;
 function kmeansSplitWanted(req) {
   if (req.split === false || req.kmeans_split === false || helperFails >= 3 || typeof Worker === 'undefined') return false;

@@ -5,12 +5,15 @@
 //! - `cargo xtask serve` — builds the browser app and serves it on http://127.0.0.1:$PORT.
 //! - `cargo xtask fuzz [SECONDS]` — every fuzz target for SECONDS each (default 60).
 //! - `cargo xtask bench-web` — the browser benchmarks (worker stage times, idle page, slider).
+//! - `cargo xtask bench-baseline` — the native stage benches beside `bench/baseline.py` (numpy,
+//!   scipy, scikit-learn in a virtual environment it makes), with the speed-ups.
 //!
 //! Only std, so that the task runner itself builds in seconds.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
+mod baseline;
 mod fuzz;
 mod serve;
 mod setup;
@@ -72,7 +75,7 @@ fn test(args: &[String]) -> Result<(), String> {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | build-web | test-web | e2e | bench-web | fuzz [SECONDS]>".into()
+    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | build-web | test-web | e2e | bench-web | bench-baseline | fuzz [SECONDS]>".into()
 }
 
 fn main() -> ExitCode {
@@ -84,6 +87,7 @@ fn main() -> ExitCode {
         Some("e2e") => web::build().and_then(|()| web::e2e()),
         Some("build-web") => web::build(),
         Some("bench-web") => web::bench(),
+        Some("bench-baseline") => baseline::bench(),
         Some("fuzz") => {
             let secs = args.get(1).map(|s| s.parse::<u32>().map_err(|_| format!("cargo xtask fuzz SECONDS: '{s}' is not a whole number"))).transpose();
             secs.and_then(|s| fuzz::fuzz(s.unwrap_or(60)))

@@ -1,0 +1,131 @@
+//! `cargo xtask bench-baseline`: cck-lab's native stage times beside `bench/baseline.py` (numpy,
+//! scipy, scikit-learn) in the same run, and the speed-up of each stage. The Python packages go
+//! into a virtual environment under the target directory, pinned, so that a fresh machine gets
+//! the same baseline.
+
+use crate::{root, run, run_env};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The baseline's packages (the versions the README's figures were measured with).
+const PACKAGES: [&str; 3] = ["numpy==2.4.6", "scipy==1.17.1", "scikit-learn==1.9.1"];
+
+/// (criterion id under target/criterion, baseline.py's key, what the row is).
+const ROWS: [(&str, &str, &str); 6] = [
+    ("stages/data_50k", "data_ms", "training data (50 000 pairs)"),
+    ("stages/kmeans_hamerly_M9", "kmeans_ms", "k-means++ centres (M = 9)"),
+    ("stages/fit_cck_50k", "fit_ms", "lift + least-squares fit of A"),
+    ("stages/dare_n14", "dare_ms", "DARE and gain"),
+    ("whole/retrain_walls_spring_N50k_M9", "retrain_ms", "whole retrain"),
+    ("whole/closed_loop_100x12s_M9", "closed_loop_ms", "100 closed-loop trials of 12 s"),
+];
+
+fn target_dir() -> PathBuf {
+    match std::env::var_os("CARGO_TARGET_DIR") {
+        Some(d) if !d.is_empty() => {
+            let d = PathBuf::from(d);
+            if d.is_absolute() { d } else { root().join(d) }
+        }
+        _ => root().join("target"),
+    }
+}
+
+/// A Python with the pinned packages: target/baseline-venv, made and filled if missing.
+fn python() -> Result<PathBuf, String> {
+    let venv = target_dir().join("baseline-venv");
+    let py = venv.join("bin").join("python");
+    let ready = |py: &Path| {
+        Command::new(py)
+            .args(["-c", "import numpy, scipy, sklearn"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if ready(&py) {
+        return Ok(py);
+    }
+    let dir = venv.to_str().ok_or("the target directory's path is not UTF-8")?;
+    if run("python3", &["-m", "venv", dir]).is_err() {
+        // Debian splits venv off python3.
+        run("apt-get", &["update"])?;
+        run_env("apt-get", &["install", "-y", "python3-venv"], &[("DEBIAN_FRONTEND", "noninteractive")])?;
+        run("python3", &["-m", "venv", dir])?;
+    }
+    let pip = venv.join("bin").join("pip");
+    let mut args = vec!["install", "--quiet"];
+    args.extend(PACKAGES);
+    run(pip.to_str().unwrap(), &args)?;
+    if ready(&py) { Ok(py) } else { Err(format!("{} cannot import numpy, scipy and sklearn after pip install", py.display())) }
+}
+
+/// The first number after `"key":` in a JSON text (the two files read here are flat enough).
+fn number_after(text: &str, key: &str) -> Option<f64> {
+    let rest = &text[text.find(&format!("\"{key}\""))? + key.len() + 2..];
+    let rest = rest.trim_start().strip_prefix(':')?.trim_start();
+    let end = rest.find(|c: char| !(c.is_ascii_digit() || "+-.eE".contains(c))).unwrap_or(rest.len());
+    rest[..end].parse().ok()
+}
+
+/// Criterion's median of a benchmark, in ms.
+fn criterion_median_ms(id: &str) -> Option<f64> {
+    let path = target_dir().join("criterion").join(id).join("new").join("estimates.json");
+    let text = std::fs::read_to_string(path).ok()?;
+    let median = &text[text.find("\"median\"")?..];
+    Some(number_after(median, "point_estimate")? / 1e6)
+}
+
+fn baseline(py: &Path, one_thread: bool) -> Result<String, String> {
+    let mut cmd = Command::new(py);
+    cmd.current_dir(root()).args(["bench/baseline.py", "--repeat", "5"]);
+    if one_thread {
+        cmd.envs([("OMP_NUM_THREADS", "1"), ("OPENBLAS_NUM_THREADS", "1"), ("MKL_NUM_THREADS", "1")]);
+    }
+    eprintln!("xtask: $ {} bench/baseline.py --repeat 5{}", py.display(), if one_thread { " (one thread)" } else { "" });
+    let out = cmd.output().map_err(|e| format!("cannot start {}: {e}", py.display()))?;
+    if !out.status.success() {
+        return Err(format!("bench/baseline.py failed: {}", String::from_utf8_lossy(&out.stderr)));
+    }
+    Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+pub fn bench() -> Result<(), String> {
+    let py = python()?;
+    let filter = ROWS.iter().map(|r| r.0).collect::<Vec<_>>().join("|");
+    run("cargo", &["bench", "--bench", "pipeline", "--", &format!("^({filter})$")])?;
+    let one = baseline(&py, true)?;
+    let all = baseline(&py, false)?;
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| t.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    println!("\ncck-lab (criterion median) against bench/baseline.py (median of 5), {cpu}, {cores} cores:\n");
+    println!("| stage | cck-lab | baseline, 1 thread | baseline, default threads | speed-up (1 thread) | speed-up (default) |");
+    println!("|---|---:|---:|---:|---:|---:|");
+    for (id, key, what) in ROWS {
+        let ours = criterion_median_ms(id);
+        let (b1, b2) = (number_after(&one, key), number_after(&all, key));
+        let ms = |v: Option<f64>| v.map_or("–".into(), |v| format!("{v:.2} ms"));
+        let ratio = |b: Option<f64>| match (ours, b) {
+            (Some(o), Some(b)) if o > 0.0 => format!("{:.1}×", b / o),
+            _ => "–".into(),
+        };
+        println!("| {what} | {} | {} | {} | {} | {} |", ms(ours), ms(b1), ms(b2), ratio(b1), ratio(b2));
+    }
+    let iters = number_after(&one, "kmeans_iterations").map_or("?".into(), |v| format!("{v}"));
+    println!("\nThe baseline's k-means ran {iters} Lloyd iterations (median); cck-lab's runs until no assignment changes, at most 100.");
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::number_after;
+
+    #[test]
+    fn numbers_are_read_after_their_key() {
+        let t = r#"{"mean":{"point_estimate":1.5},"median":{"confidence_interval":{"lower_bound":2.0},"point_estimate":2.5e6,"x":3}}"#;
+        let m = &t[t.find("\"median\"").unwrap()..];
+        assert_eq!(number_after(m, "point_estimate"), Some(2.5e6));
+        assert_eq!(number_after("{\n \"kmeans_ms\": 53.7,\n \"fit_ms\": 65\n}", "fit_ms"), Some(65.0));
+        assert_eq!(number_after("{\"a\": 1}", "b"), None);
+    }
+}
