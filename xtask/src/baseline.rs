@@ -3,6 +3,7 @@
 //! into a virtual environment under the target directory, pinned, so that a fresh machine gets
 //! the same baseline.
 
+use crate::web::target_dir;
 use crate::{root, run, run_env};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -19,16 +20,6 @@ const ROWS: [(&str, &str, &str); 6] = [
     ("whole/retrain_walls_spring_N50k_M9", "retrain_ms", "whole retrain"),
     ("whole/closed_loop_100x12s_M9", "closed_loop_ms", "100 closed-loop trials of 12 s"),
 ];
-
-fn target_dir() -> PathBuf {
-    match std::env::var_os("CARGO_TARGET_DIR") {
-        Some(d) if !d.is_empty() => {
-            let d = PathBuf::from(d);
-            if d.is_absolute() { d } else { root().join(d) }
-        }
-        _ => root().join("target"),
-    }
-}
 
 /// A Python with the pinned packages: target/baseline-venv, made and filled if missing.
 fn python() -> Result<PathBuf, String> {

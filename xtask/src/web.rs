@@ -64,7 +64,7 @@ pub fn npm() -> Result<(), String> {
 }
 
 /// Cargo's target directory (CARGO_TARGET_DIR if set).
-fn target_dir() -> PathBuf {
+pub fn target_dir() -> PathBuf {
     match std::env::var_os("CARGO_TARGET_DIR") {
         Some(d) if !d.is_empty() => {
             let d = PathBuf::from(d);
