@@ -548,6 +548,138 @@ mod simd {
         n
     }
 
+    /// For each 8-bit mask, the lane indices of its set bits first (the rest 0): a compress
+    /// store for AVX2, which has no compress instruction, by one permute.
+    #[cfg(target_arch = "x86_64")]
+    const COMPRESS8: [[u32; 8]; 256] = {
+        let mut t = [[0u32; 8]; 256];
+        let mut m = 0;
+        while m < 256 {
+            let (mut n, mut l) = (0, 0);
+            while l < 8 {
+                if m & (1 << l) != 0 {
+                    t[m][n] = l as u32;
+                    n += 1;
+                }
+                l += 1;
+            }
+            m += 1;
+        }
+        t
+    };
+
+    /// Stores the lanes of `v` that `m` selects, in order, at `out` (eight lanes written: the
+    /// caller has room for them); returns how many were selected.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn compress_store_avx2(out: *mut u32, m: u32, v: std::arch::x86_64::__m256i) -> usize {
+        use std::arch::x86_64::*;
+        let perm = _mm256_loadu_si256(COMPRESS8[m as usize].as_ptr().cast());
+        _mm256_storeu_si256(out.cast(), _mm256_permutevar8x32_epi32(v, perm));
+        m.count_ones() as usize
+    }
+
+    /// The drifts of the centres in the four 32-bit indices `c` (a gather: AVX2 has no
+    /// two-table permute of f64).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn drift4(pass: &Pass, c: std::arch::x86_64::__m128i) -> std::arch::x86_64::__m256d {
+        std::arch::x86_64::_mm256_i32gather_pd::<8>(pass.drift.as_ptr(), c)
+    }
+
+    /// [`Pass::rebuild_candidates`] for AVX2, eight points a step in two halves: the same
+    /// operations lane by lane (`min2(x, y)` is `_mm256_min_pd(y, x)`), the candidates
+    /// compress-stored by a permute.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn rebuild_avx2(pass: &Pass, ch: &mut Chunk, h: f64) -> usize {
+        use std::arch::x86_64::*;
+        let len = ch.assign.len();
+        assert!(ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.cand.len() == len);
+        debug_assert!(ch.assign.iter().chain(&ch.second).all(|&c| (c as usize) < pass.drift.len()));
+        let (dm, g, ws, hv) = (_mm256_set1_pd(pass.drift_max), _mm256_set1_pd(2.0 * pass.drift_max), _mm256_set1_pd(WAKE_SLACK), _mm256_set1_pd(h));
+        let step = _mm256_set1_epi32(8);
+        let mut iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let (assign, second, due_ab, due_rest, cand) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_mut_ptr());
+        let mut n = 0usize;
+        let mut j = 0;
+        while j + 8 <= len {
+            let mut m = 0u32;
+            for half in 0..2 {
+                let o = j + 4 * half;
+                let da = drift4(pass, _mm_loadu_si128(assign.add(o).cast()));
+                let db = drift4(pass, _mm_loadu_si128(second.add(o).cast()));
+                let x = _mm256_sub_pd(_mm256_loadu_pd(due_ab.add(o)), _mm256_add_pd(da, db));
+                let y = _mm256_sub_pd(_mm256_loadu_pd(due_rest.add(o)), _mm256_add_pd(da, dm));
+                let w = _mm256_sub_pd(_mm256_add_pd(g, _mm256_min_pd(y, x)), ws);
+                m |= (_mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(w, hv)) as u32) << (4 * half);
+            }
+            // n ≤ j, so the eight lanes written stay within cand (len ≥ j + 8).
+            n += compress_store_avx2(cand.add(n), m, iota);
+            iota = _mm256_add_epi32(iota, step);
+            j += 8;
+        }
+        let (drift, drift_max, g) = (pass.drift, pass.drift_max, 2.0 * pass.drift_max);
+        for j in j..len {
+            let da = drift[ch.assign[j] as usize];
+            let slack = super::min2(ch.due_ab[j] - (da + drift[ch.second[j] as usize]), ch.due_rest[j] - (da + drift_max));
+            let w = g + slack - WAKE_SLACK;
+            ch.cand[n] = j as u32;
+            n += usize::from(w <= h);
+        }
+        n
+    }
+
+    /// [`Pass::collect_due`] for AVX2, eight candidates a step in two halves (contiguous loads
+    /// when every point is a candidate, gathers otherwise), the due points compress-stored.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn collect_due_avx2(pass: &Pass, ch: &mut Chunk) -> usize {
+        use std::arch::x86_64::*;
+        let len = ch.assign.len();
+        let nc = ch.cand.len();
+        assert!(nc <= len && ch.due.len() == len && ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len);
+        debug_assert!(ch.cand.iter().all(|&j| (j as usize) < len));
+        debug_assert!(ch.assign.iter().chain(&ch.second).all(|&c| (c as usize) < pass.drift.len()));
+        let dense = nc == len; // then the candidates are 0, 1, …, len − 1
+        let dm = _mm256_set1_pd(pass.drift_max);
+        let (assign, second, due_ab, due_rest, cand, due) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_ptr(), ch.due.as_mut_ptr());
+        let mut n = 0usize;
+        let mut t = 0;
+        while t + 8 <= nc {
+            let idx = _mm256_loadu_si256(cand.add(t).cast());
+            let mut m = 0u32;
+            for half in 0..2 {
+                let i4 = if half == 0 { _mm256_castsi256_si128(idx) } else { _mm256_extracti128_si256::<1>(idx) };
+                let (a, b, dab, drs) = if dense {
+                    let o = t + 4 * half;
+                    (_mm_loadu_si128(assign.add(o).cast()), _mm_loadu_si128(second.add(o).cast()), _mm256_loadu_pd(due_ab.add(o)), _mm256_loadu_pd(due_rest.add(o)))
+                } else {
+                    (
+                        _mm_i32gather_epi32::<4>(assign.cast(), i4),
+                        _mm_i32gather_epi32::<4>(second.cast(), i4),
+                        _mm256_i32gather_pd::<8>(due_ab, i4),
+                        _mm256_i32gather_pd::<8>(due_rest, i4),
+                    )
+                };
+                let (da, db) = (drift4(pass, a), drift4(pass, b));
+                let hit = _mm256_or_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(_mm256_add_pd(da, db), dab), _mm256_cmp_pd::<_CMP_GE_OQ>(_mm256_add_pd(da, dm), drs));
+                m |= (_mm256_movemask_pd(hit) as u32) << (4 * half);
+            }
+            // n ≤ t, so the eight lanes written stay within due (len ≥ nc ≥ t + 8).
+            n += compress_store_avx2(due.add(n), m, idx);
+            t += 8;
+        }
+        let (drift, drift_max) = (pass.drift, pass.drift_max);
+        for t in t..nc {
+            let j = ch.cand[t] as usize;
+            let (da, db) = (drift[ch.assign[j] as usize], drift[ch.second[j] as usize]);
+            ch.due[n] = j as u32;
+            n += usize::from((da + db >= ch.due_ab[j]) | (da + drift_max >= ch.due_rest[j]));
+        }
+        n
+    }
+
     /// [`super::seed_chunk`] for wasm simd128, two points a vector (rows transposed in
     /// registers as in [`search_wasm`]); the same sums and comparisons lane by lane.
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
@@ -1174,6 +1306,14 @@ impl Pass<'_> {
             densify(ch);
             return;
         }
+        #[cfg(target_arch = "x86_64")]
+        if self.isa == Isa::Avx2 {
+            // SAFETY: `kmeans_isa` admits `Isa::Avx2` only where the CPU has it.
+            let n = unsafe { simd::rebuild_avx2(self, ch, h) };
+            ch.cand.truncate(n);
+            densify(ch);
+            return;
+        }
         #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
         if self.isa == Isa::Simd128 && len > 0 {
             if let Some(n) = simd::rebuild_wasm(self, ch, h) {
@@ -1206,6 +1346,11 @@ impl Pass<'_> {
         if self.isa == Isa::Avx512 {
             // SAFETY: `kmeans_isa` admits `Isa::Avx512` only where the CPU has it.
             return unsafe { simd::collect_due_avx512(self, ch) };
+        }
+        #[cfg(target_arch = "x86_64")]
+        if self.isa == Isa::Avx2 {
+            // SAFETY: `kmeans_isa` admits `Isa::Avx2` only where the CPU has it.
+            return unsafe { simd::collect_due_avx2(self, ch) };
         }
         #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
         if self.isa == Isa::Simd128 && ch.cand.len() == len && len > 0 {
@@ -1604,13 +1749,15 @@ pub(crate) fn check_scans(isa: Isa) -> Result<(), String> {
             }
         }
         let pass = Pass { data: &[], d: 4, centers: &[], drift: &drift, drift_max, full: false, rebuild: None, batch: true, isa };
-        let (g, h) = (2.0 * drift_max, 2.0 * drift_max + 0.1);
+        let g = 2.0 * drift_max;
         let wake: Vec<f64> = (0..len)
             .map(|j| {
                 let da = drift[ch.assign[j] as usize];
                 g + min2(ch.due_ab[j] - (da + drift[ch.second[j] as usize]), ch.due_rest[j] - (da + drift_max)) - WAKE_SLACK
             })
             .collect();
+        // The horizon is one point's wake time: a point exactly at it is a candidate.
+        let h = if len > 2 { wake[len / 3] } else { g + 0.1 };
         let is_due = |ch: &Chunk, j: usize| {
             let (da, db) = (drift[ch.assign[j] as usize], drift[ch.second[j] as usize]);
             da + db >= ch.due_ab[j] || da + drift_max >= ch.due_rest[j]
