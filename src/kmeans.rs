@@ -460,6 +460,36 @@ mod simd {
         })
     }
 
+    /// The points from j on of a vector [`Pass::rebuild_candidates`] (fewer than a vector's
+    /// worth), scalar; n candidates so far. Returns the count.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn rebuild_tail(pass: &Pass, ch: &mut Chunk, h: f64, j: usize, mut n: usize) -> usize {
+        let (drift, drift_max, g) = (pass.drift, pass.drift_max, 2.0 * pass.drift_max);
+        for j in j..ch.assign.len() {
+            let da = drift[ch.assign[j] as usize];
+            let slack = super::min2(ch.due_ab[j] - (da + drift[ch.second[j] as usize]), ch.due_rest[j] - (da + drift_max));
+            let w = g + slack - WAKE_SLACK;
+            ch.cand[n] = j as u32;
+            n += usize::from(w <= h);
+        }
+        n
+    }
+
+    /// The candidates from t on of a vector [`Pass::collect_due`], scalar; n due so far.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn collect_tail(pass: &Pass, ch: &mut Chunk, t: usize, mut n: usize) -> usize {
+        let (drift, drift_max) = (pass.drift, pass.drift_max);
+        for t in t..ch.cand.len() {
+            let j = ch.cand[t] as usize;
+            let (da, db) = (drift[ch.assign[j] as usize], drift[ch.second[j] as usize]);
+            ch.due[n] = j as u32;
+            n += usize::from((da + db >= ch.due_ab[j]) | (da + drift_max >= ch.due_rest[j]));
+        }
+        n
+    }
+
     /// [`Pass::rebuild_candidates`], eight points a step: the same operations lane by lane
     /// (`min2(x, y)` is `_mm512_min_pd(y, x)`), the candidates compress-stored.
     #[cfg(target_arch = "x86_64")]
@@ -487,15 +517,7 @@ mod simd {
             iota = _mm256_add_epi32(iota, step);
             j += 8;
         }
-        let (drift, drift_max, g) = (pass.drift, pass.drift_max, 2.0 * pass.drift_max);
-        for j in j..len {
-            let da = drift[ch.assign[j] as usize];
-            let slack = super::min2(ch.due_ab[j] - (da + drift[ch.second[j] as usize]), ch.due_rest[j] - (da + drift_max));
-            let w = g + slack - WAKE_SLACK;
-            ch.cand[n] = j as u32;
-            n += usize::from(w <= h);
-        }
-        n
+        rebuild_tail(pass, ch, h, j, n)
     }
 
     /// [`Pass::collect_due`], eight candidates a step (contiguous loads when every point is a
@@ -538,14 +560,7 @@ mod simd {
             n += m.count_ones() as usize;
             t += 8;
         }
-        let (drift, drift_max) = (pass.drift, pass.drift_max);
-        for t in t..nc {
-            let j = ch.cand[t] as usize;
-            let (da, db) = (drift[ch.assign[j] as usize], drift[ch.second[j] as usize]);
-            ch.due[n] = j as u32;
-            n += usize::from((da + db >= ch.due_ab[j]) | (da + drift_max >= ch.due_rest[j]));
-        }
-        n
+        collect_tail(pass, ch, t, n)
     }
 
     /// For each 8-bit mask, the lane indices of its set bits first (the rest 0): a compress
@@ -619,15 +634,7 @@ mod simd {
             iota = _mm256_add_epi32(iota, step);
             j += 8;
         }
-        let (drift, drift_max, g) = (pass.drift, pass.drift_max, 2.0 * pass.drift_max);
-        for j in j..len {
-            let da = drift[ch.assign[j] as usize];
-            let slack = super::min2(ch.due_ab[j] - (da + drift[ch.second[j] as usize]), ch.due_rest[j] - (da + drift_max));
-            let w = g + slack - WAKE_SLACK;
-            ch.cand[n] = j as u32;
-            n += usize::from(w <= h);
-        }
-        n
+        rebuild_tail(pass, ch, h, j, n)
     }
 
     /// [`Pass::collect_due`] for AVX2, eight candidates a step in two halves (contiguous loads
@@ -670,14 +677,7 @@ mod simd {
             n += compress_store_avx2(due.add(n), m, idx);
             t += 8;
         }
-        let (drift, drift_max) = (pass.drift, pass.drift_max);
-        for t in t..nc {
-            let j = ch.cand[t] as usize;
-            let (da, db) = (drift[ch.assign[j] as usize], drift[ch.second[j] as usize]);
-            ch.due[n] = j as u32;
-            n += usize::from((da + db >= ch.due_ab[j]) | (da + drift_max >= ch.due_rest[j]));
-        }
-        n
+        collect_tail(pass, ch, t, n)
     }
 
     /// [`super::seed_chunk`] for wasm simd128, two points a vector (rows transposed in
