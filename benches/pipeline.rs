@@ -44,6 +44,11 @@ fn stages(c: &mut Criterion) {
         })
     });
     g.bench_function("stream_qr_50k", |b| b.iter(|| accumulate(&obs, &pairs, false)));
+    // The same lift and streamed QR with M = 50 (110 block columns: the block leaves L1).
+    let cfg50 = TrainConfig { observables: 50, ..cfg.clone() };
+    let km50 = centers(&cfg50, &pairs, &mut rng_after.clone(), Assignment::Hamerly).unwrap();
+    let obs50 = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km50.rows()).unwrap();
+    g.bench_function("stream_qr_50k_M50", |b| b.iter(|| accumulate(&obs50, &pairs, false)));
     g.bench_function("fit_cck_50k", |b| b.iter(|| fit_cck(&obs, &pairs, 2.0, DT, &FitOptions::default()).unwrap()));
     let fit = fit_cck(&obs, &pairs, 2.0, DT, &FitOptions::default()).unwrap();
     let q = DMatrix::from_diagonal(&DVector::from_vec(paper_q_diag(obs.lifted_dim())));
