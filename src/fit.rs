@@ -205,7 +205,7 @@ impl StreamQr {
     }
 
     /// The stream as numbers, for another worker: [p, q, samples, R row by row, W row by row]
-    /// (pending rows folded in first; f64 values survive JSON exactly).
+    /// (pending rows folded in first).
     pub fn to_flat(&mut self) -> Vec<f64> {
         self.flush();
         let mut v = vec![self.p as f64, self.q as f64, self.samples as f64];
@@ -229,6 +229,23 @@ impl StreamQr {
         st.w.copy_from_slice(&v[3 + p * p..]);
         st.samples = samples;
         Ok(st)
+    }
+
+    /// Streams written one after another by [`to_flat`](Self::to_flat) (each header gives its
+    /// length), as a worker sends its fit parts in one array; an error if any does not fit.
+    pub fn many_from_flat(mut v: &[f64]) -> Result<Vec<StreamQr>, String> {
+        let mut out = Vec::new();
+        while !v.is_empty() {
+            let int = |x: Option<&f64>| x.filter(|x| **x >= 0.0 && x.fract() == 0.0 && **x <= 4096.0).map(|&x| x as usize);
+            let len = match (int(v.first()), int(v.get(1))) {
+                (Some(p), Some(q)) => 3 + p * p + p * q,
+                _ => return Err("a fit part from the other worker is malformed".into()),
+            };
+            let (one, rest) = v.split_at(len.min(v.len()));
+            out.push(StreamQr::from_flat(one)?);
+            v = rest;
+        }
+        Ok(out)
     }
 
     /// The triangular factor R (RᵀR = Σ w wᵀ) and W = Qᵀ·E.

@@ -13,6 +13,25 @@ thread_local! {
     static REUSE: std::cell::RefCell<Reuse> = std::cell::RefCell::new(Reuse::default());
     /// A split retrain waiting for its fit (`"split": true`, see [`handle_request_with`]).
     static PENDING: std::cell::RefCell<Option<Pending>> = const { std::cell::RefCell::new(None) };
+    /// This helper's last fit parts, for [`take_fit_parts`].
+    static PARTS_OUT: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// The helper's fit parts given by [`give_fit_parts`], for the next `fit-finish`.
+    static PARTS_IN: std::cell::RefCell<Option<Vec<f64>>> = const { std::cell::RefCell::new(None) };
+}
+
+/// The fit parts of this worker's last `fit-parts` answer, as one array of
+/// [`StreamQr::to_flat`](crate::fit::StreamQr::to_flat) streams in chunk order (empty once
+/// taken). They travel as a Float64Array, not JSON: at N = 500 000 and M = 50 they are 370 000
+/// numbers, which JSON took about 0.4 s to write, read, write again and read back in Rust.
+#[wasm_bindgen]
+pub fn take_fit_parts() -> Vec<f64> {
+    PARTS_OUT.with(|p| std::mem::take(&mut *p.borrow_mut()))
+}
+
+/// Hands the helper's fit parts ([`take_fit_parts`] there) to this worker's next `fit-finish`.
+#[wasm_bindgen]
+pub fn give_fit_parts(parts: Vec<f64>) {
+    PARTS_IN.with(|p| *p.borrow_mut() = Some(parts));
 }
 
 /// A retrain whose fit is split with a second worker: the observables and the chunks of the
@@ -168,10 +187,12 @@ fn stage_name(s: Stage) -> &'static str {
 /// answers `{"type":"fit-split","id":n,"centres":[[…]…],"lo":h,"hi":c}`; the helper gets
 /// `{"type":"fit-part","id":n,"config":{…},"centres":[[…]…],"lo":h,"hi":c}` (it makes or keeps
 /// the same data; `{"type":"prepare","config":{…}}` makes them ahead) and answers
-/// `{"type":"fit-parts","id":n,"parts":[[…]…]}`, the regression of chunks h..c; meanwhile
-/// `{"type":"fit-local","id":n}` lifts chunks 0..h here, and `{"type":"fit-finish","id":n,
-/// "parts":[…]|null}` merges both in chunk order (null: the helper did not answer; this worker
-/// lifts its chunks too) and answers as `train` does, with the same model bit for bit.
+/// `{"type":"fit-parts","id":n,"count":k}`, the regression of chunks h..c, whose k parts
+/// [`take_fit_parts`] then gives as numbers; meanwhile `{"type":"fit-local","id":n}` lifts
+/// chunks 0..h here, and `{"type":"fit-finish","id":n}` merges both in chunk order (the
+/// helper's parts as given by [`give_fit_parts`] since the last finish; none given, or parts
+/// that do not fit: the helper did not answer, and this worker lifts its chunks too) and
+/// answers as `train` does, with the same model bit for bit.
 pub fn handle_request_with(
     request: &str,
     clock: &dyn Fn() -> f64,
@@ -213,7 +234,6 @@ pub fn handle_request_split_with(
         centres: Option<Vec<Vec<f64>>>,
         lo: Option<usize>,
         hi: Option<usize>,
-        parts: Option<Vec<Vec<f64>>>,
         /// Split the k-means with the partner (side 0).
         #[serde(default)]
         kmeans_split: bool,
@@ -247,8 +267,8 @@ pub fn handle_request_split_with(
                 let job = p.take().unwrap();
                 let with_u = job.cfg.method == FitMethod::Dmdc;
                 let mut parts = job.local;
-                let remote = match &req.parts {
-                    Some(flat) => flat.iter().map(|v| crate::fit::StreamQr::from_flat(v)).collect::<Result<Vec<_>, _>>(),
+                let remote = match PARTS_IN.with(|g| g.borrow_mut().take()) {
+                    Some(flat) => crate::fit::StreamQr::many_from_flat(&flat),
                     None => Ok(Vec::new()),
                 };
                 // The helper's parts must be those of chunks split..chunks of these data: the
@@ -396,15 +416,15 @@ pub fn handle_request_split_with(
 }
 
 /// A helper's half of a split fit: the regression of chunks `range` of `pairs` with the
-/// observables of centres `km`, as `{"type":"fit-parts","id":n,"parts":[…]}` (or `failed`).
+/// observables of centres `km`, as `{"type":"fit-parts","id":n,"count":k}` with the parts
+/// kept for [`take_fit_parts`] (or `failed`).
 fn fit_parts_reply(id: u64, cfg: &TrainConfig, pairs: &crate::data::Pairs, km: &crate::kmeans::KMeansResult, range: std::ops::Range<usize>) -> String {
     match crate::pipeline::observables_for(cfg, pairs, km) {
         Ok((obs, _)) => {
-            let parts: Vec<Vec<f64>> = crate::fit::accumulate_part(&obs, pairs, cfg.method == FitMethod::Dmdc, range)
-                .iter_mut()
-                .map(crate::fit::StreamQr::to_flat)
-                .collect();
-            json!({"type": "fit-parts", "id": id, "parts": parts}).to_string()
+            let mut parts = crate::fit::accumulate_part(&obs, pairs, cfg.method == FitMethod::Dmdc, range);
+            let flat: Vec<f64> = parts.iter_mut().flat_map(crate::fit::StreamQr::to_flat).collect();
+            PARTS_OUT.with(|p| *p.borrow_mut() = flat);
+            json!({"type": "fit-parts", "id": id, "count": parts.len()}).to_string()
         }
         Err(e) => json!({"type": "failed", "id": id, "stage": "fit", "message": e.to_string()}).to_string(),
     }

@@ -13,7 +13,7 @@ mod parity_case;
 use crate::model::Model;
 use crate::plant::{contact, Params, Scenario};
 use crate::render::scene::{self, colors, SceneState};
-use crate::web::{handle_request_with, render_offscreen_for_test, Lab};
+use crate::web::{give_fit_parts, handle_request_with, render_offscreen_for_test, take_fit_parts, Lab};
 use serde_json::Value;
 use wasm_bindgen_test::*;
 
@@ -290,21 +290,28 @@ fn a_fit_split_with_a_helper_gives_the_whole_retrains_model() {
         assert_eq!(split["type"], "fit-split", "{split}");
         let (lo, hi) = (split["lo"].as_u64().unwrap(), split["hi"].as_u64().unwrap());
         assert!(0 < lo && lo < hi, "{split}");
-        let parts = match helper {
+        let parts: Option<Vec<f64>> = match helper {
             "answers" => {
                 let _ = call(format!(r#"{{"type":"prepare","id":61,"config":{config}}}"#));
                 let part = call(format!(r#"{{"type":"fit-part","id":61,"config":{config},"centres":{},"lo":{lo},"hi":{hi}}}"#, split["centres"]));
                 assert_eq!(part["type"], "fit-parts", "{part}");
-                assert_eq!(part["parts"].as_array().unwrap().len() as u64, hi - lo);
-                part["parts"].to_string()
+                assert_eq!(part["count"].as_u64().unwrap(), hi - lo);
+                let flat = take_fit_parts();
+                assert_eq!(crate::fit::StreamQr::many_from_flat(&flat).unwrap().len() as u64, hi - lo);
+                assert!(take_fit_parts().is_empty(), "the parts are taken once");
+                Some(flat)
             }
-            "is silent" => "null".into(),
+            "is silent" => None,
             // Well-formed streams of the wrong width and sample count (another job's parts).
-            "answers another job's parts" => format!("[{}]", vec!["[2, 2, 7, 1, 0, 0, 1, 0.5, 0.25, 0.125, 1]"; (hi - lo) as usize].join(",")),
-            _ => "[[1, 2, 3]]".into(),
+            "answers another job's parts" => Some([2.0, 2.0, 7.0, 1.0, 0.0, 0.0, 1.0, 0.5, 0.25, 0.125, 1.0].repeat((hi - lo) as usize)),
+            // A header that promises more numbers than follow.
+            _ => Some(vec![1.0, 2.0, 3.0]),
         };
         assert_eq!(call(r#"{"type":"fit-local","id":61}"#.into())["type"], "fit-local-done");
-        let done = call(format!(r#"{{"type":"fit-finish","id":61,"parts":{parts}}}"#));
+        if let Some(p) = parts {
+            give_fit_parts(p);
+        }
+        let done = call(r#"{"type":"fit-finish","id":61}"#.into());
         assert_eq!(done["type"], "trained", "{done}");
         assert_eq!(model(&done), model(&whole), "helper {helper}");
     }
@@ -314,9 +321,9 @@ fn a_fit_split_with_a_helper_gives_the_whole_retrains_model() {
     // A retrain in between gives the waiting split up (its data may be gone).
     assert_eq!(call(format!(r#"{{"type":"train","id":63,"split":true,"config":{config}}}"#))["type"], "fit-split");
     assert_eq!(call(format!(r#"{{"type":"train","id":64,"config":{config}}}"#))["type"], "trained");
-    assert_eq!(call(r#"{"type":"fit-finish","id":63,"parts":null}"#.into())["type"], "failed");
+    assert_eq!(call(r#"{"type":"fit-finish","id":63}"#.into())["type"], "failed");
     // A finish for a job that is not waiting is refused by name.
-    let stale = call(r#"{"type":"fit-finish","id":61,"parts":null}"#.into());
+    let stale = call(r#"{"type":"fit-finish","id":61}"#.into());
     assert_eq!(stale["type"], "failed");
     assert!(stale["message"].as_str().unwrap().contains("no split retrain 61"), "{stale}");
 }
@@ -360,7 +367,7 @@ fn a_failed_kmeans_split_clusters_alone_and_gives_the_same_model() {
         assert_eq!(begun["type"], "fit-split", "{begun}");
         assert_eq!(begun["kmeans_split"], "alone", "{begun}");
         assert_eq!(call(r#"{"type":"fit-local","id":72}"#.into(), None)["type"], "fit-local-done");
-        let done = call(r#"{"type":"fit-finish","id":72,"parts":null}"#.into(), None);
+        let done = call(r#"{"type":"fit-finish","id":72}"#.into(), None);
         assert_eq!(model(&done), model(&whole));
     }
     // An ε change keeps the centres: no k-means runs, so none splits.

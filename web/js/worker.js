@@ -36,7 +36,7 @@
 // merges them in chunk order (the same model bit for bit as one worker computes; see
 // handle_request_with in src/web/mod.rs). A helper that fails or is slow is dropped and this
 // worker lifts its chunks itself. {"split": false} in a train request keeps the fit here.
-import init, { handle_request, handle_request_split, runs_kmeans, last_panic } from '../pkg/cck_lab.js';
+import init, { handle_request, handle_request_split, runs_kmeans, last_panic, take_fit_parts, give_fit_parts } from '../pkg/cck_lab.js';
 
 let wasm = null;
 let ready = null;
@@ -93,12 +93,20 @@ async function work(text, id) {
     const out = kmeans || fit
       ? await trainSplit(req, progress, { kmeans, fit })
       : handle_request(text, () => performance.now(), progress);
-    self.postMessage(out);
+    postReply(out, safeParse(out));
   } catch (e) {
     let why = String(e);
     try { const p = last_panic(); if (p) why = `${p.replace(/\s+/g, " ")} (${e})`; } catch (_) { /* the instance is unusable: keep e */ }
     self.postMessage(JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the retrain stopped: ${why}` }));
   }
+}
+
+// A helper's fit-parts answer: its numbers go as a Float64Array beside the text (transferred,
+// not copied; JSON cost 0.4 s at N = 500 000, M = 50). Any other answer: the text alone.
+function postReply(text, reply) {
+  if (reply?.type !== 'fit-parts') { self.postMessage(text); return; }
+  const parts = take_fit_parts();
+  self.postMessage({ text, parts }, [parts.buffer]);
 }
 
 function safeParse(text) {
@@ -233,7 +241,7 @@ async function clusterSide({ sab, request, spins, sent }) {
   // waited for this side's swaps.
   const r = safeParse(out);
   const helper = { arrived_ms: got - sent, ms: performance.now() - t0, swap_wait_ms: swap.waited };
-  self.postMessage(r ? JSON.stringify({ ...r, helper }) : out);
+  postReply(r ? JSON.stringify({ ...r, helper }) : out, r);
 }
 
 function helperStarted() {
@@ -249,7 +257,9 @@ function startHelper() {
   if (moduleObj) w.postMessage({ type: 'module', module: moduleObj });
   const waiting = new Map();
   w.onmessage = (ev) => {
-    const m = safeParse(ev.data);
+    // Text, or a fit-parts answer's text with its numbers (postReply).
+    const m = typeof ev.data === 'string' ? safeParse(ev.data)
+      : ev.data?.parts instanceof Float64Array ? { ...safeParse(ev.data.text), parts: ev.data.parts } : null;
     if (m?.type === 'hello' && helper?.worker === w) helper.started = true;
     if ((m?.type === 'fit-parts' || m?.type === 'failed') && waiting.has(m.id)) {
       waiting.get(m.id)(m);
@@ -327,7 +337,7 @@ async function trainSplit(req, progress, { kmeans, fit }) {
   if (begun?.type !== 'fit-split') return begun && exchange ? JSON.stringify({ ...begun, ...swaps }) : first;
   if (lost) {
     handle_request(JSON.stringify({ type: 'fit-local', id: req.id }), clock, progress);
-    const out = handle_request(JSON.stringify({ type: 'fit-finish', id: req.id, parts: null }), clock, progress);
+    const out = handle_request(JSON.stringify({ type: 'fit-finish', id: req.id }), clock, progress);
     const reply = safeParse(out);
     return reply ? JSON.stringify({ ...reply, ...swaps, split: 'alone' }) : out;
   }
@@ -343,9 +353,10 @@ async function trainSplit(req, progress, { kmeans, fit }) {
   const late = new Promise((resolve) => { timer = setTimeout(() => resolve('late'), Math.max(1000, 3 * mine)); });
   const got = await Promise.race([theirs, late]);
   clearTimeout(timer);
-  const parts = got && got !== 'late' && got.type === 'fit-parts' ? got.parts : null;
+  const parts = got && got !== 'late' && got.type === 'fit-parts' && got.parts instanceof Float64Array ? got.parts : null;
   if (!parts) dropHelper(); else helperFails = 0;
-  const out = handle_request(JSON.stringify({ type: 'fit-finish', id: req.id, parts }), clock, progress);
+  if (parts) give_fit_parts(parts);
+  const out = handle_request(JSON.stringify({ type: 'fit-finish', id: req.id }), clock, progress);
   // Say who lifted the second half of the chunks ("helper", or "alone" when this worker did).
   const reply = safeParse(out);
   return reply ? JSON.stringify({ ...reply, ...swaps, split: parts ? 'helper' : 'alone', ...(got?.helper ? { helper: got.helper } : {}) }) : out;
