@@ -11,10 +11,10 @@
 //! The reflections go in panels of four ([`flush_panel`]): formed on their own columns, then
 //! applied in order to groups of `SPAN` columns, so a group stays in L1 while the four pass
 //! (the block is 56 KB at M = 50 and does not fit). Within a group each reflection goes over
-//! all its columns, four at a time, before the next: consecutive applies are independent, which
-//! lets the core overlap one column's dot–reduce–update chain with the next (four columns a
-//! step in place of two, and the group order, made the AVX2 update 1.4–1.5× faster at M = 9 and
-//! M = 50). Each column still sees the reflections one after another, and row k of R and W is
+//! all its columns, a few at a time (four with AVX2 and AVX-512, three in wasm), before the
+//! next: consecutive applies are independent, which lets the core overlap one column's
+//! dot–reduce–update chain with the next (four columns a step in place of two, and the group
+//! order, made the AVX2 update 1.4–1.5× faster at M = 9 and M = 50). Each column still sees the reflections one after another, and row k of R and W is
 //! touched by reflection k alone, so the order of the columns does not change a bit.
 
 use super::BLOCK;
@@ -317,10 +317,12 @@ mod wasm {
         }
     }
 
-    /// The block update of a full block with simd128, four columns at a time.
+    /// The block update of a full block with simd128, three columns at a time: V8 gives
+    /// wasm 16 vector registers on x86-64, and four columns' sums (16) spill. In Node at
+    /// N = 50 000, M = 50 the fit took 173–186 ms with three, 199–210 ms with four, 190 with six.
     pub(in crate::fit) fn flush_simd128(r: &mut [f64], w: &mut [f64], block: &mut [f64], p: usize, q: usize) {
         // SAFETY: this build has simd128 (the cfg above); `flush_panel` checks the sizes.
-        unsafe { flush_panel::<W, 2>(r, w, block, p, q) }
+        unsafe { flush_panel::<W, 3>(r, w, block, p, q) }
     }
 }
 
