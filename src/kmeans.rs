@@ -198,6 +198,34 @@ mod simd {
         *i1 = v128_bitselect(cf, *i1, lt1);
     }
 
+    /// The three smallest squared distances of two points (lanes) to every centre, in centre
+    /// order, and the indices of the first two: `(b1, b2, b3, i1, i2)`. Two points at a time
+    /// over all centres keeps their coordinates and the five running values in ten of the 16
+    /// vector registers V8 gives wasm on x86-64; taking all `LANES` points a centre (the
+    /// earlier order) needed 45 and spilled. The same operations per lane, so the same bits.
+    /// Reads the first `d` of the `X` coordinates (`d ≤ X`).
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    #[inline(always)]
+    fn nearest_pair_wasm<const X: usize>(
+        x: &[std::arch::wasm32::v128; X],
+        centers: &[f64],
+        d: usize,
+    ) -> (std::arch::wasm32::v128, std::arch::wasm32::v128, std::arch::wasm32::v128, std::arch::wasm32::v128, std::arch::wasm32::v128) {
+        use std::arch::wasm32::*;
+        let inf = f64x2_splat(f64::INFINITY);
+        let (mut b1, mut b2, mut b3) = (inf, inf, inf);
+        let (mut i1, mut i2) = (f64x2_splat(0.0), f64x2_splat(0.0));
+        for (c, cen) in centers.chunks_exact(d).enumerate() {
+            let mut s = f64x2_splat(0.0);
+            for j in 0..d.min(X) {
+                let e = f64x2_sub(x[j], f64x2_splat(cen[j]));
+                s = f64x2_add(s, f64x2_mul(e, e));
+            }
+            keep_three_wasm(s, f64x2_splat(c as f64), &mut b1, &mut b2, &mut b3, &mut i1, &mut i2);
+        }
+        (b1, b2, b3, i1, i2)
+    }
+
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn nearest_three_avx2<const D: usize>(xs: &[[f64; LANES]; 5], centers: &[f64], d: usize) -> Found {
@@ -845,17 +873,9 @@ mod simd {
             }
             let (mut b1, mut b2, mut b3) = ([inf; V], [inf; V], [inf; V]);
             let (mut i1, mut i2) = ([f64x2_splat(0.0); V], [f64x2_splat(0.0); V]);
-            for (c, cen) in pass.centers.chunks_exact(D).enumerate() {
-                let cf = f64x2_splat(c as f64);
-                let cv: [v128; D] = std::array::from_fn(|j| f64x2_splat(cen[j]));
-                for h in 0..V {
-                    let mut s = f64x2_splat(0.0);
-                    for j in 0..D {
-                        let e = f64x2_sub(x[j][h], cv[j]);
-                        s = f64x2_add(s, f64x2_mul(e, e));
-                    }
-                    keep_three_wasm(s, cf, &mut b1[h], &mut b2[h], &mut b3[h], &mut i1[h], &mut i2[h]);
-                }
+            for h in 0..V {
+                let xh: [v128; D] = std::array::from_fn(|j| x[j][h]);
+                (b1[h], b2[h], b3[h], i1[h], i2[h]) = nearest_pair_wasm::<D>(&xh, pass.centers, D);
             }
             let mut out = [[0.0f64; LANES]; 2];
             let (mut ia, mut ib) = ([0usize; LANES], [0usize; LANES]);
@@ -900,16 +920,9 @@ mod simd {
         let inf = f64x2_splat(f64::INFINITY);
         let (mut b1, mut b2, mut b3) = ([inf; V], [inf; V], [inf; V]);
         let (mut i1, mut i2) = ([f64x2_splat(0.0); V], [f64x2_splat(0.0); V]);
-        for (c, cen) in centers.chunks_exact(d).enumerate() {
-            let cf = f64x2_splat(c as f64);
-            for h in 0..V {
-                let mut s = f64x2_splat(0.0);
-                for j in 0..d {
-                    let e = f64x2_sub(x[j][h], f64x2_splat(cen[j]));
-                    s = f64x2_add(s, f64x2_mul(e, e));
-                }
-                keep_three_wasm(s, cf, &mut b1[h], &mut b2[h], &mut b3[h], &mut i1[h], &mut i2[h]);
-            }
+        for h in 0..V {
+            let xh: [v128; 5] = std::array::from_fn(|j| x[j][h]);
+            (b1[h], b2[h], b3[h], i1[h], i2[h]) = nearest_pair_wasm::<5>(&xh, centers, d);
         }
         let mut f = Found { a: [0.0; LANES], b: [0.0; LANES], u: [0.0; LANES], l2: [0.0; LANES], l3: [0.0; LANES] };
         let (one, abs) = (f64x2_splat(1.0 + SLACK), f64x2_splat(SLACK_ABS));

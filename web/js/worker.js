@@ -127,8 +127,9 @@ function helperWanted(req) {
 }
 
 // Samples × (lifted dimension)² from which a fit splits on two cores as well. Measured on two
-// cores, the page playing (two bench-stages runs): N = 500 000 with M = 50 took 5.05–5.09 s
-// split against 5.63–6.50 s (1.61–1.88 against 2.40–2.64 s with the k-means subsample),
+// cores, the page playing (two bench-stages runs, eighth session): N = 500 000 with M = 50 took
+// 5.05–5.09 s split against 5.63–6.50 s (1.61–1.88 against 2.40–2.64 s with the k-means
+// subsample; in the eleventh, with the fit parts sent as numbers, 1.08 against 2.08 s),
 // N = 300 000 with M = 40 fitted in 0.58 against 0.98 s,
 // while N ≤ 200 000 with M ≤ 25 (at most 1.8·10⁸) gained nothing.
 const LARGE_FIT = 4e8;
