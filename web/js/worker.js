@@ -105,7 +105,14 @@ async function work(text, id) {
 // not copied; JSON cost 0.4 s at N = 500 000, M = 50). Any other answer: the text alone.
 function postReply(text, reply) {
   if (reply?.type !== 'fit-parts') { self.postMessage(text); return; }
-  const parts = take_fit_parts();
+  let parts;
+  try {
+    parts = take_fit_parts();
+  } catch (e) {
+    // The core is unusable (a panic): the retrain worker then lifts these chunks itself.
+    self.postMessage(JSON.stringify({ type: 'failed', id: reply.id, stage: 'worker', message: `the helper could not hand over its fit parts: ${e}` }));
+    return;
+  }
   self.postMessage({ text, parts }, [parts.buffer]);
 }
 
