@@ -14,8 +14,9 @@
 //! all its columns, a few at a time (four with AVX2 and AVX-512, three in wasm), before the
 //! next: consecutive applies are independent, which lets the core overlap one column's
 //! dot–reduce–update chain with the next (four columns a step in place of two, and the group
-//! order, made the AVX2 update 1.4–1.5× faster at M = 9 and M = 50). Each column still sees the reflections one after another, and row k of R and W is
-//! touched by reflection k alone, so the order of the columns does not change a bit.
+//! order, made the AVX2 update 1.4–1.5× faster at M = 9 and M = 50). Each column still sees
+//! the reflections one after another, and row k of R and W is touched by reflection k alone,
+//! so the order of the columns does not change a bit.
 
 use super::BLOCK;
 
