@@ -489,19 +489,21 @@ mod simd {
     }
 
     /// The points from j on of a vector [`Pass::rebuild_candidates`] (fewer than a vector's
-    /// worth), scalar; n candidates so far. Returns the count.
+    /// worth), scalar; n candidates and nd due points so far. Returns both counts.
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    fn rebuild_tail(pass: &Pass, ch: &mut Chunk, h: f64, j: usize, mut n: usize) -> usize {
+    fn rebuild_tail(pass: &Pass, ch: &mut Chunk, h: f64, j: usize, mut n: usize, mut nd: usize) -> (usize, usize) {
         let (drift, drift_max, g) = (pass.drift, pass.drift_max, 2.0 * pass.drift_max);
         for j in j..ch.assign.len() {
-            let da = drift[ch.assign[j] as usize];
-            let slack = super::min2(ch.due_ab[j] - (da + drift[ch.second[j] as usize]), ch.due_rest[j] - (da + drift_max));
+            let (da, db) = (drift[ch.assign[j] as usize], drift[ch.second[j] as usize]);
+            let slack = super::min2(ch.due_ab[j] - (da + db), ch.due_rest[j] - (da + drift_max));
             let w = g + slack - WAKE_SLACK;
             ch.cand[n] = j as u32;
             n += usize::from(w <= h);
+            ch.due[nd] = j as u32;
+            nd += usize::from((da + db >= ch.due_ab[j]) | (da + drift_max >= ch.due_rest[j]));
         }
-        n
+        (n, nd)
     }
 
     /// The candidates from t on of a vector [`Pass::collect_due`], scalar; n due so far.
@@ -519,33 +521,39 @@ mod simd {
     }
 
     /// [`Pass::rebuild_candidates`], eight points a step: the same operations lane by lane
-    /// (`min2(x, y)` is `_mm512_min_pd(y, x)`), the candidates compress-stored.
+    /// (`min2(x, y)` is `_mm512_min_pd(y, x)`), the candidates and the due points
+    /// compress-stored.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,avx512f,avx512vl")]
-    pub(super) unsafe fn rebuild_avx512(pass: &Pass, ch: &mut Chunk, h: f64) -> usize {
+    pub(super) unsafe fn rebuild_avx512(pass: &Pass, ch: &mut Chunk, h: f64) -> (usize, usize) {
         use std::arch::x86_64::*;
         let len = ch.assign.len();
-        assert!(ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.cand.len() == len);
+        assert!(ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.cand.len() == len && ch.due.len() == len);
         let table = drift_table(pass);
         let (dm, g, ws, hv) = (_mm512_set1_pd(pass.drift_max), _mm512_set1_pd(2.0 * pass.drift_max), _mm512_set1_pd(WAKE_SLACK), _mm512_set1_pd(h));
         let step = _mm256_set1_epi32(8);
         let mut iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-        let (assign, second, due_ab, due_rest, cand) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_mut_ptr());
-        let mut n = 0usize;
+        let (assign, second, due_ab, due_rest, cand, due) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_mut_ptr(), ch.due.as_mut_ptr());
+        let (mut n, mut nd) = (0usize, 0usize);
         let mut j = 0;
         while j + 8 <= len {
             let da = drift_of(pass, table, _mm256_loadu_si256(assign.add(j).cast()));
             let db = drift_of(pass, table, _mm256_loadu_si256(second.add(j).cast()));
-            let x = _mm512_sub_pd(_mm512_loadu_pd(due_ab.add(j)), _mm512_add_pd(da, db));
-            let y = _mm512_sub_pd(_mm512_loadu_pd(due_rest.add(j)), _mm512_add_pd(da, dm));
+            let (dab, drs) = (_mm512_loadu_pd(due_ab.add(j)), _mm512_loadu_pd(due_rest.add(j)));
+            let (sab, srs) = (_mm512_add_pd(da, db), _mm512_add_pd(da, dm));
+            let x = _mm512_sub_pd(dab, sab);
+            let y = _mm512_sub_pd(drs, srs);
             let w = _mm512_sub_pd(_mm512_add_pd(g, _mm512_min_pd(y, x)), ws);
             let m = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(w, hv);
             _mm256_mask_compressstoreu_epi32(cand.add(n).cast(), m, iota);
             n += m.count_ones() as usize;
+            let md = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(sab, dab) | _mm512_cmp_pd_mask::<_CMP_GE_OQ>(srs, drs);
+            _mm256_mask_compressstoreu_epi32(due.add(nd).cast(), md, iota);
+            nd += md.count_ones() as usize;
             iota = _mm256_add_epi32(iota, step);
             j += 8;
         }
-        rebuild_tail(pass, ch, h, j, n)
+        rebuild_tail(pass, ch, h, j, n, nd)
     }
 
     /// [`Pass::collect_due`], eight candidates a step (contiguous loads when every point is a
@@ -631,38 +639,43 @@ mod simd {
     }
 
     /// [`Pass::rebuild_candidates`] for AVX2, eight points a step in two halves: the same
-    /// operations lane by lane (`min2(x, y)` is `_mm256_min_pd(y, x)`), the candidates
-    /// compress-stored by a permute.
+    /// operations lane by lane (`min2(x, y)` is `_mm256_min_pd(y, x)`), the candidates and
+    /// the due points compress-stored by a permute.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn rebuild_avx2(pass: &Pass, ch: &mut Chunk, h: f64) -> usize {
+    pub(super) unsafe fn rebuild_avx2(pass: &Pass, ch: &mut Chunk, h: f64) -> (usize, usize) {
         use std::arch::x86_64::*;
         let len = ch.assign.len();
-        assert!(ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.cand.len() == len);
+        assert!(ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.cand.len() == len && ch.due.len() == len);
         debug_assert!(ch.assign.iter().chain(&ch.second).all(|&c| (c as usize) < pass.drift.len()));
         let (dm, g, ws, hv) = (_mm256_set1_pd(pass.drift_max), _mm256_set1_pd(2.0 * pass.drift_max), _mm256_set1_pd(WAKE_SLACK), _mm256_set1_pd(h));
         let step = _mm256_set1_epi32(8);
         let mut iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-        let (assign, second, due_ab, due_rest, cand) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_mut_ptr());
-        let mut n = 0usize;
+        let (assign, second, due_ab, due_rest, cand, due) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_mut_ptr(), ch.due.as_mut_ptr());
+        let (mut n, mut nd) = (0usize, 0usize);
         let mut j = 0;
         while j + 8 <= len {
-            let mut m = 0u32;
+            let (mut m, mut md) = (0u32, 0u32);
             for half in 0..2 {
                 let o = j + 4 * half;
                 let da = drift4(pass, _mm_loadu_si128(assign.add(o).cast()));
                 let db = drift4(pass, _mm_loadu_si128(second.add(o).cast()));
-                let x = _mm256_sub_pd(_mm256_loadu_pd(due_ab.add(o)), _mm256_add_pd(da, db));
-                let y = _mm256_sub_pd(_mm256_loadu_pd(due_rest.add(o)), _mm256_add_pd(da, dm));
+                let (dab, drs) = (_mm256_loadu_pd(due_ab.add(o)), _mm256_loadu_pd(due_rest.add(o)));
+                let (sab, srs) = (_mm256_add_pd(da, db), _mm256_add_pd(da, dm));
+                let x = _mm256_sub_pd(dab, sab);
+                let y = _mm256_sub_pd(drs, srs);
                 let w = _mm256_sub_pd(_mm256_add_pd(g, _mm256_min_pd(y, x)), ws);
                 m |= (_mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(w, hv)) as u32) << (4 * half);
+                let hit = _mm256_or_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(sab, dab), _mm256_cmp_pd::<_CMP_GE_OQ>(srs, drs));
+                md |= (_mm256_movemask_pd(hit) as u32) << (4 * half);
             }
-            // n ≤ j, so the eight lanes written stay within cand (len ≥ j + 8).
+            // n, nd ≤ j, so the eight lanes written stay within cand and due (len ≥ j + 8).
             n += compress_store_avx2(cand.add(n), m, iota);
+            nd += compress_store_avx2(due.add(nd), md, iota);
             iota = _mm256_add_epi32(iota, step);
             j += 8;
         }
-        rebuild_tail(pass, ch, h, j, n)
+        rebuild_tail(pass, ch, h, j, n, nd)
     }
 
     /// [`Pass::collect_due`] for AVX2, eight candidates a step in two halves (contiguous loads
@@ -796,41 +809,51 @@ mod simd {
     }
 
     /// [`Pass::rebuild_candidates`] for wasm simd128 and k ≤ 64: two points a step, the same
-    /// operations (`f64x2_pmin(a, b)` is [`super::min2`]); returns the number of candidates,
-    /// or None for k > 64.
+    /// operations (`f64x2_pmin(a, b)` is [`super::min2`], `f64x2_ge` is `>=` lane by lane);
+    /// returns the numbers of candidates and of due points, or None for k > 64.
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-    pub(super) fn rebuild_wasm(pass: &Pass, ch: &mut Chunk, h: f64) -> Option<usize> {
+    pub(super) fn rebuild_wasm(pass: &Pass, ch: &mut Chunk, h: f64) -> Option<(usize, usize)> {
         use std::arch::wasm32::*;
         let t = drift_table_wasm(pass)?;
         let len = ch.assign.len();
         let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
         let cand = &mut ch.cand[..len];
+        let due = &mut ch.due[..len];
         let look = |c: u32| t[(c & 63) as usize];
         let (dm, g, ws, hv) = (f64x2_splat(pass.drift_max), f64x2_splat(2.0 * pass.drift_max), f64x2_splat(WAKE_SLACK), f64x2_splat(h));
-        let mut n = 0usize;
+        let (mut n, mut nd) = (0usize, 0usize);
         let mut j = 0;
         while j + 2 <= len {
             let da = f64x2(look(assign[j]), look(assign[j + 1]));
             let db = f64x2(look(second[j]), look(second[j + 1]));
-            let x = f64x2_sub(f64x2(due_ab[j], due_ab[j + 1]), f64x2_add(da, db));
-            let y = f64x2_sub(f64x2(due_rest[j], due_rest[j + 1]), f64x2_add(da, dm));
+            let (dab, drs) = (f64x2(due_ab[j], due_ab[j + 1]), f64x2(due_rest[j], due_rest[j + 1]));
+            let (sab, srs) = (f64x2_add(da, db), f64x2_add(da, dm));
+            let x = f64x2_sub(dab, sab);
+            let y = f64x2_sub(drs, srs);
             let w = f64x2_sub(f64x2_add(g, f64x2_pmin(x, y)), ws);
             let bits = i64x2_bitmask(f64x2_le(w, hv)) as usize;
             cand[n.min(len - 1)] = j as u32;
             n += bits & 1;
             cand[n.min(len - 1)] = (j + 1) as u32;
             n += bits >> 1;
+            let hit = i64x2_bitmask(v128_or(f64x2_ge(sab, dab), f64x2_ge(srs, drs))) as usize;
+            due[nd.min(len - 1)] = j as u32;
+            nd += hit & 1;
+            due[nd.min(len - 1)] = (j + 1) as u32;
+            nd += hit >> 1;
             j += 2;
         }
         let (drift_max, g) = (pass.drift_max, 2.0 * pass.drift_max);
         for j in j..len {
-            let da = look(assign[j]);
-            let slack = super::min2(due_ab[j] - (da + look(second[j])), due_rest[j] - (da + drift_max));
+            let (da, db) = (look(assign[j]), look(second[j]));
+            let slack = super::min2(due_ab[j] - (da + db), due_rest[j] - (da + drift_max));
             let w = g + slack - WAKE_SLACK;
             cand[n.min(len - 1)] = j as u32;
             n += usize::from(w <= h);
+            due[nd.min(len - 1)] = j as u32;
+            nd += usize::from((da + db >= due_ab[j]) | (da + drift_max >= due_rest[j]));
         }
-        Some(n)
+        Some((n, nd))
     }
 
     /// [`search_x86`] for wasm simd128: two lanes a vector, each pair of points' rows loaded
@@ -1066,8 +1089,11 @@ fn seed_pp<const D: usize>(
             rng.index(n) // all points coincide with a centre already
         };
         let c = data[pick * d..(pick + 1) * d].to_vec();
-        mine = seed_update::<D>(&data[lo * d..hi * d], d, &c, &mut d2[lo..hi], isa);
         centers.extend_from_slice(&c);
+        // The weights serve the next pick only: none after the last centre.
+        if centers.len() < k * d {
+            mine = seed_update::<D>(&data[lo * d..hi * d], d, &c, &mut d2[lo..hi], isa);
+        }
     }
     let _ = D;
     Ok(centers)
@@ -1306,48 +1332,52 @@ impl Pass<'_> {
     }
 
     /// Fresh coarse wake times from the exact expiry slack of every point of the chunk, and the
-    /// candidate list: the points that wake at or before the horizon h, in index order.
+    /// candidate list: the points that wake at or before the horizon h, in index order. In the
+    /// same pass the due points into `ch.due[..n]` (what [`collect_due`](Self::collect_due)
+    /// gives on the new list: every due point wakes before the clock, hence before h); returns
+    /// n. One pass over the chunk instead of two.
     #[inline(always)]
-    fn rebuild_candidates(&self, ch: &mut Chunk, h: f64) {
+    fn rebuild_candidates(&self, ch: &mut Chunk, h: f64) -> usize {
         let len = ch.assign.len();
         ch.cand.resize(len, 0);
+        ch.due.resize(len, 0);
+        let done = |ch: &mut Chunk, (n, nd): (usize, usize)| {
+            ch.cand.truncate(n);
+            densify(ch);
+            nd
+        };
         #[cfg(target_arch = "x86_64")]
         if self.isa == Isa::Avx512 {
             // SAFETY: `kmeans_isa` admits `Isa::Avx512` only where the CPU has it.
-            let n = unsafe { simd::rebuild_avx512(self, ch, h) };
-            ch.cand.truncate(n);
-            densify(ch);
-            return;
+            let counts = unsafe { simd::rebuild_avx512(self, ch, h) };
+            return done(ch, counts);
         }
         #[cfg(target_arch = "x86_64")]
         if self.isa == Isa::Avx2 {
             // SAFETY: `kmeans_isa` admits `Isa::Avx2` only where the CPU has it.
-            let n = unsafe { simd::rebuild_avx2(self, ch, h) };
-            ch.cand.truncate(n);
-            densify(ch);
-            return;
+            let counts = unsafe { simd::rebuild_avx2(self, ch, h) };
+            return done(ch, counts);
         }
         #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
         if self.isa == Isa::Simd128 && len > 0 {
-            if let Some(n) = simd::rebuild_wasm(self, ch, h) {
-                ch.cand.truncate(n);
-                densify(ch);
-                return;
+            if let Some(counts) = simd::rebuild_wasm(self, ch, h) {
+                return done(ch, counts);
             }
         }
         let (drift, drift_max, g) = (self.drift, self.drift_max, 2.0 * self.drift_max);
-        let mut n = 0;
+        let (mut n, mut nd) = (0, 0);
         let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
-        let cand = &mut ch.cand[..len];
+        let (cand, due) = (&mut ch.cand[..len], &mut ch.due[..len]);
         for j in 0..len {
-            let da = drift[assign[j] as usize];
-            let slack = min2(due_ab[j] - (da + drift[second[j] as usize]), due_rest[j] - (da + drift_max));
+            let (da, db) = (drift[assign[j] as usize], drift[second[j] as usize]);
+            let slack = min2(due_ab[j] - (da + db), due_rest[j] - (da + drift_max));
             let w = g + slack - WAKE_SLACK;
             cand[n.min(len - 1)] = j as u32;
             n += usize::from(w <= h);
+            due[nd.min(len - 1)] = j as u32;
+            nd += usize::from((da + db >= due_ab[j]) | (da + drift_max >= due_rest[j]));
         }
-        ch.cand.truncate(n);
-        densify(ch);
+        done(ch, (n, nd))
     }
 
     /// The candidates whose bounds may have expired, in index order, into `ch.due[..n]`;
@@ -1448,10 +1478,10 @@ impl Pass<'_> {
             // are not); then, among them, the points whose bounds may have expired. Both
             // collected without branches.
             ch.due.resize(len, 0);
-            if let Some(h) = self.rebuild {
-                self.rebuild_candidates(ch, h);
-            }
-            let n_due = self.collect_due(ch);
+            let n_due = match self.rebuild {
+                Some(h) => self.rebuild_candidates(ch, h),
+                None => self.collect_due(ch),
+            };
             if batch {
                 ch.pending.extend_from_slice(&ch.due[..n_due]);
             } else {
@@ -1769,19 +1799,28 @@ pub(crate) fn check_scans(isa: Isa) -> Result<(), String> {
                 g + min2(ch.due_ab[j] - (da + drift[ch.second[j] as usize]), ch.due_rest[j] - (da + drift_max)) - WAKE_SLACK
             })
             .collect();
-        // The horizon is one point's wake time: a point exactly at it is a candidate.
-        let h = if len > 2 { wake[len / 3] } else { g + 0.1 };
+        // The horizon is one point's wake time, at or after the clock as in `kmeans`: a point
+        // exactly at it is a candidate.
+        let later: Vec<f64> = wake.iter().copied().filter(|&w| w >= g).collect();
+        let h = if later.len() > 2 { later[later.len() / 3] } else { g + 0.1 };
         let is_due = |ch: &Chunk, j: usize| {
             let (da, db) = (drift[ch.assign[j] as usize], drift[ch.second[j] as usize]);
             da + db >= ch.due_ab[j] || da + drift_max >= ch.due_rest[j]
         };
-        pass.rebuild_candidates(&mut ch, h);
+        let n = pass.rebuild_candidates(&mut ch, h);
         let mut expect: Vec<u32> = (0..len as u32).filter(|&j| wake[j as usize] <= h).collect();
         if expect.len() as f64 > DENSE_FRACTION * len as f64 {
             expect = (0..len as u32).collect();
         }
         if ch.cand != expect {
             return Err(format!("{isa:?}, k = {k}, len = {len}: candidate rebuild differs"));
+        }
+        let expect_due: Vec<u32> = (0..len as u32).filter(|&j| is_due(&ch, j as usize)).collect();
+        if ch.due[..n] != expect_due[..] {
+            return Err(format!("{isa:?}, k = {k}, len = {len}: the rebuild's due points differ"));
+        }
+        if !expect_due.iter().all(|j| ch.cand.contains(j)) {
+            return Err(format!("{isa:?}, k = {k}, len = {len}: a due point is not a candidate"));
         }
         for cand in [(0..len as u32).collect::<Vec<_>>(), (0..len as u32).filter(|j| j % 3 != 1).collect()] {
             ch.cand = cand;
