@@ -226,6 +226,36 @@ mod simd {
         (b1, b2, b3, i1, i2)
     }
 
+    /// The three smallest of two points' squared distances to every centre with the centre's
+    /// index packed into the low `bits` bits (see [`search_wasm`]): a min/max network alone
+    /// keeps them, with no index selects. Packed values of different centres differ, and for
+    /// non-negative doubles the order of the bits is the order of the values.
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    #[inline(always)]
+    fn nearest_pair_packed_wasm<const X: usize>(
+        x: &[std::arch::wasm32::v128; X],
+        centers: &[f64],
+        d: usize,
+        bits: u32,
+    ) -> (std::arch::wasm32::v128, std::arch::wasm32::v128, std::arch::wasm32::v128) {
+        use std::arch::wasm32::*;
+        let inf = f64x2_splat(f64::INFINITY);
+        let hi = i64x2_splat(-1i64 << bits);
+        let (mut b1, mut b2, mut b3) = (inf, inf, inf);
+        for (c, cen) in centers.chunks_exact(d).enumerate() {
+            let mut s = f64x2_splat(0.0);
+            for j in 0..d.min(X) {
+                let e = f64x2_sub(x[j], f64x2_splat(cen[j]));
+                s = f64x2_add(s, f64x2_mul(e, e));
+            }
+            let p = v128_or(v128_and(s, hi), i64x2_splat(c as i64));
+            b3 = f64x2_pmin(f64x2_pmax(p, b2), b3);
+            b2 = f64x2_pmin(f64x2_pmax(p, b1), b2);
+            b1 = f64x2_pmin(b1, p);
+        }
+        (b1, b2, b3)
+    }
+
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn nearest_three_avx2<const D: usize>(xs: &[[f64; LANES]; 5], centers: &[f64], d: usize) -> Found {
@@ -859,6 +889,16 @@ mod simd {
     /// [`search_x86`] for wasm simd128: two lanes a vector, each pair of points' rows loaded
     /// and transposed in registers, the bounds computed in vectors (the centres' drifts looked
     /// up lane by lane: wasm has no gather).
+    ///
+    /// For k ≤ 256 each squared distance carries its centre's index in its low mantissa bits
+    /// (the few bits k needs), so a min/max network keeps the three smallest and their indices
+    /// together: no index selects, which cost V8 three instructions each. The packing moves a
+    /// distance by a few ulps, so the bounds come from the truncated values (the distances to
+    /// b and the third from below, the nearest's from above), and a point whose two smallest
+    /// truncated distances are equal gets the exact search: the nearest centre, hence every
+    /// assignment and move, is the naive search's (the wasm k-means test clusters a lattice
+    /// full of such ties). The bounds are not bit for bit those of the other builds; they only
+    /// decide which points are checked, never the result. 4 % off the wasm k-means in Node.
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
     pub(super) fn search_wasm<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk) {
         use std::arch::wasm32::*;
@@ -868,9 +908,11 @@ mod simd {
         let len = ch.assign.len();
         let data = &pass.data[base * D..(base + len) * D];
         let drift = pass.drift;
-        let inf = f64x2_splat(f64::INFINITY);
         let (one, abs) = (f64x2_splat(1.0 + SLACK), f64x2_splat(SLACK_ABS));
         let dm = f64x2_splat(pass.drift_max);
+        // The index bits of the packed search, for k ≤ 256 centres (more: the index search).
+        let k = pass.centers.len() / D;
+        let packed = (k <= 256).then(|| (usize::BITS - k.saturating_sub(1).leading_zeros()).max(1));
         for group in pending.chunks(LANES) {
             let n = group.len();
             let idx: [usize; LANES] = std::array::from_fn(|l| group[l.min(n - 1)] as usize);
@@ -894,21 +936,31 @@ mod simd {
                     x[D - 1][h] = f64x2(p[4], q[4]);
                 }
             }
-            let (mut b1, mut b2, mut b3) = ([inf; V], [inf; V], [inf; V]);
-            let (mut i1, mut i2) = ([f64x2_splat(0.0); V], [f64x2_splat(0.0); V]);
-            for h in 0..V {
-                let xh: [v128; D] = std::array::from_fn(|j| x[j][h]);
-                (b1[h], b2[h], b3[h], i1[h], i2[h]) = nearest_pair_wasm::<D>(&xh, pass.centers, D);
-            }
             let mut out = [[0.0f64; LANES]; 2];
             let (mut ia, mut ib) = ([0usize; LANES], [0usize; LANES]);
+            let mut tie = 0u32;
             for h in 0..V {
+                let xh: [v128; D] = std::array::from_fn(|j| x[j][h]);
                 let o = 2 * h;
-                let u = f64x2_add(f64x2_mul(f64x2_sqrt(b1[h]), one), abs);
-                let l2 = f64x2_sqrt(b2[h]);
-                let l3 = f64x2_sqrt(b3[h]);
-                (ia[o], ia[o + 1]) = (f64x2_extract_lane::<0>(i1[h]) as usize, f64x2_extract_lane::<1>(i1[h]) as usize);
-                (ib[o], ib[o + 1]) = (f64x2_extract_lane::<0>(i2[h]) as usize, f64x2_extract_lane::<1>(i2[h]) as usize);
+                let (u, l2, l3) = if let Some(bits) = packed {
+                    // Truncated values bound the exact squared distances from below, and the
+                    // nearest's from above one unit of the index bits higher; the index bits
+                    // say which centres they are. Equal truncations leave the nearest in doubt.
+                    let (b1, b2, b3) = nearest_pair_packed_wasm::<D>(&xh, pass.centers, D, bits);
+                    let (hi, lo) = (i64x2_splat(-1i64 << bits), i64x2_splat(!(-1i64 << bits)));
+                    let (t1, t2, t3) = (v128_and(b1, hi), v128_and(b2, hi), v128_and(b3, hi));
+                    let (i1, i2) = (v128_and(b1, lo), v128_and(b2, lo));
+                    (ia[o], ia[o + 1]) = (i64x2_extract_lane::<0>(i1) as usize, i64x2_extract_lane::<1>(i1) as usize);
+                    (ib[o], ib[o + 1]) = (i64x2_extract_lane::<0>(i2) as usize, i64x2_extract_lane::<1>(i2) as usize);
+                    tie |= (i64x2_bitmask(i64x2_eq(t1, t2)) as u32) << o;
+                    let t1_up = i64x2_add(t1, i64x2_splat(1i64 << bits));
+                    (f64x2_add(f64x2_mul(f64x2_sqrt(t1_up), one), abs), f64x2_sqrt(t2), f64x2_sqrt(t3))
+                } else {
+                    let (b1, b2, b3, i1, i2) = nearest_pair_wasm::<D>(&xh, pass.centers, D);
+                    (ia[o], ia[o + 1]) = (f64x2_extract_lane::<0>(i1) as usize, f64x2_extract_lane::<1>(i1) as usize);
+                    (ib[o], ib[o + 1]) = (f64x2_extract_lane::<0>(i2) as usize, f64x2_extract_lane::<1>(i2) as usize);
+                    (f64x2_add(f64x2_mul(f64x2_sqrt(b1), one), abs), f64x2_sqrt(b2), f64x2_sqrt(b3))
+                };
                 let da = f64x2(drift[ia[o]], drift[ia[o + 1]]);
                 let db = f64x2(drift[ib[o]], drift[ib[o + 1]]);
                 let vals = [f64x2_add(f64x2_add(da, db), f64x2_sub(l2, u)), f64x2_add(f64x2_add(da, dm), f64x2_sub(l3, u))];
@@ -919,6 +971,13 @@ mod simd {
             }
             for l in 0..n {
                 let j = idx[l];
+                if tie & (1 << l) != 0 {
+                    // The nearest in doubt: the exact search (in index order, as every move).
+                    #[cfg(test)]
+                    super::PACKED_TIES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    pass.search::<D>(base, j, ch);
+                    continue;
+                }
                 ch.due_ab[j] = out[0][l];
                 ch.due_rest[j] = out[1][l];
                 ch.second[j] = ib[l] as u32;
@@ -1147,6 +1206,10 @@ fn pick_split(d2: &[f64], (lo, hi): (usize, usize), at: usize, n: usize, start: 
     let mine = if s.side == 1 { answer(walk(d2, lo..hi, said[1], target).or(Ok::<usize, f64>(n - 1))) } else { [-1.0, 0.0] };
     Ok(exchange(mine, 1)?[1] as usize)
 }
+
+/// How often the packed wasm search left the nearest centre in doubt (tests only).
+#[cfg(all(test, target_arch = "wasm32", target_feature = "simd128"))]
+pub(crate) static PACKED_TIES: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
 const UNASSIGNED: u32 = u32::MAX;
 

@@ -240,6 +240,12 @@ fn every_kmeans_build_equals_the_naive_assignment_in_wasm() {
     let uniform: Vec<f64> = (0..4 * 6000).map(|_| r.uniform(-1.0, 1.0)).collect();
     cases.push((uniform.clone(), 4, 1));
     cases.push((uniform, 4, 2));
+    // A lattice, 3⁴ points 60 times over: many points exactly as far from two centres, where
+    // the packed search leaves the nearest in doubt and the exact search decides.
+    let lattice: Vec<f64> = (0..60 * 81).flat_map(|i| (0..4).map(move |j| ((i % 81) / 3usize.pow(j)) as f64 % 3.0)).collect();
+    let ties_before = crate::kmeans::PACKED_TIES.load(std::sync::atomic::Ordering::Relaxed);
+    cases.push((lattice.clone(), 4, 2));
+    cases.push((lattice, 4, 5));
     for (data, d, k) in cases {
         let cfg = |assignment| KMeansConfig { k, max_iter: 100, assignment };
         let naive = kmeans(&data, d, &cfg(Assignment::Naive), &mut MatlabRng::new(7)).unwrap();
@@ -248,6 +254,7 @@ fn every_kmeans_build_equals_the_naive_assignment_in_wasm() {
             assert_eq!(fast, naive, "d = {d}, k = {k}, {isa:?}");
         }
     }
+    assert!(crate::kmeans::PACKED_TIES.load(std::sync::atomic::Ordering::Relaxed) > ties_before, "the lattice has ties");
 }
 
 #[wasm_bindgen_test]
