@@ -16,7 +16,7 @@ const { page, close } = await openLab(chromium, BASE, { backend: BACKEND });
 try {
   console.log(`backend ${BACKEND} (BACKEND=webgpu|webgl2)`);
   if (process.env.PAUSED === '1') await page.getByRole('button', { name: 'pause' }).click();
-  for (const [key, from, to, finalValue] of process.env.SPLIT_AB === '1' ? [] : [['tau', 1.5, 2.5, 2], ['dilation', 0.9, 1.6, 1.1]]) {
+  for (const [key, from, to, finalValue] of process.env.SPLIT_AB === '1' || process.env.FIT_SPLIT_AB === '1' ? [] : [['tau', 1.5, 2.5, 2], ['dilation', 0.9, 1.6, 1.1]]) {
     const rows = [];
     for (let r = 0; r < REPS; r++) {
       rows.push(await page.evaluate(async ({ key, from, to, finalValue }) => {
@@ -72,7 +72,9 @@ try {
   // SPLIT_AB=1: one T or ε change with the k-means (and then the fit) split with the worker's
   // helper, forced (kmeans_split: true), against one worker (kmeans_split: false), alternating,
   // in place of the single changes below.
-  if (process.env.SPLIT_AB === '1') {
+  if (process.env.SPLIT_AB === '1' || process.env.FIT_SPLIT_AB === '1') {
+    // FIT_SPLIT_AB=1: the fit alone split with the helper (split: true, kmeans_split: false).
+    const fitOnly = process.env.FIT_SPLIT_AB === '1';
     for (const key of ['tau', 'dilation']) {
       const rows = { split: [], one: [] };
       // Every run a real change (a value equal to the current one retrains nothing new), and
@@ -80,10 +82,12 @@ try {
       for (let r = 0; r < 4 * REPS; r++) {
         const way = ['split', 'one', 'one', 'split'][r % 4];
         const v = key === 'tau' ? [2.5, 2, 2.5, 2][r % 4] : [1.2, 1.1, 1.2, 1.1][r % 4];
-        rows[way].push(await oneChange(key, v, { extra: { kmeans_split: way === 'split' } }));
+        const extra = fitOnly ? { split: way === 'split', kmeans_split: false } : { kmeans_split: way === 'split' };
+        rows[way].push(await oneChange(key, v, { extra }));
       }
       for (const [way, v] of Object.entries(rows)) {
-        console.log(`${key}, one change, ${way === 'split' ? 'k-means and fit split with the helper (forced)' : 'one worker'}: ${summary(v)}`);
+        const what = fitOnly ? 'the fit split with the helper (forced)' : 'k-means and fit split with the helper (forced)';
+        console.log(`${key}, one change, ${way === 'split' ? what : 'one worker'}: ${summary(v)}`);
       }
     }
   } else {
