@@ -292,9 +292,11 @@ mod simd {
 
     /// [`Pass::search_pending`] for 4- and 5-D points (the RBF inputs), AVX2. Each group's
     /// eight points are loaded as rows and transposed in registers (no trip through memory),
-    /// the three nearest centres found as in [`nearest_three_avx2`], and the new bounds
-    /// ([`Pass::settle`]'s formulas, lane by lane the same operations) computed in vectors;
-    /// only the stores into the chunk and the moves stay scalar.
+    /// the three nearest centres found with their indices packed into the distances' low bits
+    /// (as in [`search_wasm`], whose comment says why the assignments stay the naive ones; the
+    /// compare-and-blend form of [`nearest_three_avx2`] for k > 256), and the new bounds
+    /// ([`Pass::settle`]'s formulas) computed in vectors; only the stores into the chunk and
+    /// the moves stay scalar. The AVX-512 build keeps the compare-and-blend search.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn search_avx2<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk) {
@@ -432,6 +434,14 @@ mod simd {
         let inf = _mm256_set1_pd(f64::INFINITY);
         let (one, abs) = (_mm256_set1_pd(1.0 + SLACK), _mm256_set1_pd(SLACK_ABS));
         let dm = _mm256_set1_pd(pass.drift_max);
+        // The index bits of the packed search (as `search_wasm`), for k ≤ 256 centres.
+        let k = pass.centers.len() / D;
+        let packed = (k <= 256).then(|| (usize::BITS - k.saturating_sub(1).leading_zeros()).max(1));
+        let bits = packed.unwrap_or(0);
+        let (hi, lo) = (_mm256_set1_epi64x(-1i64 << bits), _mm256_set1_epi64x(!(-1i64 << bits)));
+        let (hi_pd, unit) = (_mm256_castsi256_pd(hi), _mm256_set1_epi64x(1i64 << bits));
+        // The low 32 bits of four 64-bit lanes into the low 128 bits.
+        let low32 = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
         for (gi, group) in pending.chunks(LANES).enumerate() {
             let n = group.len();
             // A short last group repeats its last point.
@@ -458,16 +468,37 @@ mod simd {
             }
             let (mut b1, mut b2, mut b3) = ([inf; V], [inf; V], [inf; V]);
             let (mut i1, mut i2) = ([_mm256_setzero_pd(); V], [_mm256_setzero_pd(); V]);
-            for (c, cen) in pass.centers.chunks_exact(D).enumerate() {
-                let cf = _mm256_set1_pd(c as f64);
-                let cv: [__m256d; D] = std::array::from_fn(|j| _mm256_set1_pd(cen[j]));
-                for h in 0..V {
-                    let mut s = _mm256_setzero_pd();
-                    for j in 0..D {
-                        let e = _mm256_sub_pd(x[j][h], cv[j]);
-                        s = _mm256_add_pd(s, _mm256_mul_pd(e, e));
+            let mut tie = 0u32;
+            if packed.is_some() {
+                // Each distance with its centre's index in the low bits: a min/max network
+                // keeps the three smallest with their indices (see `search_wasm`).
+                for (c, cen) in pass.centers.chunks_exact(D).enumerate() {
+                    let cf = _mm256_castsi256_pd(_mm256_set1_epi64x(c as i64));
+                    let cv: [__m256d; D] = std::array::from_fn(|j| _mm256_set1_pd(cen[j]));
+                    for h in 0..V {
+                        let mut s = _mm256_setzero_pd();
+                        for j in 0..D {
+                            let e = _mm256_sub_pd(x[j][h], cv[j]);
+                            s = _mm256_add_pd(s, _mm256_mul_pd(e, e));
+                        }
+                        let p = _mm256_or_pd(_mm256_and_pd(s, hi_pd), cf);
+                        b3[h] = _mm256_min_pd(_mm256_max_pd(p, b2[h]), b3[h]);
+                        b2[h] = _mm256_min_pd(_mm256_max_pd(p, b1[h]), b2[h]);
+                        b1[h] = _mm256_min_pd(b1[h], p);
                     }
-                    keep_three_x86(s, cf, &mut b1[h], &mut b2[h], &mut b3[h], &mut i1[h], &mut i2[h]);
+                }
+            } else {
+                for (c, cen) in pass.centers.chunks_exact(D).enumerate() {
+                    let cf = _mm256_set1_pd(c as f64);
+                    let cv: [__m256d; D] = std::array::from_fn(|j| _mm256_set1_pd(cen[j]));
+                    for h in 0..V {
+                        let mut s = _mm256_setzero_pd();
+                        for j in 0..D {
+                            let e = _mm256_sub_pd(x[j][h], cv[j]);
+                            s = _mm256_add_pd(s, _mm256_mul_pd(e, e));
+                        }
+                        keep_three_x86(s, cf, &mut b1[h], &mut b2[h], &mut b3[h], &mut i1[h], &mut i2[h]);
+                    }
                 }
             }
             // The new bounds, as `Pass::settle` computes them.
@@ -477,10 +508,18 @@ mod simd {
             let mut ib = [0i32; LANES];
             for h in 0..V {
                 let o = 4 * h;
-                let u = _mm256_add_pd(_mm256_mul_pd(_mm256_sqrt_pd(b1[h]), one), abs);
-                let l2 = _mm256_sqrt_pd(b2[h]);
-                let l3 = _mm256_sqrt_pd(b3[h]);
-                let (a, b) = (_mm256_cvttpd_epi32(i1[h]), _mm256_cvttpd_epi32(i2[h]));
+                let (u, l2, l3, a, b) = if packed.is_some() {
+                    // Lower bounds from the truncated values, the nearest's upper bound one
+                    // index unit up; equal truncations leave the nearest in doubt.
+                    let (t1, t2, t3) = (_mm256_and_pd(b1[h], hi_pd), _mm256_and_pd(b2[h], hi_pd), _mm256_and_pd(b3[h], hi_pd));
+                    tie |= (_mm256_movemask_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(t1, t2)) as u32) << o;
+                    let idx_of = |v: __m256d| _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(_mm256_and_si256(_mm256_castpd_si256(v), lo), low32));
+                    let t1_up = _mm256_castsi256_pd(_mm256_add_epi64(_mm256_castpd_si256(t1), unit));
+                    (_mm256_add_pd(_mm256_mul_pd(_mm256_sqrt_pd(t1_up), one), abs), _mm256_sqrt_pd(t2), _mm256_sqrt_pd(t3), idx_of(b1[h]), idx_of(b2[h]))
+                } else {
+                    let u = _mm256_add_pd(_mm256_mul_pd(_mm256_sqrt_pd(b1[h]), one), abs);
+                    (u, _mm256_sqrt_pd(b2[h]), _mm256_sqrt_pd(b3[h]), _mm256_cvttpd_epi32(i1[h]), _mm256_cvttpd_epi32(i2[h]))
+                };
                 let da = _mm256_i32gather_pd::<8>(drift, a);
                 let db = _mm256_i32gather_pd::<8>(drift, b);
                 _mm256_storeu_pd(due_ab[o..].as_mut_ptr(), _mm256_add_pd(_mm256_add_pd(da, db), _mm256_sub_pd(l2, u)));
@@ -488,7 +527,22 @@ mod simd {
                 _mm_storeu_si128(ia[o..].as_mut_ptr().cast(), a);
                 _mm_storeu_si128(ib[o..].as_mut_ptr().cast(), b);
             }
-            store_group(ch, &idx, n, &due_ab, &due_rest, &ia, &ib);
+            if tie == 0 {
+                store_group(ch, &idx, n, &due_ab, &due_rest, &ia, &ib);
+            } else {
+                // The points in doubt get the exact search, in lane (index) order as every move.
+                for l in 0..n {
+                    if tie & (1 << l) != 0 {
+                        #[cfg(test)]
+                        super::PACKED_TIES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        pass.search::<D>(base, idx[l], ch);
+                    } else {
+                        let one_lane: [usize; LANES] = [idx[l]; LANES];
+                        let pick = |v: &[f64; LANES]| [v[l]; LANES];
+                        store_group(ch, &one_lane, 1, &pick(&due_ab), &pick(&due_rest), &[ia[l]; LANES], &[ib[l]; LANES]);
+                    }
+                }
+            }
         }
         ch.pending = pending;
         ch.pending.clear();
@@ -896,9 +950,10 @@ mod simd {
     /// distance by a few ulps, so the bounds come from the truncated values (the distances to
     /// b and the third from below, the nearest's from above), and a point whose two smallest
     /// truncated distances are equal gets the exact search: the nearest centre, hence every
-    /// assignment and move, is the naive search's (the wasm k-means test clusters a lattice
-    /// full of such ties). The bounds are not bit for bit those of the other builds; they only
-    /// decide which points are checked, never the result. 4 % off the wasm k-means in Node.
+    /// assignment and move, is the naive search's (`check_near_ties` puts two centres an ulp
+    /// apart, the later one nearer; the k-means tests cluster a lattice full of exact ties).
+    /// The bounds are not bit for bit those of the other builds; they only decide which points
+    /// are checked, never the result. 4 % off the wasm k-means in Node.
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
     pub(super) fn search_wasm<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk) {
         use std::arch::wasm32::*;
@@ -1208,7 +1263,7 @@ fn pick_split(d2: &[f64], (lo, hi): (usize, usize), at: usize, n: usize, start: 
 }
 
 /// How often the packed wasm search left the nearest centre in doubt (tests only).
-#[cfg(all(test, target_arch = "wasm32", target_feature = "simd128"))]
+#[cfg(all(test, any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128"))))]
 pub(crate) static PACKED_TIES: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
 const UNASSIGNED: u32 = u32::MAX;
@@ -1898,6 +1953,33 @@ pub(crate) fn check_scans(isa: Isa) -> Result<(), String> {
     Ok(())
 }
 
+/// The exact search of build `isa` where two centres' squared distances differ by an ulp or
+/// two (equal once the packed search drops its index bits) and the later centre is the
+/// nearer: the naive rule's centre, and bounds that hold. Used natively and in wasm.
+#[cfg(test)]
+pub(crate) fn check_near_ties(isa: Isa) -> Result<(), String> {
+    // 1.5² = 2.25 exactly; the next double above 1.5 squares to 2.25 plus an ulp or two.
+    let above = f64::from_bits(1.5f64.to_bits() + 1);
+    for (c0, c1, want) in [(above, 1.5, 1u32), (1.5, above, 0)] {
+        let centers = [c0, 0.0, 0.0, 0.0, c1, 0.0, 0.0, 0.0, 9.0, 9.0, 9.0, 9.0];
+        let data = vec![0.0; 4 * 3];
+        let drift = [0.0; 3];
+        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, full: true, rebuild: None, batch: true, isa };
+        let mut ch = Chunk::new(3, 3, 4);
+        ch.pending.extend([0u32, 1, 2]);
+        pass.search_pending::<4>(0, &mut ch);
+        for j in 0..3 {
+            let (a, b) = (ch.assign[j], ch.second[j]);
+            let (da, db) = (sqdist(&data[..4], &centers[4 * a as usize..4 * a as usize + 4]), sqdist(&data[..4], &centers[4 * b as usize..4 * b as usize + 4]));
+            // Bounds that hold: at clock 0 the slack of a against b is l2 − u ≤ d_b − d_a.
+            if a != want || b != 1 - want || ch.due_ab[j] > db.sqrt() - da.sqrt() {
+                return Err(format!("{isa:?}: nearest {a}, second {b}, a–b slack {} (want {want}, {}, at most {})", ch.due_ab[j], 1 - want, db.sqrt() - da.sqrt()));
+            }
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1906,6 +1988,33 @@ mod tests {
     fn every_build_of_the_scans_follows_their_definitions() {
         for isa in super::Isa::available() {
             super::check_scans(isa).unwrap();
+        }
+    }
+
+    #[test]
+    fn every_build_of_the_search_finds_the_nearest_of_two_an_ulp_apart() {
+        for isa in Isa::available() {
+            check_near_ties(isa).unwrap();
+        }
+    }
+
+    #[test]
+    fn the_packed_search_decides_exact_ties_as_the_naive_one() {
+        // A 4-D lattice, 3⁴ points 60 times over: many points exactly as far from two centres.
+        // The packed AVX2 search leaves those in doubt and searches them exactly; every build
+        // must give the naive clustering.
+        let lattice: Vec<f64> = (0..60 * 81).flat_map(|i| (0..4).map(move |j| ((i % 81) / 3usize.pow(j)) as f64 % 3.0)).collect();
+        let before = PACKED_TIES.load(std::sync::atomic::Ordering::Relaxed);
+        for k in [2, 5, 17] {
+            let cfg = |assignment| KMeansConfig { k, max_iter: 100, assignment };
+            let naive = kmeans(&lattice, 4, &cfg(Assignment::Naive), &mut MatlabRng::new(7)).unwrap();
+            for isa in Isa::available() {
+                let fast = kmeans_isa(&lattice, 4, &cfg(Assignment::Hamerly), &mut MatlabRng::new(7), isa).unwrap();
+                assert_eq!(fast, naive, "k = {k}, {isa:?}");
+            }
+        }
+        if Isa::available().contains(&Isa::Avx2) {
+            assert!(PACKED_TIES.load(std::sync::atomic::Ordering::Relaxed) > before, "the lattice has ties");
         }
     }
 

@@ -404,6 +404,14 @@ fn every_kmeans_scan_build_follows_its_definition_in_wasm() {
 }
 
 #[wasm_bindgen_test]
+fn every_kmeans_search_build_finds_the_nearest_of_two_an_ulp_apart_in_wasm() {
+    // The packed simd128 search where dropping the index bits makes two distances equal.
+    for isa in crate::kmeans::Isa::available() {
+        crate::kmeans::check_near_ties(isa).unwrap();
+    }
+}
+
+#[wasm_bindgen_test]
 fn the_vectorised_exponential_equals_the_scalar_one_in_wasm() {
     // exp_in_place's loop, which LLVM vectorises to simd128 (the lift's hot path), against exp,
     // bit for bit, over the RBF range and beyond, with an odd length (a scalar tail).
