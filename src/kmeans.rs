@@ -240,7 +240,7 @@ mod simd {
     ) -> (std::arch::wasm32::v128, std::arch::wasm32::v128, std::arch::wasm32::v128) {
         use std::arch::wasm32::*;
         let inf = f64x2_splat(f64::INFINITY);
-        let hi = i64x2_splat(-1i64 << bits);
+        let (hi, max) = (i64x2_splat(-1i64 << bits), f64x2_splat(f64::MAX));
         let (mut b1, mut b2, mut b3) = (inf, inf, inf);
         for (c, cen) in centers.chunks_exact(d).enumerate() {
             let mut s = f64x2_splat(0.0);
@@ -248,7 +248,9 @@ mod simd {
                 let e = f64x2_sub(x[j], f64x2_splat(cen[j]));
                 s = f64x2_add(s, f64x2_mul(e, e));
             }
-            let p = v128_or(v128_and(s, hi), i64x2_splat(c as i64));
+            // An overflowed distance (inf) would pack into a NaN: clamp it to the largest
+            // finite value, where it ties with the others and gets the exact search.
+            let p = v128_or(v128_and(f64x2_pmin(s, max), hi), i64x2_splat(c as i64));
             b3 = f64x2_pmin(f64x2_pmax(p, b2), b3);
             b2 = f64x2_pmin(f64x2_pmax(p, b1), b2);
             b1 = f64x2_pmin(b1, p);
@@ -439,7 +441,7 @@ mod simd {
         let packed = (k <= 256).then(|| (usize::BITS - k.saturating_sub(1).leading_zeros()).max(1));
         let bits = packed.unwrap_or(0);
         let (hi, lo) = (_mm256_set1_epi64x(-1i64 << bits), _mm256_set1_epi64x(!(-1i64 << bits)));
-        let (hi_pd, unit) = (_mm256_castsi256_pd(hi), _mm256_set1_epi64x(1i64 << bits));
+        let (hi_pd, unit, max) = (_mm256_castsi256_pd(hi), _mm256_set1_epi64x(1i64 << bits), _mm256_set1_pd(f64::MAX));
         // The low 32 bits of four 64-bit lanes into the low 128 bits.
         let low32 = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
         for (gi, group) in pending.chunks(LANES).enumerate() {
@@ -481,7 +483,8 @@ mod simd {
                             let e = _mm256_sub_pd(x[j][h], cv[j]);
                             s = _mm256_add_pd(s, _mm256_mul_pd(e, e));
                         }
-                        let p = _mm256_or_pd(_mm256_and_pd(s, hi_pd), cf);
+                        // inf (an overflow) would pack into a NaN: clamped, it ties instead.
+                        let p = _mm256_or_pd(_mm256_and_pd(_mm256_min_pd(s, max), hi_pd), cf);
                         b3[h] = _mm256_min_pd(_mm256_max_pd(p, b2[h]), b3[h]);
                         b2[h] = _mm256_min_pd(_mm256_max_pd(p, b1[h]), b2[h]);
                         b1[h] = _mm256_min_pd(b1[h], p);
@@ -1960,6 +1963,20 @@ pub(crate) fn check_scans(isa: Isa) -> Result<(), String> {
 pub(crate) fn check_near_ties(isa: Isa) -> Result<(), String> {
     // 1.5² = 2.25 exactly; the next double above 1.5 squares to 2.25 plus an ulp or two.
     let above = f64::from_bits(1.5f64.to_bits() + 1);
+    // Distances that overflow to inf beside a finite one (the nearest, centre 1), and every
+    // distance inf (the naive search keeps centre 0).
+    for (near, want) in [(1e200, 1u32), (-1e100, 0)] {
+        let centers = [0.0, 0.0, 0.0, 0.0, near, 0.0, 0.0, 0.0, -1e200, 0.0, 0.0, 0.0];
+        let data: Vec<f64> = (0..3).flat_map(|_| [1e200, 0.0, 0.0, 0.0]).collect();
+        let drift = [0.0; 3];
+        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, full: true, rebuild: None, batch: true, isa };
+        let mut ch = Chunk::new(3, 3, 4);
+        ch.pending.extend([0u32, 1, 2]);
+        pass.search_pending::<4>(0, &mut ch);
+        if ch.assign != [want; 3] {
+            return Err(format!("{isa:?}: overflowed distances gave centres {:?} (want {want})", ch.assign));
+        }
+    }
     for (c0, c1, want) in [(above, 1.5, 1u32), (1.5, above, 0)] {
         let centers = [c0, 0.0, 0.0, 0.0, c1, 0.0, 0.0, 0.0, 9.0, 9.0, 9.0, 9.0];
         let data = vec![0.0; 4 * 3];
