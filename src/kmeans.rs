@@ -198,6 +198,20 @@ mod simd {
         *i1 = v128_bitselect(cf, *i1, lt1);
     }
 
+    /// The squared distances of two points (lanes; their first `d` of `X` coordinates) to the
+    /// centre `cen`, the coordinates summed in order from 0.0 as [`super::sqdist_n`] does.
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    #[inline(always)]
+    fn sqdist_pair_wasm<const X: usize>(x: &[std::arch::wasm32::v128; X], cen: &[f64], d: usize) -> std::arch::wasm32::v128 {
+        use std::arch::wasm32::*;
+        let mut s = f64x2_splat(0.0);
+        for j in 0..d.min(X) {
+            let e = f64x2_sub(x[j], f64x2_splat(cen[j]));
+            s = f64x2_add(s, f64x2_mul(e, e));
+        }
+        s
+    }
+
     /// The three smallest squared distances of two points (lanes) to every centre, in centre
     /// order, and the indices of the first two: `(b1, b2, b3, i1, i2)`. Two points at a time
     /// over all centres keeps their coordinates and the five running values in ten of the 16
@@ -216,11 +230,7 @@ mod simd {
         let (mut b1, mut b2, mut b3) = (inf, inf, inf);
         let (mut i1, mut i2) = (f64x2_splat(0.0), f64x2_splat(0.0));
         for (c, cen) in centers.chunks_exact(d).enumerate() {
-            let mut s = f64x2_splat(0.0);
-            for j in 0..d.min(X) {
-                let e = f64x2_sub(x[j], f64x2_splat(cen[j]));
-                s = f64x2_add(s, f64x2_mul(e, e));
-            }
+            let s = sqdist_pair_wasm(x, cen, d);
             keep_three_wasm(s, f64x2_splat(c as f64), &mut b1, &mut b2, &mut b3, &mut i1, &mut i2);
         }
         (b1, b2, b3, i1, i2)
@@ -243,11 +253,7 @@ mod simd {
         let (hi, max) = (i64x2_splat(-1i64 << bits), f64x2_splat(f64::MAX));
         let (mut b1, mut b2, mut b3) = (inf, inf, inf);
         for (c, cen) in centers.chunks_exact(d).enumerate() {
-            let mut s = f64x2_splat(0.0);
-            for j in 0..d.min(X) {
-                let e = f64x2_sub(x[j], f64x2_splat(cen[j]));
-                s = f64x2_add(s, f64x2_mul(e, e));
-            }
+            let s = sqdist_pair_wasm(x, cen, d);
             // An overflowed distance (inf) would pack into a NaN: clamp it to the largest
             // finite value, where it ties with the others and gets the exact search.
             let p = v128_or(v128_and(f64x2_pmin(s, max), hi), i64x2_splat(c as i64));
@@ -422,6 +428,20 @@ mod simd {
         ch.pending.clear();
     }
 
+    /// Lanes 4h..4h + 4's squared distances to the centre `cv` (broadcast coordinates), the
+    /// coordinates summed in order from 0.0 as [`super::sqdist_n`] does.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn sqdist_x86<const D: usize, const V: usize>(x: &[[std::arch::x86_64::__m256d; V]; D], h: usize, cv: &[std::arch::x86_64::__m256d; D]) -> std::arch::x86_64::__m256d {
+        use std::arch::x86_64::*;
+        let mut s = _mm256_setzero_pd();
+        for j in 0..D {
+            let e = _mm256_sub_pd(x[j][h], cv[j]);
+            s = _mm256_add_pd(s, _mm256_mul_pd(e, e));
+        }
+        s
+    }
+
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
     unsafe fn search_x86<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk) {
@@ -478,11 +498,7 @@ mod simd {
                     let cf = _mm256_castsi256_pd(_mm256_set1_epi64x(c as i64));
                     let cv: [__m256d; D] = std::array::from_fn(|j| _mm256_set1_pd(cen[j]));
                     for h in 0..V {
-                        let mut s = _mm256_setzero_pd();
-                        for j in 0..D {
-                            let e = _mm256_sub_pd(x[j][h], cv[j]);
-                            s = _mm256_add_pd(s, _mm256_mul_pd(e, e));
-                        }
+                        let s = sqdist_x86::<D, V>(&x, h, &cv);
                         // inf (an overflow) would pack into a NaN: clamped, it ties instead.
                         let p = _mm256_or_pd(_mm256_and_pd(_mm256_min_pd(s, max), hi_pd), cf);
                         b3[h] = _mm256_min_pd(_mm256_max_pd(p, b2[h]), b3[h]);
@@ -495,12 +511,7 @@ mod simd {
                     let cf = _mm256_set1_pd(c as f64);
                     let cv: [__m256d; D] = std::array::from_fn(|j| _mm256_set1_pd(cen[j]));
                     for h in 0..V {
-                        let mut s = _mm256_setzero_pd();
-                        for j in 0..D {
-                            let e = _mm256_sub_pd(x[j][h], cv[j]);
-                            s = _mm256_add_pd(s, _mm256_mul_pd(e, e));
-                        }
-                        keep_three_x86(s, cf, &mut b1[h], &mut b2[h], &mut b3[h], &mut i1[h], &mut i2[h]);
+                        keep_three_x86(sqdist_x86::<D, V>(&x, h, &cv), cf, &mut b1[h], &mut b2[h], &mut b3[h], &mut i1[h], &mut i2[h]);
                     }
                 }
             }
