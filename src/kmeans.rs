@@ -147,6 +147,8 @@ mod simd {
     use super::{Found, LANES, SLACK, SLACK_ABS};
     #[cfg(any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128")))]
     use super::{Chunk, Pass, WAKE_SLACK};
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    use super::PairDrifts;
 
     /// One centre's squared distances `s` (its index as `cf`) into the three smallest so far,
     /// lane by lane: the compare-and-blend form of [`super::nearest_three`]'s branches, the
@@ -323,6 +325,7 @@ mod simd {
             *ch.due_rest.get_unchecked_mut(j) = due_rest[l];
             *ch.second.get_unchecked_mut(j) = ib[l] as u32;
             let a = ia[l] as u32;
+            *ch.pair.get_unchecked_mut(j) = super::pack_pair(a, ib[l] as u32);
             let old = ch.assign.get_unchecked_mut(j);
             if *old != a {
                 ch.moves.push((j as u32, *old, a));
@@ -877,6 +880,9 @@ mod simd {
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
     pub(super) fn collect_dense_wasm(pass: &Pass, ch: &mut Chunk) -> Option<usize> {
         use std::arch::wasm32::*;
+        if let Some(t) = pass.pairs {
+            return Some(collect_dense_pairs_wasm(t, ch));
+        }
         let t = drift_table_wasm(pass)?;
         let len = ch.assign.len();
         let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
@@ -906,12 +912,96 @@ mod simd {
         Some(n)
     }
 
+    /// Two points' entries of the pair table, as the vectors (D_a + D_b) and (D_a + D_max).
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    #[inline(always)]
+    fn pair_sums_wasm(t: &PairDrifts, p: u8, q: u8) -> (std::arch::wasm32::v128, std::arch::wasm32::v128) {
+        use std::arch::wasm32::*;
+        let (tp, tq) = (&t.0[p as usize], &t.0[q as usize]);
+        // SAFETY: each entry is two f64s; v128_load has no alignment requirement.
+        let (vp, vq) = unsafe { (v128_load(tp.as_ptr().cast()), v128_load(tq.as_ptr().cast())) };
+        (i64x2_shuffle::<0, 2>(vp, vq), i64x2_shuffle::<1, 3>(vp, vq))
+    }
+
+    /// [`collect_dense_wasm`] for k ≤ 16: each point's two sums from the pair table (one byte
+    /// and one 16-byte load a point; no index masks, no adds); the same comparisons.
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    fn collect_dense_pairs_wasm(t: &PairDrifts, ch: &mut Chunk) -> usize {
+        use std::arch::wasm32::*;
+        let len = ch.assign.len();
+        let (pair, due_ab, due_rest) = (&ch.pair[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
+        let due = &mut ch.due[..len];
+        let mut n = 0usize;
+        let mut j = 0;
+        while j + 2 <= len {
+            let (sab, srs) = pair_sums_wasm(t, pair[j], pair[j + 1]);
+            let dab = f64x2(due_ab[j], due_ab[j + 1]);
+            let drs = f64x2(due_rest[j], due_rest[j + 1]);
+            let bits = i64x2_bitmask(v128_or(f64x2_ge(sab, dab), f64x2_ge(srs, drs))) as usize;
+            due[n.min(len - 1)] = j as u32;
+            n += bits & 1;
+            due[n.min(len - 1)] = (j + 1) as u32;
+            n += bits >> 1;
+            j += 2;
+        }
+        for j in j..len {
+            let [sab, srs] = t.0[pair[j] as usize];
+            due[n.min(len - 1)] = j as u32;
+            n += usize::from((sab >= due_ab[j]) | (srs >= due_rest[j]));
+        }
+        n
+    }
+
+    /// [`rebuild_wasm`] for k ≤ 16, the sums from the pair table; the same operations.
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    fn rebuild_pairs_wasm(pass: &Pass, t: &PairDrifts, ch: &mut Chunk, h: f64) -> (usize, usize) {
+        use std::arch::wasm32::*;
+        let len = ch.assign.len();
+        let (pair, due_ab, due_rest) = (&ch.pair[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
+        let cand = &mut ch.cand[..len];
+        let due = &mut ch.due[..len];
+        let (g, ws, hv) = (f64x2_splat(2.0 * pass.drift_max), f64x2_splat(WAKE_SLACK), f64x2_splat(h));
+        let (mut n, mut nd) = (0usize, 0usize);
+        let mut j = 0;
+        while j + 2 <= len {
+            let (sab, srs) = pair_sums_wasm(t, pair[j], pair[j + 1]);
+            let (dab, drs) = (f64x2(due_ab[j], due_ab[j + 1]), f64x2(due_rest[j], due_rest[j + 1]));
+            let x = f64x2_sub(dab, sab);
+            let y = f64x2_sub(drs, srs);
+            let w = f64x2_sub(f64x2_add(g, f64x2_pmin(x, y)), ws);
+            let bits = i64x2_bitmask(f64x2_le(w, hv)) as usize;
+            cand[n.min(len - 1)] = j as u32;
+            n += bits & 1;
+            cand[n.min(len - 1)] = (j + 1) as u32;
+            n += bits >> 1;
+            let hit = i64x2_bitmask(v128_or(f64x2_ge(sab, dab), f64x2_ge(srs, drs))) as usize;
+            due[nd.min(len - 1)] = j as u32;
+            nd += hit & 1;
+            due[nd.min(len - 1)] = (j + 1) as u32;
+            nd += hit >> 1;
+            j += 2;
+        }
+        let g = 2.0 * pass.drift_max;
+        for j in j..len {
+            let [sab, srs] = t.0[pair[j] as usize];
+            let w = g + super::min2(due_ab[j] - sab, due_rest[j] - srs) - WAKE_SLACK;
+            cand[n.min(len - 1)] = j as u32;
+            n += usize::from(w <= h);
+            due[nd.min(len - 1)] = j as u32;
+            nd += usize::from((sab >= due_ab[j]) | (srs >= due_rest[j]));
+        }
+        (n, nd)
+    }
+
     /// [`Pass::rebuild_candidates`] for wasm simd128 and k ≤ 64: two points a step, the same
     /// operations (`f64x2_pmin(a, b)` is [`super::min2`], `f64x2_ge` is `>=` lane by lane);
     /// returns the numbers of candidates and of due points, or None for k > 64.
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
     pub(super) fn rebuild_wasm(pass: &Pass, ch: &mut Chunk, h: f64) -> Option<(usize, usize)> {
         use std::arch::wasm32::*;
+        if let Some(t) = pass.pairs {
+            return Some(rebuild_pairs_wasm(pass, t, ch, h));
+        }
         let t = drift_table_wasm(pass)?;
         let len = ch.assign.len();
         let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
@@ -1051,6 +1141,7 @@ mod simd {
                 ch.due_rest[j] = out[1][l];
                 ch.second[j] = ib[l] as u32;
                 let a = ia[l] as u32;
+                ch.pair[j] = super::pack_pair(a, ib[l] as u32);
                 let old = ch.assign[j];
                 if old != a {
                     ch.moves.push((j as u32, old, a));
@@ -1296,6 +1387,9 @@ struct Chunk {
     counts: Vec<usize>,
     assign: Vec<u32>,
     second: Vec<u32>,
+    /// a·16 + b (each mod 16), kept with `assign` and `second`: for k ≤ 16 the wasm scans
+    /// read one byte a point and a [`PairDrifts`] entry instead of two indices and two drifts.
+    pair: Vec<u8>,
     /// Due when D_a + D_b reaches it (a against b).
     due_ab: Vec<f64>,
     /// Due when D_a + D_max reaches it (a against every other centre).
@@ -1321,6 +1415,7 @@ impl Chunk {
             counts: vec![0; k],
             assign: vec![UNASSIGNED; len],
             second: vec![0; len],
+            pair: vec![0; len],
             due_ab: vec![0.0; len],
             due_rest: vec![0.0; len],
             l3_ref: vec![0.0; len],
@@ -1358,6 +1453,31 @@ fn densify(ch: &mut Chunk) {
     }
 }
 
+/// The byte of [`Chunk::pair`] for centre a and second centre b.
+#[inline(always)]
+fn pack_pair(a: u32, b: u32) -> u8 {
+    (((a & 15) << 4) | (b & 15)) as u8
+}
+
+/// Per pass, for k ≤ 16: entry a·16 + b holds [D_a + D_b, D_a + D_max], the two sums a due
+/// test compares with a point's two thresholds, added as the scans add them (the same bits).
+/// One table for all chunks; entries of centres ≥ k are never read.
+struct PairDrifts([[f64; 2]; 256]);
+
+impl PairDrifts {
+    fn new(drift: &[f64], drift_max: f64) -> Option<Box<PairDrifts>> {
+        (drift.len() <= 16).then(|| {
+            let mut t = Box::new(PairDrifts([[0.0; 2]; 256]));
+            for (a, &da) in drift.iter().enumerate() {
+                for (b, &db) in drift.iter().enumerate() {
+                    t.0[(a << 4) | b] = [da + db, da + drift_max];
+                }
+            }
+            t
+        })
+    }
+}
+
 /// What every chunk reads during one assignment pass.
 struct Pass<'a> {
     data: &'a [f64],
@@ -1367,6 +1487,8 @@ struct Pass<'a> {
     drift: &'a [f64],
     /// D_max: cumulative largest drift of any centre.
     drift_max: f64,
+    /// The drift sums by centre pair (k ≤ 16), for the wasm scans.
+    pairs: Option<&'a PairDrifts>,
     /// Every point gets the exact search (first pass, after a re-seed, naive assignment).
     full: bool,
     /// Some(h): rebuild the candidate lists with the points whose `wake` is at most h.
@@ -1455,6 +1577,7 @@ impl Pass<'_> {
     fn settle(&self, j: usize, a: usize, b: usize, u: f64, l2: f64, l3: f64, ch: &mut Chunk) {
         self.schedule(ch, j, a, b, u, l2, l3);
         ch.second[j] = b as u32;
+        ch.pair[j] = pack_pair(a as u32, b as u32);
         ch.l3_ref[j] = l3 + self.drift_max;
         let old = ch.assign[j];
         if old != a as u32 {
@@ -1500,6 +1623,18 @@ impl Pass<'_> {
         let (mut n, mut nd) = (0, 0);
         let (assign, second, due_ab, due_rest) = (&ch.assign[..len], &ch.second[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
         let (cand, due) = (&mut ch.cand[..len], &mut ch.due[..len]);
+        if let Some(t) = self.pairs {
+            // The same sums from the pair table: one byte a point instead of two indices.
+            for (j, ((&p, &dab), &drs)) in ch.pair[..len].iter().zip(due_ab).zip(due_rest).enumerate() {
+                let [sab, srs] = t.0[p as usize];
+                let w = g + min2(dab - sab, drs - srs) - WAKE_SLACK;
+                cand[n.min(len - 1)] = j as u32;
+                n += usize::from(w <= h);
+                due[nd.min(len - 1)] = j as u32;
+                nd += usize::from((sab >= dab) | (srs >= drs));
+            }
+            return done(ch, (n, nd));
+        }
         for j in 0..len {
             let (da, db) = (drift[assign[j] as usize], drift[second[j] as usize]);
             let slack = min2(due_ab[j] - (da + db), due_rest[j] - (da + drift_max));
@@ -1550,6 +1685,16 @@ impl Pass<'_> {
                 let (da, db) = if small { (table[(a & 63) as usize], table[(b & 63) as usize]) } else { (drift[a as usize], drift[b as usize]) };
                 due[n_due.min(len - 1)] = j as u32;
                 n_due += usize::from((da + db >= dab) | (da + drift_max >= drs));
+            }
+            return n_due;
+        }
+        if let Some(t) = self.pairs {
+            let pair = &ch.pair[..len];
+            for &j in &ch.cand {
+                let j = j as usize;
+                let [sab, srs] = t.0[pair[j] as usize];
+                due[n_due.min(len - 1)] = j as u32;
+                n_due += usize::from((sab >= due_ab[j]) | (srs >= due_rest[j]));
             }
             return n_due;
         }
@@ -1740,7 +1885,10 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
             horizon = f64::NEG_INFINITY; // rebuild the candidates at the next lazy pass
         }
         g_last = g;
-        let pass = Pass { data, d, centers: &centers, drift: &drift, drift_max, full, rebuild, batch: hamerly, isa };
+        // The pair sums where the scans read them: wasm, and the portable build (which the
+        // equivalence tests run natively).
+        let pairs = if matches!(isa, Isa::Simd128 | Isa::Portable) && !full { PairDrifts::new(&drift, drift_max) } else { None };
+        let pass = Pass { data, d, centers: &centers, drift: &drift, drift_max, pairs: pairs.as_deref(), full, rebuild, batch: hamerly, isa };
         // A light pass (few candidates left) runs on this thread: waking the pool costs more
         // than the pass. The chunks and their merge are the same either way.
         let mine = &mut chunks[own.clone()];
@@ -1917,13 +2065,15 @@ pub(crate) fn check_scans(isa: Isa) -> Result<(), String> {
             let (a, b) = ((rng.rand() * k as f64) as usize % k, (rng.rand() * k as f64) as usize % k);
             ch.assign[j] = a as u32;
             ch.second[j] = b as u32;
+            ch.pair[j] = pack_pair(a as u32, b as u32);
             ch.due_ab[j] = drift[a] + drift[b] + rng.uniform(-0.5, 0.5);
             ch.due_rest[j] = drift[a] + drift_max + rng.uniform(-0.5, 0.5);
             if j % 7 == 0 {
                 ch.due_ab[j] = drift[a] + drift[b]; // reached exactly: due
             }
         }
-        let pass = Pass { data: &[], d: 4, centers: &[], drift: &drift, drift_max, full: false, rebuild: None, batch: true, isa };
+        let pairs = PairDrifts::new(&drift, drift_max);
+        let pass = Pass { data: &[], d: 4, centers: &[], drift: &drift, drift_max, pairs: pairs.as_deref(), full: false, rebuild: None, batch: true, isa };
         let g = 2.0 * drift_max;
         let wake: Vec<f64> = (0..len)
             .map(|j| {
@@ -1980,7 +2130,7 @@ pub(crate) fn check_near_ties(isa: Isa) -> Result<(), String> {
         let centers = [0.0, 0.0, 0.0, 0.0, near, 0.0, 0.0, 0.0, -1e200, 0.0, 0.0, 0.0];
         let data: Vec<f64> = (0..3).flat_map(|_| [1e200, 0.0, 0.0, 0.0]).collect();
         let drift = [0.0; 3];
-        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, full: true, rebuild: None, batch: true, isa };
+        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, pairs: None, full: true, rebuild: None, batch: true, isa };
         let mut ch = Chunk::new(3, 3, 4);
         ch.pending.extend([0u32, 1, 2]);
         pass.search_pending::<4>(0, &mut ch);
@@ -1992,7 +2142,7 @@ pub(crate) fn check_near_ties(isa: Isa) -> Result<(), String> {
         let centers = [c0, 0.0, 0.0, 0.0, c1, 0.0, 0.0, 0.0, 9.0, 9.0, 9.0, 9.0];
         let data = vec![0.0; 4 * 3];
         let drift = [0.0; 3];
-        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, full: true, rebuild: None, batch: true, isa };
+        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, pairs: None, full: true, rebuild: None, batch: true, isa };
         let mut ch = Chunk::new(3, 3, 4);
         ch.pending.extend([0u32, 1, 2]);
         pass.search_pending::<4>(0, &mut ch);
