@@ -147,7 +147,7 @@ mod simd {
     use super::{Found, LANES, SLACK, SLACK_ABS};
     #[cfg(any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128")))]
     use super::{Chunk, Pass, WAKE_SLACK};
-    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    #[cfg(any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128")))]
     use super::PairDrifts;
 
     /// One centre's squared distances `s` (its index as `cf`) into the three smallest so far,
@@ -731,6 +731,98 @@ mod simd {
         m.count_ones() as usize
     }
 
+    /// Four points' entries of the pair table (their bytes `p`), as the vectors D_a + D_b and
+    /// D_a + D_max: four 16-byte loads and two unpacks instead of two gathers of the drifts
+    /// and two adds (gathers are slow on AMD's cores).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn pair_sums4(t: &PairDrifts, p: [u8; 4]) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
+        use std::arch::x86_64::*;
+        let e = |i: usize| t.0[p[i] as usize].as_ptr();
+        let v02 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(_mm_loadu_pd(e(0))), _mm_loadu_pd(e(2)));
+        let v13 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(_mm_loadu_pd(e(1))), _mm_loadu_pd(e(3)));
+        (_mm256_unpacklo_pd(v02, v13), _mm256_unpackhi_pd(v02, v13))
+    }
+
+    /// [`rebuild_avx2`] for k ≤ 16, the sums from the pair table; the same operations.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn rebuild_pairs_avx2(pass: &Pass, t: &PairDrifts, ch: &mut Chunk, h: f64) -> (usize, usize) {
+        use std::arch::x86_64::*;
+        let len = ch.assign.len();
+        assert!(ch.pair.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.cand.len() == len && ch.due.len() == len);
+        let (g, ws, hv) = (_mm256_set1_pd(2.0 * pass.drift_max), _mm256_set1_pd(WAKE_SLACK), _mm256_set1_pd(h));
+        let step = _mm256_set1_epi32(8);
+        let mut iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let (due_ab, due_rest, cand, due) = (ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_mut_ptr(), ch.due.as_mut_ptr());
+        let (mut n, mut nd) = (0usize, 0usize);
+        let mut j = 0;
+        while j + 8 <= len {
+            let (mut m, mut md) = (0u32, 0u32);
+            for half in 0..2 {
+                let o = j + 4 * half;
+                let (sab, srs) = pair_sums4(t, [ch.pair[o], ch.pair[o + 1], ch.pair[o + 2], ch.pair[o + 3]]);
+                let (dab, drs) = (_mm256_loadu_pd(due_ab.add(o)), _mm256_loadu_pd(due_rest.add(o)));
+                let x = _mm256_sub_pd(dab, sab);
+                let y = _mm256_sub_pd(drs, srs);
+                let w = _mm256_sub_pd(_mm256_add_pd(g, _mm256_min_pd(y, x)), ws);
+                m |= (_mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(w, hv)) as u32) << (4 * half);
+                let hit = _mm256_or_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(sab, dab), _mm256_cmp_pd::<_CMP_GE_OQ>(srs, drs));
+                md |= (_mm256_movemask_pd(hit) as u32) << (4 * half);
+            }
+            // n, nd ≤ j, so the eight lanes written stay within cand and due (len ≥ j + 8).
+            n += compress_store_avx2(cand.add(n), m, iota);
+            nd += compress_store_avx2(due.add(nd), md, iota);
+            iota = _mm256_add_epi32(iota, step);
+            j += 8;
+        }
+        rebuild_tail(pass, ch, h, j, n, nd)
+    }
+
+    /// [`collect_due_avx2`] for k ≤ 16, the sums from the pair table; the same comparisons.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn collect_due_pairs_avx2(t: &PairDrifts, ch: &mut Chunk) -> usize {
+        use std::arch::x86_64::*;
+        let len = ch.assign.len();
+        let nc = ch.cand.len();
+        assert!(nc <= len && ch.due.len() == len && ch.pair.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len);
+        debug_assert!(ch.cand.iter().all(|&j| (j as usize) < len));
+        let dense = nc == len; // then the candidates are 0, 1, …, len − 1
+        let (due_ab, due_rest, cand, due) = (ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_ptr(), ch.due.as_mut_ptr());
+        let pair = &ch.pair;
+        let mut n = 0usize;
+        let mut tt = 0;
+        while tt + 8 <= nc {
+            let idx = _mm256_loadu_si256(cand.add(tt).cast());
+            let mut m = 0u32;
+            for half in 0..2 {
+                let o = tt + 4 * half;
+                let (p, dab, drs) = if dense {
+                    ([pair[o], pair[o + 1], pair[o + 2], pair[o + 3]], _mm256_loadu_pd(due_ab.add(o)), _mm256_loadu_pd(due_rest.add(o)))
+                } else {
+                    let i4 = if half == 0 { _mm256_castsi256_si128(idx) } else { _mm256_extracti128_si256::<1>(idx) };
+                    let js = [*cand.add(o), *cand.add(o + 1), *cand.add(o + 2), *cand.add(o + 3)];
+                    let p = js.map(|j| pair[j as usize]);
+                    (p, _mm256_i32gather_pd::<8>(due_ab, i4), _mm256_i32gather_pd::<8>(due_rest, i4))
+                };
+                let (sab, srs) = pair_sums4(t, p);
+                let hit = _mm256_or_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(sab, dab), _mm256_cmp_pd::<_CMP_GE_OQ>(srs, drs));
+                m |= (_mm256_movemask_pd(hit) as u32) << (4 * half);
+            }
+            // n ≤ tt, so the eight lanes written stay within due (len ≥ nc ≥ tt + 8).
+            n += compress_store_avx2(due.add(n), m, idx);
+            tt += 8;
+        }
+        // The rest, scalar, from the table too.
+        for &j in &ch.cand[tt..] {
+            let [sab, srs] = t.0[pair[j as usize] as usize];
+            *due.add(n) = j;
+            n += usize::from((sab >= ch.due_ab[j as usize]) | (srs >= ch.due_rest[j as usize]));
+        }
+        n
+    }
+
     /// The drifts of the centres in the four 32-bit indices `c` (a gather: AVX2 has no
     /// two-table permute of f64).
     #[cfg(target_arch = "x86_64")]
@@ -746,6 +838,9 @@ mod simd {
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn rebuild_avx2(pass: &Pass, ch: &mut Chunk, h: f64) -> (usize, usize) {
         use std::arch::x86_64::*;
+        if let Some(t) = pass.pairs {
+            return rebuild_pairs_avx2(pass, t, ch, h);
+        }
         let len = ch.assign.len();
         assert!(ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.cand.len() == len && ch.due.len() == len);
         debug_assert!(ch.assign.iter().chain(&ch.second).all(|&c| (c as usize) < pass.drift.len()));
@@ -785,6 +880,9 @@ mod simd {
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn collect_due_avx2(pass: &Pass, ch: &mut Chunk) -> usize {
         use std::arch::x86_64::*;
+        if let Some(t) = pass.pairs {
+            return collect_due_pairs_avx2(t, ch);
+        }
         let len = ch.assign.len();
         let nc = ch.cand.len();
         assert!(nc <= len && ch.due.len() == len && ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len);
@@ -1885,9 +1983,9 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
             horizon = f64::NEG_INFINITY; // rebuild the candidates at the next lazy pass
         }
         g_last = g;
-        // The pair sums where the scans read them: wasm, and the portable build (which the
-        // equivalence tests run natively).
-        let pairs = if matches!(isa, Isa::Simd128 | Isa::Portable) && !full { PairDrifts::new(&drift, drift_max) } else { None };
+        // The pair sums where the scans read them: wasm, AVX2 and the portable build (which
+        // the equivalence tests run natively).
+        let pairs = if matches!(isa, Isa::Simd128 | Isa::Avx2 | Isa::Portable) && !full { PairDrifts::new(&drift, drift_max) } else { None };
         let pass = Pass { data, d, centers: &centers, drift: &drift, drift_max, pairs: pairs.as_deref(), full, rebuild, batch: hamerly, isa };
         // A light pass (few candidates left) runs on this thread: waking the pool costs more
         // than the pass. The chunks and their merge are the same either way.
