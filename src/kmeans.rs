@@ -744,87 +744,6 @@ mod simd {
         (_mm256_unpacklo_pd(v02, v13), _mm256_unpackhi_pd(v02, v13))
     }
 
-    /// [`rebuild_avx2`] for k ≤ 16, the sums from the pair table; the same operations.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn rebuild_pairs_avx2(pass: &Pass, t: &PairDrifts, ch: &mut Chunk, h: f64) -> (usize, usize) {
-        use std::arch::x86_64::*;
-        let len = ch.assign.len();
-        assert!(ch.pair.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.cand.len() == len && ch.due.len() == len);
-        let (g, ws, hv) = (_mm256_set1_pd(2.0 * pass.drift_max), _mm256_set1_pd(WAKE_SLACK), _mm256_set1_pd(h));
-        let step = _mm256_set1_epi32(8);
-        let mut iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-        let (due_ab, due_rest, cand, due) = (ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_mut_ptr(), ch.due.as_mut_ptr());
-        let (mut n, mut nd) = (0usize, 0usize);
-        let mut j = 0;
-        while j + 8 <= len {
-            let (mut m, mut md) = (0u32, 0u32);
-            for half in 0..2 {
-                let o = j + 4 * half;
-                let (sab, srs) = pair_sums4(t, [ch.pair[o], ch.pair[o + 1], ch.pair[o + 2], ch.pair[o + 3]]);
-                let (dab, drs) = (_mm256_loadu_pd(due_ab.add(o)), _mm256_loadu_pd(due_rest.add(o)));
-                let x = _mm256_sub_pd(dab, sab);
-                let y = _mm256_sub_pd(drs, srs);
-                let w = _mm256_sub_pd(_mm256_add_pd(g, _mm256_min_pd(y, x)), ws);
-                m |= (_mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(w, hv)) as u32) << (4 * half);
-                let hit = _mm256_or_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(sab, dab), _mm256_cmp_pd::<_CMP_GE_OQ>(srs, drs));
-                md |= (_mm256_movemask_pd(hit) as u32) << (4 * half);
-            }
-            // n, nd ≤ j, so the eight lanes written stay within cand and due (len ≥ j + 8).
-            n += compress_store_avx2(cand.add(n), m, iota);
-            nd += compress_store_avx2(due.add(nd), md, iota);
-            iota = _mm256_add_epi32(iota, step);
-            j += 8;
-        }
-        rebuild_tail(pass, ch, h, j, n, nd)
-    }
-
-    /// [`collect_due_avx2`] for k ≤ 16, the sums from the pair table and, for a sparse list,
-    /// the thresholds by scalar loads instead of gathers; the same comparisons.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn collect_due_pairs_avx2(t: &PairDrifts, ch: &mut Chunk) -> usize {
-        use std::arch::x86_64::*;
-        let len = ch.assign.len();
-        let nc = ch.cand.len();
-        assert!(nc <= len && ch.due.len() == len && ch.pair.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len);
-        debug_assert!(ch.cand.iter().all(|&j| (j as usize) < len));
-        let dense = nc == len; // then the candidates are 0, 1, …, len − 1
-        let (due_ab, due_rest, cand, due) = (ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_ptr(), ch.due.as_mut_ptr());
-        let pair = &ch.pair;
-        let mut n = 0usize;
-        let mut tt = 0;
-        while tt + 8 <= nc {
-            let idx = _mm256_loadu_si256(cand.add(tt).cast());
-            let mut m = 0u32;
-            for half in 0..2 {
-                let o = tt + 4 * half;
-                let (p, dab, drs) = if dense {
-                    ([pair[o], pair[o + 1], pair[o + 2], pair[o + 3]], _mm256_loadu_pd(due_ab.add(o)), _mm256_loadu_pd(due_rest.add(o)))
-                } else {
-                    // Scalar loads, not gathers: four loads and two inserts cost less than a
-                    // gather on AMD's cores (10 % off the k-means on one thread).
-                    let [j0, j1, j2, j3] = [*cand.add(o), *cand.add(o + 1), *cand.add(o + 2), *cand.add(o + 3)].map(|j| j as usize);
-                    let (ab, rs) = (&ch.due_ab, &ch.due_rest);
-                    ([pair[j0], pair[j1], pair[j2], pair[j3]], _mm256_setr_pd(ab[j0], ab[j1], ab[j2], ab[j3]), _mm256_setr_pd(rs[j0], rs[j1], rs[j2], rs[j3]))
-                };
-                let (sab, srs) = pair_sums4(t, p);
-                let hit = _mm256_or_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(sab, dab), _mm256_cmp_pd::<_CMP_GE_OQ>(srs, drs));
-                m |= (_mm256_movemask_pd(hit) as u32) << (4 * half);
-            }
-            // n ≤ tt, so the eight lanes written stay within due (len ≥ nc ≥ tt + 8).
-            n += compress_store_avx2(due.add(n), m, idx);
-            tt += 8;
-        }
-        // The rest, scalar, from the table too.
-        for &j in &ch.cand[tt..] {
-            let [sab, srs] = t.0[pair[j as usize] as usize];
-            *due.add(n) = j;
-            n += usize::from((sab >= ch.due_ab[j as usize]) | (srs >= ch.due_rest[j as usize]));
-        }
-        n
-    }
-
     /// The drifts of the centres in the four 32-bit indices `c` (a gather: AVX2 has no
     /// two-table permute of f64).
     #[cfg(target_arch = "x86_64")]
@@ -835,31 +754,52 @@ mod simd {
 
     /// [`Pass::rebuild_candidates`] for AVX2, eight points a step in two halves: the same
     /// operations lane by lane (`min2(x, y)` is `_mm256_min_pd(y, x)`), the candidates and
-    /// the due points compress-stored by a permute.
+    /// the due points compress-stored by a permute. The sums D_a + D_b and D_a + D_max come
+    /// from the pair table for k ≤ 16 (four 16-byte loads: gathers are slow on AMD's cores),
+    /// otherwise from two gathers of the drifts.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn rebuild_avx2(pass: &Pass, ch: &mut Chunk, h: f64) -> (usize, usize) {
         use std::arch::x86_64::*;
-        if let Some(t) = pass.pairs {
-            return rebuild_pairs_avx2(pass, t, ch, h);
-        }
         let len = ch.assign.len();
-        assert!(ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.cand.len() == len && ch.due.len() == len);
+        assert!(ch.second.len() == len && ch.pair.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.cand.len() == len && ch.due.len() == len);
         debug_assert!(ch.assign.iter().chain(&ch.second).all(|&c| (c as usize) < pass.drift.len()));
-        let (dm, g, ws, hv) = (_mm256_set1_pd(pass.drift_max), _mm256_set1_pd(2.0 * pass.drift_max), _mm256_set1_pd(WAKE_SLACK), _mm256_set1_pd(h));
+        let dm = _mm256_set1_pd(pass.drift_max);
+        let (assign, second, pair) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.pair.as_ptr());
+        // The body reads four points from o on (o + 4 ≤ len).
+        match pass.pairs {
+            Some(t) => rebuild_body_avx2(pass, ch, h, |o| pair_sums4(t, pair.add(o).cast::<[u8; 4]>().read_unaligned())),
+            None => rebuild_body_avx2(pass, ch, h, |o| {
+                let da = drift4(pass, _mm_loadu_si128(assign.add(o).cast()));
+                let db = drift4(pass, _mm_loadu_si128(second.add(o).cast()));
+                (_mm256_add_pd(da, db), _mm256_add_pd(da, dm))
+            }),
+        }
+    }
+
+    /// [`rebuild_avx2`]'s loop, with `sums(o)` = (D_a + D_b, D_a + D_max) of points o … o + 3.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn rebuild_body_avx2(
+        pass: &Pass,
+        ch: &mut Chunk,
+        h: f64,
+        sums: impl Fn(usize) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d),
+    ) -> (usize, usize) {
+        use std::arch::x86_64::*;
+        let len = ch.assign.len();
+        let (g, ws, hv) = (_mm256_set1_pd(2.0 * pass.drift_max), _mm256_set1_pd(WAKE_SLACK), _mm256_set1_pd(h));
         let step = _mm256_set1_epi32(8);
         let mut iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-        let (assign, second, due_ab, due_rest, cand, due) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_mut_ptr(), ch.due.as_mut_ptr());
+        let (due_ab, due_rest, cand, due) = (ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_mut_ptr(), ch.due.as_mut_ptr());
         let (mut n, mut nd) = (0usize, 0usize);
         let mut j = 0;
         while j + 8 <= len {
             let (mut m, mut md) = (0u32, 0u32);
             for half in 0..2 {
                 let o = j + 4 * half;
-                let da = drift4(pass, _mm_loadu_si128(assign.add(o).cast()));
-                let db = drift4(pass, _mm_loadu_si128(second.add(o).cast()));
+                let (sab, srs) = sums(o);
                 let (dab, drs) = (_mm256_loadu_pd(due_ab.add(o)), _mm256_loadu_pd(due_rest.add(o)));
-                let (sab, srs) = (_mm256_add_pd(da, db), _mm256_add_pd(da, dm));
                 let x = _mm256_sub_pd(dab, sab);
                 let y = _mm256_sub_pd(drs, srs);
                 let w = _mm256_sub_pd(_mm256_add_pd(g, _mm256_min_pd(y, x)), ws);
@@ -876,23 +816,61 @@ mod simd {
         rebuild_tail(pass, ch, h, j, n, nd)
     }
 
-    /// [`Pass::collect_due`] for AVX2, eight candidates a step in two halves (contiguous loads
-    /// when every point is a candidate, gathers otherwise), the due points compress-stored.
+    /// [`Pass::collect_due`] for AVX2, eight candidates a step in two halves, the due points
+    /// compress-stored. Every point a candidate: contiguous loads. Otherwise the candidates'
+    /// values by index: for k ≤ 16 the pair bytes and thresholds by scalar loads and the sums
+    /// from the pair table (four loads and two inserts cost less than a gather on AMD's
+    /// cores), for larger k by gathers.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn collect_due_avx2(pass: &Pass, ch: &mut Chunk) -> usize {
         use std::arch::x86_64::*;
-        if let Some(t) = pass.pairs {
-            return collect_due_pairs_avx2(t, ch);
-        }
         let len = ch.assign.len();
         let nc = ch.cand.len();
-        assert!(nc <= len && ch.due.len() == len && ch.second.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len);
+        assert!(nc <= len && ch.due.len() == len && ch.second.len() == len && ch.pair.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len);
         debug_assert!(ch.cand.iter().all(|&j| (j as usize) < len));
         debug_assert!(ch.assign.iter().chain(&ch.second).all(|&c| (c as usize) < pass.drift.len()));
-        let dense = nc == len; // then the candidates are 0, 1, …, len − 1
         let dm = _mm256_set1_pd(pass.drift_max);
-        let (assign, second, due_ab, due_rest, cand, due) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_ptr(), ch.due.as_mut_ptr());
+        let (assign, second, pair, due_ab, due_rest, cand) = (ch.assign.as_ptr(), ch.second.as_ptr(), ch.pair.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.cand.as_ptr());
+        let drift_sums = |a: __m128i, b: __m128i| {
+            let (da, db) = (drift4(pass, a), drift4(pass, b));
+            (_mm256_add_pd(da, db), _mm256_add_pd(da, dm))
+        };
+        // `get(o, i4)`: (D_a + D_b, D_a + D_max, threshold ab, threshold rest) of candidates
+        // o … o + 3, whose indices are i4.
+        match (nc == len, pass.pairs) {
+            (true, Some(t)) => collect_body_avx2(pass, ch, |o, _| {
+                let (sab, srs) = pair_sums4(t, pair.add(o).cast::<[u8; 4]>().read_unaligned());
+                (sab, srs, _mm256_loadu_pd(due_ab.add(o)), _mm256_loadu_pd(due_rest.add(o)))
+            }),
+            (true, None) => collect_body_avx2(pass, ch, |o, _| {
+                let (sab, srs) = drift_sums(_mm_loadu_si128(assign.add(o).cast()), _mm_loadu_si128(second.add(o).cast()));
+                (sab, srs, _mm256_loadu_pd(due_ab.add(o)), _mm256_loadu_pd(due_rest.add(o)))
+            }),
+            (false, Some(t)) => collect_body_avx2(pass, ch, |o, _| {
+                let js = [*cand.add(o), *cand.add(o + 1), *cand.add(o + 2), *cand.add(o + 3)].map(|j| j as usize);
+                let (sab, srs) = pair_sums4(t, js.map(|j| *pair.add(j)));
+                let at = |v: *const f64| _mm256_setr_pd(*v.add(js[0]), *v.add(js[1]), *v.add(js[2]), *v.add(js[3]));
+                (sab, srs, at(due_ab), at(due_rest))
+            }),
+            (false, None) => collect_body_avx2(pass, ch, |_, i4| {
+                let (sab, srs) = drift_sums(_mm_i32gather_epi32::<4>(assign.cast(), i4), _mm_i32gather_epi32::<4>(second.cast(), i4));
+                (sab, srs, _mm256_i32gather_pd::<8>(due_ab, i4), _mm256_i32gather_pd::<8>(due_rest, i4))
+            }),
+        }
+    }
+
+    /// [`collect_due_avx2`]'s loop over the candidate list.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn collect_body_avx2(
+        pass: &Pass,
+        ch: &mut Chunk,
+        get: impl Fn(usize, std::arch::x86_64::__m128i) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d, std::arch::x86_64::__m256d, std::arch::x86_64::__m256d),
+    ) -> usize {
+        use std::arch::x86_64::*;
+        let nc = ch.cand.len();
+        let (cand, due) = (ch.cand.as_ptr(), ch.due.as_mut_ptr());
         let mut n = 0usize;
         let mut t = 0;
         while t + 8 <= nc {
@@ -900,19 +878,8 @@ mod simd {
             let mut m = 0u32;
             for half in 0..2 {
                 let i4 = if half == 0 { _mm256_castsi256_si128(idx) } else { _mm256_extracti128_si256::<1>(idx) };
-                let (a, b, dab, drs) = if dense {
-                    let o = t + 4 * half;
-                    (_mm_loadu_si128(assign.add(o).cast()), _mm_loadu_si128(second.add(o).cast()), _mm256_loadu_pd(due_ab.add(o)), _mm256_loadu_pd(due_rest.add(o)))
-                } else {
-                    (
-                        _mm_i32gather_epi32::<4>(assign.cast(), i4),
-                        _mm_i32gather_epi32::<4>(second.cast(), i4),
-                        _mm256_i32gather_pd::<8>(due_ab, i4),
-                        _mm256_i32gather_pd::<8>(due_rest, i4),
-                    )
-                };
-                let (da, db) = (drift4(pass, a), drift4(pass, b));
-                let hit = _mm256_or_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(_mm256_add_pd(da, db), dab), _mm256_cmp_pd::<_CMP_GE_OQ>(_mm256_add_pd(da, dm), drs));
+                let (sab, srs, dab, drs) = get(t + 4 * half, i4);
+                let hit = _mm256_or_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(sab, dab), _mm256_cmp_pd::<_CMP_GE_OQ>(srs, drs));
                 m |= (_mm256_movemask_pd(hit) as u32) << (4 * half);
             }
             // n ≤ t, so the eight lanes written stay within due (len ≥ nc ≥ t + 8).
