@@ -1019,7 +1019,9 @@ mod simd {
         n
     }
 
-    /// [`rebuild_wasm`] for k ≤ 16, the sums from the pair table; the same operations.
+    /// [`rebuild_wasm`] for k ≤ 16, the sums from the pair table; the same operations. Its own
+    /// loop, like [`collect_dense_pairs_wasm`]: one loop with the sums' loader as a closure (as
+    /// the AVX2 scans have) ran the wasm k-means 25–30 % slower in V8.
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
     fn rebuild_pairs_wasm(pass: &Pass, t: &PairDrifts, ch: &mut Chunk, h: f64) -> (usize, usize) {
         use std::arch::wasm32::*;
