@@ -225,14 +225,27 @@ async function main() {
         // one) and clusters alone.
         const first = await job({ kmeans_split: true });
         await pause();
-        const runs = { first, kmeans: await job({ kmeans_split: true, fit_split: false }), both: await job({ kmeans_split: true }), lost: await job({ kmeans_split: true, debug: 'kmeans-helper-silent' }) };
+        // On a loaded 2-core machine a helper can still be too slow for the first swap's 2 s
+        // (the worker then clusters alone, as it must): such a job is tried once more, and
+        // the log says so. A split that never happens still fails below.
+        const retried = [];
+        const splitJob = async (name, opts) => {
+          const r = await job(opts);
+          if (r.kmeans_split !== 'alone' || !/did not answer in time/.test(r.kmeans_split_error ?? '')) return r;
+          retried.push(name);
+          // The worker dropped that helper and started a new one: give it time to say hello.
+          await new Promise((r) => setTimeout(r, 2000));
+          return job(opts);
+        };
+        const runs = { first, kmeans: await splitJob('kmeans', { kmeans_split: true, fit_split: false }), both: await splitJob('both', { kmeans_split: true }), lost: await job({ kmeans_split: true, debug: 'kmeans-helper-silent' }) };
         await pause();
         runs.rule = await job({});
         w.terminate();
         const brief = Object.fromEntries(Object.entries(runs).map(([k, m]) => [k, { type: m.type, kmeans: m.kmeans_split ?? 'one worker', fit: m.split ?? 'one worker', same: m.model === one.model, why: m.kmeans_split_error }]));
-        return { isolated: self.crossOriginIsolated, cores: navigator.hardwareConcurrency, one: one.type, runs: brief };
+        return { isolated: self.crossOriginIsolated, cores: navigator.hardwareConcurrency, one: one.type, runs: brief, retried };
       });
       log('k-means split', JSON.stringify(km));
+      if (km.retried.length) log('k-means split', `tried again after a helper too slow for the first swap: ${km.retried.join(', ')}`);
       // (On four or more cores the helper starts with the worker, and the first job splits too.)
       const want = { first: km.cores >= 4 ? ['helper', 'helper'] : ['one worker', 'one worker'], kmeans: ['helper', 'one worker'], both: ['helper', 'helper'], lost: ['alone', 'alone'], rule: km.cores >= 4 ? ['helper', 'helper'] : km.cores >= 3 ? ['one worker', 'helper'] : ['one worker', 'one worker'] };
       if (!km.isolated) throw new Error('k-means split: the page is not cross-origin isolated (COOP/COEP headers)');
