@@ -12,6 +12,8 @@
 pub use crate::isa::Isa;
 use crate::rng::MatlabRng;
 
+mod coarse;
+
 /// Assignment strategy of the Lloyd iterations.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Assignment {
@@ -318,7 +320,7 @@ mod simd {
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn store_group(ch: &mut Chunk, idx: &[usize; LANES], n: usize, due_ab: &[f64; LANES], due_rest: &[f64; LANES], ia: &[i32; LANES], ib: &[i32; LANES]) {
+    pub(super) unsafe fn store_group(ch: &mut Chunk, idx: &[usize; LANES], n: usize, due_ab: &[f64; LANES], due_rest: &[f64; LANES], ia: &[i32; LANES], ib: &[i32; LANES]) {
         for l in 0..n {
             let j = idx[l];
             *ch.due_ab.get_unchecked_mut(j) = due_ab[l];
@@ -338,7 +340,7 @@ mod simd {
     /// scattered, so their loads miss the cache; this overlaps them with group gi's search.
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    unsafe fn prefetch_next(pending: &[u32], gi: usize, data: *const f64, d: usize, ch: &Chunk) {
+    pub(super) unsafe fn prefetch_next(pending: &[u32], gi: usize, data: *const f64, d: usize, ch: &Chunk) {
         use std::arch::x86_64::*;
         for &j in pending.get((gi + 1) * LANES..(gi + 2) * LANES).unwrap_or(&[]) {
             let j = j as usize;
@@ -1567,6 +1569,8 @@ struct Pass<'a> {
     batch: bool,
     /// Which build of the pass runs (see [`Isa`]).
     isa: Isa,
+    /// The points and centres in f32 for the coarse search (wasm simd128, d = 4, 5).
+    coarse: Option<&'a coarse::Coarse>,
 }
 
 /// Candidates below which a pass runs on one thread.
@@ -1612,13 +1616,24 @@ impl Pass<'_> {
             match self.isa {
                 // SAFETY: `kmeans_isa` admits `Isa::Avx512` / `Isa::Avx2` only where the CPU has them.
                 Isa::Avx512 => return unsafe { simd::search_avx512::<D>(self, base, ch) },
-                Isa::Avx2 => return unsafe { simd::search_avx2::<D>(self, base, ch) },
+                Isa::Avx2 => {
+                    return match self.coarse {
+                        Some(co) => unsafe { coarse::search_avx2::<D>(self, co, base, ch) },
+                        None => unsafe { simd::search_avx2::<D>(self, base, ch) },
+                    };
+                }
                 _ => {}
             }
         }
         #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
         if (D == 4 || D == 5) && self.isa == Isa::Simd128 {
+            if let Some(co) = self.coarse {
+                return coarse::search_wasm::<D>(self, co, base, ch);
+            }
             return simd::search_wasm::<D>(self, base, ch);
+        }
+        if let (Some(co), true) = (self.coarse, D == 4 || D == 5) {
+            return coarse::search_scalar::<D>(self, co, base, ch);
         }
         let pending = std::mem::take(&mut ch.pending);
         let d = self.d;
@@ -1932,7 +1947,10 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
         Some(_) => half..n_chunks,
     };
     let own_rows = own.start * CHUNK..(own.end * CHUNK).min(n);
-    let mut centers = seed_pp::<D>(data, d, k, rng, isa, own_rows, split.as_mut().map(|s| (&mut **s, half * CHUNK)))?;
+    let mut centers = seed_pp::<D>(data, d, k, rng, isa, own_rows.clone(), split.as_mut().map(|s| (&mut **s, half * CHUNK)))?;
+    // The coarse search: wasm simd128 and AVX2 (the AVX-512 build keeps the f64 search), for
+    // the batched search of d = 4, 5 and data within its range.
+    let coarse_search = hamerly && matches!(isa, Isa::Simd128 | Isa::Avx2) && (D == 4 || D == 5) && d == D && coarse::in_range(data);
     let (mut drift, mut drift_max) = (vec![0.0f64; k], 0.0f64);
     let (mut horizon, mut g_last) = (f64::NEG_INFINITY, 0.0f64);
     let mut full_search = true;
@@ -1957,7 +1975,8 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
         // The pair sums where the scans read them: wasm, AVX2 and the portable build (which
         // the equivalence tests run natively).
         let pairs = if matches!(isa, Isa::Simd128 | Isa::Avx2 | Isa::Portable) && !full { PairDrifts::new(&drift, drift_max) } else { None };
-        let pass = Pass { data, d, centers: &centers, drift: &drift, drift_max, pairs: pairs.as_deref(), full, rebuild, batch: hamerly, isa };
+        let co = if coarse_search { coarse::Coarse::new(&centers, d) } else { None };
+        let pass = Pass { data, d, centers: &centers, drift: &drift, drift_max, pairs: pairs.as_deref(), full, rebuild, batch: hamerly, isa, coarse: co.as_ref() };
         // A light pass (few candidates left) runs on this thread: waking the pool costs more
         // than the pass. The chunks and their merge are the same either way.
         let mine = &mut chunks[own.clone()];
@@ -2142,7 +2161,7 @@ pub(crate) fn check_scans(isa: Isa) -> Result<(), String> {
             }
         }
         let pairs = PairDrifts::new(&drift, drift_max);
-        let pass = Pass { data: &[], d: 4, centers: &[], drift: &drift, drift_max, pairs: pairs.as_deref(), full: false, rebuild: None, batch: true, isa };
+        let pass = Pass { data: &[], d: 4, centers: &[], drift: &drift, drift_max, pairs: pairs.as_deref(), full: false, rebuild: None, batch: true, isa, coarse: None };
         let g = 2.0 * drift_max;
         let wake: Vec<f64> = (0..len)
             .map(|j| {
@@ -2199,7 +2218,7 @@ pub(crate) fn check_near_ties(isa: Isa) -> Result<(), String> {
         let centers = [0.0, 0.0, 0.0, 0.0, near, 0.0, 0.0, 0.0, -1e200, 0.0, 0.0, 0.0];
         let data: Vec<f64> = (0..3).flat_map(|_| [1e200, 0.0, 0.0, 0.0]).collect();
         let drift = [0.0; 3];
-        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, pairs: None, full: true, rebuild: None, batch: true, isa };
+        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, pairs: None, full: true, rebuild: None, batch: true, isa, coarse: None };
         let mut ch = Chunk::new(3, 3, 4);
         ch.pending.extend([0u32, 1, 2]);
         pass.search_pending::<4>(0, &mut ch);
@@ -2207,11 +2226,17 @@ pub(crate) fn check_near_ties(isa: Isa) -> Result<(), String> {
             return Err(format!("{isa:?}: overflowed distances gave centres {:?} (want {want})", ch.assign));
         }
     }
-    for (c0, c1, want) in [(above, 1.5, 1u32), (1.5, above, 0)] {
+    if coarse::in_range(&[1e200, 0.0, 0.0, 0.0]) || coarse::Coarse::new(&[1e200, 0.0, 0.0, 0.0], 4).is_some() {
+        return Err("the coarse search took a coordinate of 1e200".into());
+    }
+    // Exact and coarse (f32 values that cannot tell the two apart: the exact search decides).
+    for (c0, c1, want, with_coarse) in [(above, 1.5, 1u32, false), (1.5, above, 0, false), (above, 1.5, 1, true), (1.5, above, 0, true)] {
         let centers = [c0, 0.0, 0.0, 0.0, c1, 0.0, 0.0, 0.0, 9.0, 9.0, 9.0, 9.0];
         let data = vec![0.0; 4 * 3];
         let drift = [0.0; 3];
-        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, pairs: None, full: true, rebuild: None, batch: true, isa };
+        let co = coarse::Coarse::new(&centers, 4).expect("in range");
+        let coarse = with_coarse.then_some(&co);
+        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, pairs: None, full: true, rebuild: None, batch: true, isa, coarse };
         let mut ch = Chunk::new(3, 3, 4);
         ch.pending.extend([0u32, 1, 2]);
         pass.search_pending::<4>(0, &mut ch);
@@ -2227,9 +2252,100 @@ pub(crate) fn check_near_ties(isa: Isa) -> Result<(), String> {
     Ok(())
 }
 
+/// Index bits of the packed searches for k centres.
+#[cfg(test)]
+fn co_bits(k: usize) -> u32 {
+    (usize::BITS - k.saturating_sub(1).leading_zeros()).max(1)
+}
+
+/// The coarse search of build `isa` (portable, AVX2 or simd128) against the exact one, point by
+/// point: the naive rule's nearest centre (ties included), bounds that hold on the f64
+/// distances, and few points left to the exact search where the f32 values can tell. Data at
+/// several scales and offsets, duplicate centres, points on and next to bisectors.
+#[cfg(test)]
+pub(crate) fn check_coarse(isa: Isa) -> Result<(), String> {
+    let mut rng = MatlabRng::new(23);
+    for (d, k, scale, offset, dup) in [(5, 9, 1.0, 0.0, false), (4, 9, 3.0, 0.5, false), (5, 1, 1.0, 0.0, false), (5, 2, 1.0, 0.0, false), (4, 3, 1.0, 0.0, true), (5, 17, 1e-3, 0.0, false), (5, 50, 10.0, 0.0, false), (4, 256, 1.0, 0.0, false), (5, 9, 1.0, 1e4, false), (5, 9, 1e-20, 0.0, false)] {
+        let mut centers: Vec<f64> = (0..k * d).map(|_| offset + scale * rng.uniform(-1.0, 1.0)).collect();
+        if dup {
+            centers.copy_within(0..d, d); // centres 0 and 1 equal: every point of theirs a tie
+        }
+        let n = 3000;
+        let mut data: Vec<f64> = (0..n * d).map(|_| offset + scale * rng.uniform(-1.0, 1.0)).collect();
+        // Every tenth point on a bisector of two centres, every tenth plus one next to it.
+        for i in (0..n).step_by(10).filter(|_| k >= 2) {
+            let (p, q) = (i % k, (i / 10 + 1) % k);
+            let (p, q) = if p == q { (p, (q + 1) % k) } else { (p, q) };
+            for j in 0..d {
+                let mid = 0.5 * (centers[p * d + j] + centers[q * d + j]);
+                data[i * d + j] = mid;
+                data[(i + 1) * d + j] = mid + scale * 1e-7 * rng.uniform(-1.0, 1.0);
+            }
+        }
+        let drift = vec![0.0; k];
+        if !coarse::in_range(&data) {
+            return Err("the data are in range".into());
+        }
+        let co = coarse::Coarse::new(&centers, d).ok_or("the centres are in range")?;
+        let pass = Pass { data: &data, d, centers: &centers, drift: &drift, drift_max: 0.0, pairs: None, full: true, rebuild: None, batch: true, isa, coarse: Some(&co) };
+        let mut ch = Chunk::new(n, k, d);
+        ch.pending.extend(0..n as u32);
+        let before = coarse::DOUBTS.with(|c| c.get());
+        match d {
+            4 => pass.search_pending::<4>(0, &mut ch),
+            _ => pass.search_pending::<5>(0, &mut ch),
+        }
+        let doubts = coarse::DOUBTS.with(|c| c.get()) - before;
+        let case = format!("{isa:?}, d = {d}, k = {k}, scale {scale:e}, offset {offset:e}");
+        for j in 0..n {
+            let x = &data[j * d..(j + 1) * d];
+            let dist: Vec<f64> = centers.chunks_exact(d).map(|c| sqdist(x, c)).collect();
+            let (want, ..) = nearest_three::<0>(x, &centers, d);
+            let (a, b) = (ch.assign[j] as usize, ch.second[j] as usize);
+            let rest = |skip: &[usize]| (0..k).filter(|c| !skip.contains(c)).map(|c| dist[c].sqrt()).fold(f64::INFINITY, f64::min);
+            // Drifts are zero: the thresholds are the bounds' slacks l2 − u and l3 − u.
+            let (ab, other) = (rest(&[a]) - dist[a].sqrt(), rest(&[a, b]) - dist[a].sqrt());
+            if a != want || ch.pair[j] != pack_pair(a as u32, b as u32) || ch.due_ab[j] > ab || ch.due_rest[j] > other {
+                return Err(format!("{case}: point {j}: centre {a} (want {want}), a–b slack {} (at most {ab}), a–rest {} (at most {other})", ch.due_ab[j], ch.due_rest[j]));
+            }
+        }
+        // Left to the exact search: every point whose two nearest tie in f64 (the proof says
+        // the f32 values cannot separate them), and only points whose gap is within the f32
+        // error and the truncation of the index bits (4·err and 4 units of the truncation).
+        let (mut ties, mut near) = (0, 0);
+        let unit = 2f64.powi(co_bits(k) as i32 - 23);
+        for j in 0..n {
+            let x = &data[j * d..(j + 1) * d];
+            let mut dist: Vec<f64> = centers.chunks_exact(d).map(|c| sqdist(x, c)).collect();
+            dist.sort_by(f64::total_cmp);
+            let norm: f64 = x.iter().map(|v| v * v).sum::<f64>() * (1.0 + 1e-6);
+            let nc = centers.chunks_exact(d).map(|c| c.iter().map(|v| v * v).sum::<f64>()).fold(0.0, f64::max);
+            let err = 20.0 / 16_777_216.0 * (norm + nc) * 1.01 + 1e-36;
+            let gap = dist.get(1).map_or(f64::INFINITY, |b| b - dist[0]);
+            ties += usize::from(gap == 0.0);
+            near += usize::from(gap <= 4.0 * err + 4.0 * unit * dist.get(1).copied().unwrap_or(0.0));
+        }
+        if doubts < ties || doubts > near {
+            return Err(format!("{case}: {doubts} of {n} points left to the exact search; {ties} ties, {near} within the f32 error"));
+        }
+        // Where the f32 values can tell, they do: the benign cases leave few points.
+        if offset < 1e3 && scale > 1e-10 && !dup && doubts > n / 5 {
+            return Err(format!("{case}: {doubts} of {n} points left to the exact search"));
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_coarse_search_gives_the_exact_searchs_centres_and_bounds_that_hold() {
+        for isa in Isa::available().into_iter().filter(|&i| i != Isa::Avx512) {
+            check_coarse(isa).unwrap();
+        }
+    }
 
     #[test]
     fn every_build_of_the_scans_follows_their_definitions() {

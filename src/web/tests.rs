@@ -412,6 +412,14 @@ fn every_kmeans_search_build_finds_the_nearest_of_two_an_ulp_apart_in_wasm() {
 }
 
 #[wasm_bindgen_test]
+fn the_coarse_kmeans_search_gives_the_exact_centres_and_bounds_that_hold_in_wasm() {
+    // The f32 search of the page's build (simd128) and its plain-Rust twin.
+    for isa in [crate::kmeans::Isa::Portable, crate::kmeans::Isa::Simd128] {
+        crate::kmeans::check_coarse(isa).unwrap();
+    }
+}
+
+#[wasm_bindgen_test]
 fn the_vectorised_exponential_equals_the_scalar_one_in_wasm() {
     // exp_in_place's loop, which LLVM vectorises to simd128 (the lift's hot path), against exp,
     // bit for bit, over the RBF range and beyond, with an odd length (a scalar tail).

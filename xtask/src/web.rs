@@ -155,7 +155,7 @@ pub fn wasm_tests() -> Result<(), String> {
     let webdriver = root().join("webdriver.json");
     run_env(
         "cargo",
-        &["test", "--target", "wasm32-unknown-unknown", "--lib"],
+        &["test", "--profile", "wasm-test", "--target", "wasm32-unknown-unknown", "--lib"],
         &[
             ("CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER", "wasm-bindgen-test-runner"),
             ("CHROMEDRIVER", CHROMEDRIVER),
