@@ -337,7 +337,13 @@ pub(super) unsafe fn search_avx2<const D: usize>(pass: &Pass, co: &Coarse, base:
             _mm256_storeu_pd(g.out[0][o..].as_mut_ptr(), _mm256_add_pd(_mm256_add_pd(da, db), _mm256_sub_pd(l2, u)));
             _mm256_storeu_pd(g.out[1][o..].as_mut_ptr(), _mm256_add_pd(_mm256_add_pd(da, dm), _mm256_sub_pd(l3, u)));
         }
-        settle_group::<D>(pass, base, ch, &idx[..n], &g);
+        if g.doubt == 0 {
+            // SAFETY: every idx[l] is a point of the chunk: `pending` holds chunk indices
+            // (checked in debug builds above).
+            super::simd::store_group(ch, &idx, n, &g.out[0], &g.out[1], &ia, &ib);
+        } else {
+            settle_group::<D>(pass, base, ch, &idx[..n], &g);
+        }
     }
     ch.pending = pending;
     ch.pending.clear();
