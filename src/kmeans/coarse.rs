@@ -1,9 +1,14 @@
-//! The coarse search: a due point's squared distances to every centre in f32 (wasm simd128:
-//! four points a vector where f64 holds two), with a proven bound on their error. Where the
-//! f32 values prove which centre is the nearest, the point takes its bounds from them,
-//! loosened by that error; every other point gets the exact f64 search. So each pass still
-//! assigns every point to its f64 nearest centre (the first on a tie) and every bound still
-//! holds: the moves, the cluster sums and the centres are the exact search's bit for bit.
+//! The coarse search: a due point's squared distances to every centre in f32 (four points a
+//! wasm simd128 vector where f64 holds two, eight an AVX2 register where f64 holds four), with
+//! a proven bound `err` on their error. As in the exact packed search, each value carries its
+//! centre's index in its low mantissa bits, so min and max alone keep the three smallest; the
+//! truncated values t₁ ≤ t₂ ≤ t₃ bound the f32 values from below, and the nearest's from above
+//! one index unit up (t₁↑). Where t₂ − t₁↑ > 2·err the f32 values prove which centre is the
+//! nearest, and the point takes its bounds from them, loosened by err (u from t₁↑ + err, the
+//! lower bounds from t₂ − err and t₃ − err); every other point gets the exact f64 search. So
+//! each pass still assigns every point to its f64 nearest centre (the first on a tie) and every
+//! bound still holds: the moves, the cluster sums and the centres are the exact search's bit
+//! for bit.
 //!
 //! The error bound. With u = 2⁻²⁴ (f32 rounding), x̃ = fl(x) and c̃ = fl(c) are within u·|x|
 //! and u·|c|, and the rounded difference ẽᵢ = fl(x̃ᵢ − c̃ᵢ) is within (2u + u²)·aᵢ of
@@ -13,9 +18,9 @@
 //! search's own value (its error is 2⁻²⁹ times smaller) within as much. ‖x‖² is taken as the
 //! f32 sum of the x̃ᵢ², which is at least (1 − 7u)·‖x‖², and ‖c‖² from the f64 centres,
 //! rounded up. [`COARSE_K`] takes 20u: the rest covers those and the rounding of the f64
-//! tests below. Gradual underflow adds at most
-//! 2⁻¹⁴⁹ an operation ([`COARSE_ABS`]); coordinates are at most [`COARSE_MAX`] in magnitude,
-//! so nothing overflows (a centre is a mean of points, so within their range too).
+//! tests. Gradual underflow adds at most 2⁻¹⁴⁹ an operation ([`COARSE_ABS`]); coordinates are
+//! at most [`COARSE_MAX`] in magnitude, so nothing overflows (a centre is a mean of points, so
+//! within their range too, and each pass checks the centres again).
 
 use super::{Chunk, Pass, SLACK, SLACK_ABS};
 
