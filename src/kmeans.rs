@@ -463,7 +463,7 @@ mod simd {
         let dm = _mm256_set1_pd(pass.drift_max);
         // The index bits of the packed search (as `search_wasm`), for k ≤ 256 centres.
         let k = pass.centers.len() / D;
-        let packed = (k <= 256).then(|| (usize::BITS - k.saturating_sub(1).leading_zeros()).max(1));
+        let packed = (k <= 256).then(|| super::index_bits(k));
         let bits = packed.unwrap_or(0);
         let (hi, lo) = (_mm256_set1_epi64x(-1i64 << bits), _mm256_set1_epi64x(!(-1i64 << bits)));
         let (hi_pd, unit, max) = (_mm256_castsi256_pd(hi), _mm256_set1_epi64x(1i64 << bits), _mm256_set1_pd(f64::MAX));
@@ -1142,7 +1142,7 @@ mod simd {
         let dm = f64x2_splat(pass.drift_max);
         // The index bits of the packed search, for k ≤ 256 centres (more: the index search).
         let k = pass.centers.len() / D;
-        let packed = (k <= 256).then(|| (usize::BITS - k.saturating_sub(1).leading_zeros()).max(1));
+        let packed = (k <= 256).then(|| super::index_bits(k));
         for group in pending.chunks(LANES) {
             let n = group.len();
             let idx: [usize; LANES] = std::array::from_fn(|l| group[l.min(n - 1)] as usize);
@@ -1524,6 +1524,12 @@ fn densify(ch: &mut Chunk) {
     }
 }
 
+/// The low bits the packed searches give a centre's index in each distance, for k centres.
+#[inline(always)]
+fn index_bits(k: usize) -> u32 {
+    (usize::BITS - k.saturating_sub(1).leading_zeros()).max(1)
+}
+
 /// The byte of [`Chunk::pair`] for centre a and second centre b.
 #[inline(always)]
 fn pack_pair(a: u32, b: u32) -> u8 {
@@ -1569,7 +1575,7 @@ struct Pass<'a> {
     batch: bool,
     /// Which build of the pass runs (see [`Isa`]).
     isa: Isa,
-    /// The points and centres in f32 for the coarse search (wasm simd128, d = 4, 5).
+    /// The centres in f32 for the coarse search (wasm simd128 and AVX2, d = 4, 5).
     coarse: Option<&'a coarse::Coarse>,
 }
 
@@ -2252,11 +2258,6 @@ pub(crate) fn check_near_ties(isa: Isa) -> Result<(), String> {
     Ok(())
 }
 
-/// Index bits of the packed searches for k centres.
-#[cfg(test)]
-fn co_bits(k: usize) -> u32 {
-    (usize::BITS - k.saturating_sub(1).leading_zeros()).max(1)
-}
 
 /// The coarse search of build `isa` (portable, AVX2 or simd128) against the exact one, point by
 /// point: the naive rule's nearest centre (ties included), bounds that hold on the f64
@@ -2313,7 +2314,7 @@ pub(crate) fn check_coarse(isa: Isa) -> Result<(), String> {
         // the f32 values cannot separate them), and only points whose gap is within the f32
         // error and the truncation of the index bits (4·err and 4 units of the truncation).
         let (mut ties, mut near) = (0, 0);
-        let unit = 2f64.powi(co_bits(k) as i32 - 23);
+        let unit = 2f64.powi(index_bits(k) as i32 - 23);
         for j in 0..n {
             let x = &data[j * d..(j + 1) * d];
             let mut dist: Vec<f64> = centers.chunks_exact(d).map(|c| sqdist(x, c)).collect();

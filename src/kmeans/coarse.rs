@@ -61,7 +61,7 @@ impl Coarse {
             centers: centers.iter().map(|&v| v as f32).collect(),
             // Rounded up: a factor 1 + 2⁻²⁰ beats the f64 sum's rounding.
             nc_max: nc_max * (1.0 + 1.0 / 1_048_576.0),
-            bits: (usize::BITS - k.saturating_sub(1).leading_zeros()).max(1),
+            bits: super::index_bits(k),
         })
     }
 }
