@@ -139,51 +139,68 @@ impl StreamQr {
         self.flush_portable();
     }
 
-    /// [`flush`](Self::flush) in plain Rust (any block length).
+    /// [`flush`](Self::flush) in plain Rust (any block length): the arithmetic of every build
+    /// (`fit::simd`'s note). The reflections go in panels of [`simd::PANEL`]: formed one after
+    /// another on the panel's own columns, then applied to each later column together, from the
+    /// dots of the column as it is and the panel's reflector dots g_ab = v_a·v_b.
     #[inline(always)]
     fn flush_portable(&mut self) {
+        const P: usize = simd::PANEL;
         let (p, q, nb) = (self.p, self.q, self.filled);
         if nb == 0 {
             return;
         }
-        let mut v = [0.0f64; BLOCK];
-        for j in 0..p {
-            let col = &self.block[j * BLOCK..j * BLOCK + nb];
-            let sigma = dot(col, col);
-            if sigma == 0.0 {
-                continue;
-            }
-            let (beta, v0, tau) = simd::reflector(self.r[j * p + j], sigma);
-            for (vb, x) in v[..nb].iter_mut().zip(col) {
-                *vb = x / v0;
-            }
-            self.r[j * p + j] = beta;
-            // Four columns at a time share the loads of v; each column's arithmetic is that of
-            // one `dot` and one update, so the bits do not depend on the grouping.
-            let mut c = j + 1;
-            while c < p + q {
-                let g = (p + q - c).min(4);
-                let mut dots = [0.0f64; 4];
-                if g == 4 {
-                    let cols = &self.block[c * BLOCK..(c + 4) * BLOCK];
-                    dots = dot4(&v[..nb], [&cols[..nb], &cols[BLOCK..BLOCK + nb], &cols[2 * BLOCK..2 * BLOCK + nb], &cols[3 * BLOCK..3 * BLOCK + nb]]);
-                } else {
-                    for (i, dt) in dots.iter_mut().enumerate().take(g) {
-                        *dt = dot(&v[..nb], &self.block[(c + i) * BLOCK..(c + i) * BLOCK + nb]);
-                    }
+        let mut v = [[0.0f64; BLOCK]; P];
+        let mut j = 0;
+        while j < p {
+            let jb = P.min(p - j);
+            // The panel's formed reflections: (row k, τ), reflector a in v[a], g[a][b] = v_a·v_b.
+            let (mut ks, mut taus, mut g, mut na) = ([0usize; P], [0.0f64; P], [[0.0f64; P]; P], 0);
+            for k in j..j + jb {
+                let col = &self.block[k * BLOCK..k * BLOCK + nb];
+                let sigma = dot(col, col);
+                if sigma == 0.0 {
+                    continue;
                 }
-                for (i, &dt) in dots.iter().enumerate().take(g) {
-                    let cc = c + i;
-                    let top = simd::top(&mut self.r, &mut self.w, p, q, j, cc);
-                    let t = tau * (*top + dt);
+                let (beta, v0, tau) = simd::reflector(self.r[k * p + k], sigma);
+                for (vb, x) in v[na][..nb].iter_mut().zip(col) {
+                    *vb = x / v0;
+                }
+                self.r[k * p + k] = beta;
+                for c in k + 1..j + jb {
+                    let top = simd::top(&mut self.r, &mut self.w, p, q, k, c);
+                    let colc = &mut self.block[c * BLOCK..c * BLOCK + nb];
+                    let t = tau * (*top + dot(&v[na][..nb], colc));
                     *top -= t;
-                    let colc = &mut self.block[cc * BLOCK..cc * BLOCK + nb];
-                    for (vb, x) in v[..nb].iter().zip(colc.iter_mut()) {
+                    for (vb, x) in v[na][..nb].iter().zip(colc.iter_mut()) {
                         *x -= t * vb;
                     }
                 }
-                c += g;
+                for b in 0..na {
+                    g[na][b] = dot(&v[na][..nb], &v[b][..nb]);
+                }
+                (ks[na], taus[na]) = (k, tau);
+                na += 1;
             }
+            for c in j + jb..p + q {
+                let colc = &mut self.block[c * BLOCK..c * BLOCK + nb];
+                let mut t = [0.0f64; P];
+                for a in 0..na {
+                    let top = simd::top(&mut self.r, &mut self.w, p, q, ks[a], c);
+                    let mut s = *top + dot(&v[a][..nb], colc);
+                    for b in 0..a {
+                        s -= t[b] * g[a][b];
+                    }
+                    t[a] = taus[a] * s;
+                    *top -= t[a];
+                }
+                for (i, x) in colc.iter_mut().enumerate() {
+                    for a in 0..na {
+                        *x -= t[a] * v[a][i];
+                    }
+                }
+            }
+            j += jb;
         }
         self.filled = 0;
     }
@@ -346,34 +363,6 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
         tail += x * y;
     }
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
-}
-
-/// Four [`dot`]s of `a` with the columns `b`, each with exactly `dot`'s operations and order.
-#[inline(always)]
-fn dot4(a: &[f64], b: [&[f64]; 4]) -> [f64; 4] {
-    let n = a.len();
-    let m = n - n % 8;
-    let mut acc = [[0.0f64; 8]; 4];
-    let mut i = 0;
-    while i < m {
-        let x = &a[i..i + 8];
-        for (acc, col) in acc.iter_mut().zip(&b) {
-            let y = &col[i..i + 8];
-            for l in 0..8 {
-                acc[l] += x[l] * y[l];
-            }
-        }
-        i += 8;
-    }
-    let mut out = [0.0; 4];
-    for ((o, acc), col) in out.iter_mut().zip(&acc).zip(&b) {
-        let mut tail = 0.0;
-        for (x, y) in a[m..].iter().zip(&col[m..n]) {
-            tail += x * y;
-        }
-        *o = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail;
-    }
-    out
 }
 
 /// How the least-squares problem was solved.
@@ -614,8 +603,8 @@ fn embed(nox: bool, n: usize, x: &DMatrix<f64>, dt: f64) -> DMatrix<f64> {
 mod tests {
     use super::*;
 
-    /// The straightforward block update: one column at a time, one `dot` each (the update
-    /// before columns were grouped by four).
+    /// The textbook block update: each reflection applied to every later column before the
+    /// next is formed (the update before the panels).
     fn flush_plain(st: &mut StreamQr) {
         let (p, q, nb) = (st.p, st.q, st.filled);
         let mut v = [0.0f64; BLOCK];
@@ -690,28 +679,35 @@ mod tests {
     }
 
     #[test]
-    fn grouped_block_update_equals_the_column_by_column_one() {
+    fn every_build_of_the_panel_update_gives_the_portable_bits_and_the_textbook_factors() {
         // Every build of the block update (portable, AVX2, AVX-512, simd128: whichever this CPU
-        // or wasm build has) against the plain one; p + q odd, not a multiple of 4, a last
-        // block not a multiple of 8 rows, zero columns (skipped reflections) and signed zeros.
+        // or wasm build has) against the portable one, bit for bit, and against the textbook
+        // update (reflection after reflection) to rounding; p not a multiple of the panel,
+        // p + q odd, a last block not a multiple of 8 rows, zero columns (skipped reflections,
+        // also the first of a panel) and signed zeros.
         for isa in Isa::available() {
-            for (p, q, n) in [(14, 14, 1000), (8, 7, 333), (55, 55, 700), (3, 1, 67), (6, 5, 128)] {
+            for (p, q, n) in [(14, 14, 1000), (8, 7, 333), (55, 55, 700), (3, 1, 67), (6, 5, 128), (9, 2, 200)] {
                 let mut rng = crate::rng::MatlabRng::new(p as u32);
                 let rows: Vec<(Vec<f64>, Vec<f64>)> = (0..n)
                     .map(|s| {
                         let mut w: Vec<f64> = (0..p).map(|_| rng.uniform(-1.0, 1.0)).collect();
-                        // A column that is zero in the first blocks, and a -0.0 now and then.
+                        // Columns that are zero in the first blocks, and a -0.0 now and then.
                         if s < 200 {
                             w[p / 2] = if s % 3 == 0 { -0.0 } else { 0.0 };
+                            if p > 4 {
+                                w[4] = 0.0;
+                            }
                         }
                         (w, (0..q).map(|_| rng.uniform(-1.0, 1.0)).collect())
                     })
                     .collect();
-                let (mut a, mut b) = (StreamQr::new(p, q), StreamQr::new(p, q));
+                let (mut a, mut port, mut b) = (StreamQr::new(p, q), StreamQr::new(p, q), StreamQr::new(p, q));
                 a.isa = isa;
+                port.isa = Isa::Portable;
                 for (w, y) in &rows {
                     a.push(w, y);
-                    // The reference: fill b's block by hand and flush it the plain way.
+                    port.push(w, y);
+                    // The textbook reference: fill b's block by hand and flush it the plain way.
                     let k = b.filled;
                     for (j, &x) in w.iter().enumerate() {
                         b.block[j * BLOCK + k] = x;
@@ -726,10 +722,26 @@ mod tests {
                     }
                 }
                 a.flush();
+                port.flush();
                 flush_plain(&mut b);
                 let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(&a.r), bits(&b.r), "{isa:?}: p = {p}, q = {q}");
-                assert_eq!(bits(&a.w), bits(&b.w), "{isa:?}: p = {p}, q = {q}");
+                assert_eq!(bits(&a.r), bits(&port.r), "{isa:?}: p = {p}, q = {q}");
+                assert_eq!(bits(&a.w), bits(&port.w), "{isa:?}: p = {p}, q = {q}");
+                // The same factors as the textbook order to rounding (both are Householder QRs
+                // with the same reflections), relative to the largest entry.
+                for (x, y) in [(&a.r, &b.r), (&a.w, &b.w)] {
+                    let scale = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                    let err = x.iter().zip(y.iter()).fold(0.0f64, |m, (u, v)| m.max((u - v).abs()));
+                    assert!(err <= 1e-13 * scale, "{isa:?}: p = {p}, q = {q}: {err:e} against {scale:e}");
+                }
+                // And a QR of the rows: RᵀR = DᵀD, RᵀW = DᵀE.
+                let d = DMatrix::from_fn(n, p, |i, j| rows[i].0[j]);
+                let e = DMatrix::from_fn(n, q, |i, j| rows[i].1[j]);
+                let r = DMatrix::from_row_slice(p, p, &a.r);
+                let wm = DMatrix::from_row_slice(p, q, &a.w);
+                let (g, h) = (d.transpose() * &d, d.transpose() * &e);
+                assert!((r.transpose() * &r - &g).amax() <= 1e-12 * g.amax(), "{isa:?}: p = {p}: RᵀR");
+                assert!((r.transpose() * &wm - &h).amax() <= 1e-12 * g.amax(), "{isa:?}: p = {p}: RᵀW");
             }
         }
     }

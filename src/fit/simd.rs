@@ -1,22 +1,25 @@
 //! Explicit vector builds of [`StreamQr`](super::StreamQr)'s block update for a full block
-//! (`BLOCK` = 64 rows). LLVM vectorises the portable `dot4` across the four columns in
-//! two-lane pieces (broadcasts and unpacks, half the work in shuffles); here each column's eight
-//! partial sums are one vector [`Oct`]: one AVX-512 register, two AVX2 or four simd128 ones, so
-//! a 64-row dot is eight multiplies and adds. The arithmetic is the portable code's, lane for
-//! lane: partial sum l adds the products of rows l, l + 8, … in order from 0.0, then
-//! ((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7)) + 0.0 (the empty tail); the update is
-//! x − t·v and v = x / v₀, nothing fused. So every build gives the same bits (tested in `fit`
-//! and `tests/pipeline.rs`).
+//! (`BLOCK` = 64 rows). Each dot's eight partial sums are one vector [`Oct`]: one AVX-512
+//! register, two AVX2 or four simd128 ones, so a 64-row dot is eight multiplies and adds. The
+//! arithmetic is the portable code's (`StreamQr::flush_portable`), lane for lane: partial sum l
+//! adds the products of rows l, l + 8, … in order from 0.0, then
+//! ((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7)) + 0.0 (the empty tail); updates are
+//! x − t·v, one product at a time, and v = x / v₀, nothing fused. So every build gives the same
+//! bits (tested in `fit` and `tests/pipeline.rs`).
 //!
-//! The reflections go in panels of four ([`flush_panel`]): formed on their own columns, then
-//! applied in order to groups of `SPAN` columns, so a group stays in L1 while the four pass
-//! (the block is 56 KB at M = 50 and does not fit). Within a group each reflection goes over
-//! all its columns, a few at a time (four with AVX2 and AVX-512, three in wasm), before the
-//! next: consecutive applies are independent, which lets the core overlap one column's
-//! dot–reduce–update chain with the next (four columns a step in place of two, and the group
-//! order, made the AVX2 update 1.4–1.5× faster at M = 9 and M = 50). Each column still sees
-//! the reflections one after another, and row k of R and W is touched by reflection k alone,
-//! so the order of the columns does not change a bit.
+//! The reflections go in panels of [`PANEL`] = 4 ([`flush_panel`]). A panel's reflections are
+//! formed one after another on its own columns (reflection k from column k as the earlier ones
+//! left it, and applied to the panel's later columns). Then they reach every later column
+//! together ([`apply_panel`]): one sweep forms the four dots d_a = v_a·x of the column as it
+//! is; the scalars t_a = τ_a·((top_a + d_a) − Σ_{b<a} t_b·g_ab) follow in order, with the
+//! panel's reflector dots g_ab = v_a·v_b formed once a block; a second sweep subtracts
+//! t_0·v_0, …, t_3·v_3. These are the same reflections as applied one by one (the textbook
+//! order, blocked Householder in the manner of the compact WY form): v_a·(x − Σ_b t_b·v_b) =
+//! d_a − Σ_b t_b·g_ab, and row a of R and W is touched by reflection a alone. They round
+//! differently (the tests check the factors against the textbook order to 10⁻¹³ and against
+//! RᵀR = DᵀD), and they read a column twice a panel instead of eight times and write it once
+//! instead of four. Natively on one thread that made `stages/stream_qr_50k` 16.5–17.0 →
+//! 14.6–15.1 ms and `stream_qr_50k_M50` 169–179 → 137–143 ms (AVX2, fifteenth session).
 
 use super::BLOCK;
 
@@ -64,50 +67,122 @@ unsafe fn dot<O: Oct>(v: &[O; 8], col: *const f64) -> O {
     acc
 }
 
-/// Reflection k (v, τ) applied to the G columns from `c`: t = τ·(top + v·x), top −= t,
-/// x −= t·v, column by column.
+/// Reflection k (v, τ) applied to column `c`: t = τ·(top + v·x), top −= t, x −= t·v (within a
+/// panel, where each reflection is formed on the column the previous ones left).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-unsafe fn apply<O: Oct, const G: usize>(r: &mut [f64], w: &mut [f64], base: *mut f64, (p, q): (usize, usize), k: usize, v: &[O; 8], tau: f64, c: usize) {
-    let cols: [*mut f64; G] = std::array::from_fn(|m| base.add((c + m) * BLOCK));
-    let mut acc = [O::splat(0.0); G];
+unsafe fn apply<O: Oct>(r: &mut [f64], w: &mut [f64], base: *mut f64, (p, q): (usize, usize), k: usize, v: &[O; 8], tau: f64, c: usize) {
+    let col = base.add(c * BLOCK);
+    let tp = top(r, w, p, q, k, c);
+    let t = tau * (*tp + dot(v, col).reduce());
+    *tp -= t;
+    let tv = O::splat(t);
     for (i, &vi) in v.iter().enumerate() {
-        for (a, col) in acc.iter_mut().zip(&cols) {
-            *a = a.add(vi.mul(O::load(col.add(8 * i))));
-        }
-    }
-    for (m, (a, col)) in acc.iter().zip(&cols).enumerate() {
-        let tp = top(r, w, p, q, k, c + m);
-        let t = tau * (*tp + a.reduce());
-        *tp -= t;
-        let tv = O::splat(t);
-        for (i, &vi) in v.iter().enumerate() {
-            let y = col.add(8 * i);
-            O::load(y).sub(tv.mul(vi)).store(y);
-        }
+        let y = col.add(8 * i);
+        O::load(y).sub(tv.mul(vi)).store(y);
     }
 }
 
-/// Reflections per panel.
-const PANEL: usize = 4;
+/// The eight partial sums of NA reflectors against one column, in one sweep over it.
+#[inline(always)]
+unsafe fn dots<O: Oct, const NA: usize>(vs: [&[O; 8]; NA], col: *const f64) -> [O; NA] {
+    let mut acc = [O::splat(0.0); NA];
+    for i in 0..8 {
+        let x = O::load(col.add(8 * i));
+        for (a, v) in acc.iter_mut().zip(&vs) {
+            *a = a.add(v[i].mul(x));
+        }
+    }
+    acc
+}
 
-/// Columns per group in [`flush_panel`] (16 · 512 bytes; 8 to 64 measured the same).
-const SPAN: usize = 16;
+/// x −= t₀·v₀, then −= t₁·v₁, … for NA reflectors, in one sweep over the column.
+#[inline(always)]
+unsafe fn update<O: Oct, const NA: usize>(vs: [&[O; 8]; NA], ts: [f64; NA], col: *mut f64) {
+    let tv = ts.map(|t| O::splat(t));
+    for i in 0..8 {
+        let y = col.add(8 * i);
+        let mut x = O::load(y);
+        for (v, t) in vs.iter().zip(&tv) {
+            x = x.sub(t.mul(v[i]));
+        }
+        x.store(y);
+    }
+}
 
-/// The block update of a full block, panel by panel, the remaining columns G at a time.
+/// Reflections per panel: the panel's reflections reach each later column together (two
+/// sweeps over it for the four, [`flush_panel`]). Part of the arithmetic: every build uses it.
+pub(super) const PANEL: usize = 4;
+
+/// One panel's formed reflections: row k of R they start at, the reflector's block part v and
+/// τ, in order (a zero column's reflection is skipped, as in the portable code).
+struct Panel<O> {
+    k: [usize; PANEL],
+    v: [[O; 8]; PANEL],
+    tau: [f64; PANEL],
+    n: usize,
+    /// g[a][b] = v_a·v_b (b < a), the dot's sum.
+    g: [[f64; PANEL]; PANEL],
+}
+
+/// The panel applied to column c: the dots d_a = v_a·x of the column as it is (S reflectors a
+/// sweep), then in order t_a = τ_a·((top_a + d_a) − t_0·g_a0 − … − t_(a−1)·g_a(a−1)) and
+/// top_a −= t_a, then x −= t_0·v_0, … in one sweep. The same reflections as applying them one
+/// by one (v_a·(x − Σ t_b·v_b) = d_a − Σ t_b·g_ab; row a of R is touched by reflection a only),
+/// rounded differently, with the column read three times instead of eight and written once
+/// instead of four.
+#[inline(always)]
+unsafe fn apply_panel<O: Oct, const S: usize>(r: &mut [f64], w: &mut [f64], base: *mut f64, pq: (usize, usize), pn: &Panel<O>, c: usize) {
+    let col = base.add(c * BLOCK);
+    let n = pn.n;
+    let mut d = [0.0f64; PANEL];
+    let mut a = 0;
+    while a < n {
+        let m = S.min(n - a);
+        let v = &pn.v;
+        match m {
+            4 => dots::<O, 4>([&v[a], &v[a + 1], &v[a + 2], &v[a + 3]], col).iter().enumerate().for_each(|(i, s)| d[a + i] = s.reduce()),
+            3 => dots::<O, 3>([&v[a], &v[a + 1], &v[a + 2]], col).iter().enumerate().for_each(|(i, s)| d[a + i] = s.reduce()),
+            2 => dots::<O, 2>([&v[a], &v[a + 1]], col).iter().enumerate().for_each(|(i, s)| d[a + i] = s.reduce()),
+            _ => d[a] = dots::<O, 1>([&v[a]], col)[0].reduce(),
+        }
+        a += m;
+    }
+    let mut t = [0.0f64; PANEL];
+    for a in 0..n {
+        let tp = top(r, w, pq.0, pq.1, pn.k[a], c);
+        let mut s = *tp + d[a];
+        for b in 0..a {
+            s -= t[b] * pn.g[a][b];
+        }
+        t[a] = pn.tau[a] * s;
+        *tp -= t[a];
+    }
+    let v = &pn.v;
+    match n {
+        4 => update::<O, 4>([&v[0], &v[1], &v[2], &v[3]], [t[0], t[1], t[2], t[3]], col),
+        3 => update::<O, 3>([&v[0], &v[1], &v[2]], [t[0], t[1], t[2]], col),
+        2 => update::<O, 2>([&v[0], &v[1]], [t[0], t[1]], col),
+        1 => update::<O, 1>([&v[0]], [t[0]], col),
+        _ => {}
+    }
+}
+
+/// The block update of a full block, panel by panel: a panel's reflections are formed on its
+/// own columns one after another, then reach every later column together ([`apply_panel`]),
+/// S of their dots a sweep.
 ///
 /// # Safety
 /// The CPU must have `O`'s instruction set.
 #[inline(always)]
-unsafe fn flush_panel<O: Oct, const G: usize>(r: &mut [f64], w: &mut [f64], block: &mut [f64], p: usize, q: usize) {
+unsafe fn flush_panel<O: Oct, const S: usize>(r: &mut [f64], w: &mut [f64], block: &mut [f64], p: usize, q: usize) {
     assert!(block.len() >= BLOCK * (p + q) && r.len() >= p * p && w.len() >= p * q);
     let base = block.as_mut_ptr();
     let n = p + q;
     let mut j = 0;
     while j < p {
         let jb = PANEL.min(p - j);
-        // Reflections j … j + jb − 1 (None: a zero column, skipped as in the portable code).
-        let mut panel: [Option<([O; 8], f64)>; PANEL] = [None; PANEL];
+        let mut pn = Panel { k: [0; PANEL], v: [[O::splat(0.0); 8]; PANEL], tau: [0.0; PANEL], n: 0, g: [[0.0; PANEL]; PANEL] };
         for k in j..j + jb {
             let ck = base.add(k * BLOCK);
             let x: [O; 8] = std::array::from_fn(|i| O::load(ck.add(8 * i)));
@@ -116,38 +191,34 @@ unsafe fn flush_panel<O: Oct, const G: usize>(r: &mut [f64], w: &mut [f64], bloc
                 continue;
             }
             let (beta, v0, tau) = reflector(r[k * p + k], sigma);
-            let d = O::splat(v0);
-            let v = x.map(|xi| xi.div(d));
+            let dv = O::splat(v0);
+            let v = x.map(|xi| xi.div(dv));
             r[k * p + k] = beta;
             for c in k + 1..j + jb {
-                apply::<O, 1>(r, w, base, (p, q), k, &v, tau, c);
+                apply::<O>(r, w, base, (p, q), k, &v, tau, c);
             }
-            panel[k - j] = Some((v, tau));
+            let a = pn.n;
+            for b in 0..a {
+                pn.g[a][b] = dot_vv(&v, &pn.v[b]).reduce();
+            }
+            (pn.k[a], pn.v[a], pn.tau[a]) = (k, v, tau);
+            pn.n += 1;
         }
-        // Column groups of SPAN: within a group the panel's reflections go one after another,
-        // each over the whole group, so consecutive applies touch different columns and the
-        // out-of-order core overlaps their dependent dot–reduce–update chains; the group
-        // (SPAN · 512 bytes) stays in L1 while the panel passes.
-        let mut lo = j + jb;
-        while lo < n {
-            let hi = (lo + SPAN).min(n);
-            for (k, refl) in panel.iter().enumerate().take(jb) {
-                if let Some((v, tau)) = refl {
-                    let mut c = lo;
-                    while c + G <= hi {
-                        apply::<O, G>(r, w, base, (p, q), j + k, v, *tau, c);
-                        c += G;
-                    }
-                    while c < hi {
-                        apply::<O, 1>(r, w, base, (p, q), j + k, v, *tau, c);
-                        c += 1;
-                    }
-                }
-            }
-            lo = hi;
+        for c in j + jb..n {
+            apply_panel::<O, S>(r, w, base, (p, q), &pn, c);
         }
         j += jb;
     }
+}
+
+/// The eight partial sums of two reflectors' dot (the portable `dot`).
+#[inline(always)]
+unsafe fn dot_vv<O: Oct>(a: &[O; 8], b: &[O; 8]) -> O {
+    let mut acc = O::splat(0.0);
+    for (x, y) in a.iter().zip(b) {
+        acc = acc.add(x.mul(*y));
+    }
+    acc
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -244,7 +315,7 @@ mod x86 {
         }
     }
 
-    /// The block update of a full block with AVX-512, four columns at a time.
+    /// The block update of a full block with AVX-512, a panel's four dots in one sweep.
     ///
     /// # Safety
     /// The CPU must have AVX-512 F and VL.
@@ -253,8 +324,8 @@ mod x86 {
         flush_panel::<Z, 4>(r, w, block, p, q)
     }
 
-    /// The block update of a full block with AVX2, four columns at a time (v from L1: its 16
-    /// registers would take every one the build has).
+    /// The block update of a full block with AVX2, a panel's four dots in one sweep (their
+    /// sums take eight of the 16 registers; the reflectors come from L1).
     ///
     /// # Safety
     /// The CPU must have AVX2.
@@ -318,12 +389,13 @@ mod wasm {
         }
     }
 
-    /// The block update of a full block with simd128, three columns at a time: V8 gives
-    /// wasm 16 vector registers on x86-64, and four columns' sums (16) spill. In Node at
-    /// N = 50 000, M = 50 the fit took 173–186 ms with three, 199–210 ms with four, 190 with six.
+    /// The block update of a full block with simd128, a panel's four dots in one sweep. Their
+    /// sums take all 16 vector registers V8 gives wasm on x86-64, so some spill; two dots a
+    /// sweep (no spills, the column read twice) was slower in Node: the fit at M = 9 took
+    /// 29.9–30.3 ms against 27.9–29.6 ms.
     pub(in crate::fit) fn flush_simd128(r: &mut [f64], w: &mut [f64], block: &mut [f64], p: usize, q: usize) {
         // SAFETY: this build has simd128 (the cfg above); `flush_panel` checks the sizes.
-        unsafe { flush_panel::<W, 3>(r, w, block, p, q) }
+        unsafe { flush_panel::<W, 4>(r, w, block, p, q) }
     }
 }
 

@@ -6,7 +6,10 @@
 // (walls-spring, T = 2, M = 9, ε = 1.1, N = 50 000; seed SEED, default 1) on A and then on B, so
 // both builds see the same minutes of a noisy host; the first repetition of each is left out
 // (compilation). Prints the medians (and minima) of the stage times the core measures, and
-// fails if the two builds' models differ.
+// fails if the two builds' models differ (after printing the largest difference of their
+// numbers, relative to the largest magnitude of that field). M=…, EPS=… and N=… in the environment
+// change the observables, the dilation and the samples, KMEANS=… sets the k-means subsample and
+// SCENARIO=… the scenario.
 import { readFileSync } from 'node:fs';
 
 const [dirA, dirB] = process.argv.slice(2, 4);
@@ -28,7 +31,7 @@ const load = async (dir) => {
   return m.handle_request;
 };
 const builds = [await load(dirA), await load(dirB)];
-const config = { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 50000, seed, method: 'cck' };
+const config = { scenario: process.env.SCENARIO ?? 'walls-spring', tau: 2, observables: Number(process.env.M ?? 9), dilation: Number(process.env.EPS ?? 1.1), samples: Number(process.env.N ?? 50000), seed, method: 'cck', ...(process.env.KMEANS ? { kmeans_sample: Number(process.env.KMEANS) } : {}) };
 const times = [[], []];
 const models = ['', ''];
 for (let r = 0; r < reps; r++) {
@@ -47,6 +50,16 @@ for (const b of [0, 1]) {
   console.log(`${[dirA, dirB][b]}: data ${stat(b, 'data_ms')} · k-means++ ${stat(b, 'centers_ms')} · fit ${stat(b, 'fit_ms')} · DARE ${stat(b, 'lqr_ms')} · total ${stat(b, 'total_ms')} ms`);
 }
 if (models[0] !== models[1]) {
+  // The largest difference of each numeric field, relative to the field's largest magnitude.
+  const flat = (v, out = []) => (typeof v === 'number' ? out.push(v) : v && typeof v === 'object' ? Object.values(v).forEach((x) => flat(x, out)) : null, out);
+  const [ma, mb] = models.map((m) => JSON.parse(JSON.parse(m)));
+  for (const key of Object.keys(ma)) {
+    const [xa, xb] = [flat(ma[key]), flat(mb[key])];
+    if (xa.length !== xb.length || xa.length === 0) continue;
+    const scale = Math.max(...xa.map(Math.abs));
+    const diff = Math.max(...xa.map((x, i) => Math.abs(x - xb[i])));
+    if (diff > 0) console.error(`${key}: largest difference ${(diff / (scale || 1)).toExponential(2)} of its largest magnitude`);
+  }
   console.error('the two builds gave different models');
   process.exit(1);
 }
