@@ -26,10 +26,11 @@ pub fn exp(x: f64) -> f64 {
 pub fn exp_in_place(v: &mut [f64]) {
     // A fold, not `all`: without the early exit the range test vectorises too.
     if v.iter().fold(true, |ok, &x| ok & (x > -708.0) & (x < 709.0)) {
-        // `LANES` (16) at a time, step by step: each Horner step is then sixteen independent
-        // products (eight f64x2 vectors in wasm, two zmm registers with AVX-512), not one
-        // dependent chain per vector, so the loop runs at the vector units' throughput rather
-        // than their latency. Per element the operations are exactly `exp_kernel`'s.
+        // `LANES` at a time, step by step: each Horner step is then sixteen independent
+        // products natively (four ymm registers with AVX2, two zmm with AVX-512; eight in wasm,
+        // four f64x2 vectors), not one dependent chain per vector, so the loop runs at the
+        // vector units' throughput rather than their latency. Per element the operations are
+        // exactly `exp_kernel`'s.
         let mut chunks = v.chunks_exact_mut(LANES);
         for c in &mut chunks {
             let x: &mut [f64; LANES] = c.try_into().unwrap();
@@ -69,8 +70,14 @@ fn exp_kernel(x: f64) -> f64 {
     e * f64::from_bits(k.wrapping_add(1023) << 52)
 }
 
-/// Elements [`exp_in_place`] takes at a time.
+/// Elements [`exp_in_place`] takes at a time (the bits do not depend on it). In wasm eight:
+/// sixteen put the polynomial and the reduced arguments in 16 vector registers, all that V8
+/// gives wasm on x86-64, and spilled; with eight the fit at the paper's settings took
+/// 27.7–28.2 ms in Node against 28.9–29.5 ms (four: the same as eight).
+#[cfg(not(target_arch = "wasm32"))]
 const LANES: usize = 16;
+#[cfg(target_arch = "wasm32")]
+const LANES: usize = 8;
 
 /// [`exp_kernel`] on `LANES` values at once, the same operations per element in the same order.
 #[inline(always)]
