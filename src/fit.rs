@@ -346,15 +346,18 @@ impl StreamQr {
     }
 }
 
-/// Dot product with eight partial sums: breaks the add-latency chain so the loop runs at
-/// vector throughput (the summation order is fixed, so results stay deterministic).
+/// Dot product with four partial sums: breaks the add-latency chain so the loop runs at
+/// vector throughput (the summation order is fixed, so results stay deterministic): partial
+/// sum l adds the products of rows l, l + 4, … in order from 0.0, then
+/// ((s0 + s2) + (s1 + s3)) + the rest in order. The block update's vector builds form the same
+/// sums (`fit::simd`).
 #[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
     let (ra, rb) = (ca.remainder(), cb.remainder());
     for (x, y) in ca.zip(cb) {
-        for i in 0..8 {
+        for i in 0..4 {
             acc[i] += x[i] * y[i];
         }
     }
@@ -362,7 +365,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     for (x, y) in ra.iter().zip(rb) {
         tail += x * y;
     }
-    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+    ((acc[0] + acc[2]) + (acc[1] + acc[3])) + tail
 }
 
 /// How the least-squares problem was solved.
