@@ -110,13 +110,13 @@ pub fn dare_residual(
     r: &DMatrix<f64>,
     s: &DMatrix<f64>,
 ) -> f64 {
-    let sa = s * a;
-    let bsa = b.transpose() * &sa;
-    let rbsb = r + b.transpose() * s * b;
+    let sa = mul(s, a);
+    let bsa = mul(&b.transpose(), &sa);
+    let rbsb = r + mul(&mul(&b.transpose(), s), b);
     let Some(lu) = rbsb.lu().try_inverse() else {
         return f64::INFINITY;
     };
-    let res = a.transpose() * &sa - bsa.transpose() * lu * &bsa + q - s;
+    let res = mul(&a.transpose(), &sa) - mul(&mul(&bsa.transpose(), &lu), &bsa) + q - s;
     res.norm() / s.norm().max(1.0)
 }
 
@@ -167,20 +167,20 @@ pub fn dlqr(
     };
     let eye = DMatrix::<f64>::identity(n, n);
     let mut ak = a.clone();
-    let mut gk = b * &rinv * b.transpose();
+    let mut gk = mul(&mul(b, &rinv), &b.transpose());
     let mut hk = q.clone();
     let mut iterations = 0;
     let mut converged = false;
     while iterations < MAX_ITER {
         iterations += 1;
-        let w = &eye + &gk * &hk;
+        let w = &eye + mul(&gk, &hk);
         let lu = w.lu();
         let (Some(x1), Some(x2)) = (lu.solve(&ak), lu.solve(&gk)) else {
             return Err(diagnose(a, b, q).unwrap_or(LqrError::NonFinite));
         };
-        let h_new = &hk + ak.transpose() * &hk * &x1;
-        let g_new = &gk + &ak * &x2 * ak.transpose();
-        ak = &ak * &x1;
+        let h_new = &hk + mul(&mul(&ak.transpose(), &hk), &x1);
+        let g_new = &gk + mul(&mul(&ak, &x2), &ak.transpose());
+        ak = mul(&ak, &x1);
         let dh = (&h_new - &hk).norm();
         hk = symmetrize(h_new);
         gk = symmetrize(g_new);
@@ -196,11 +196,12 @@ pub fn dlqr(
         return Err(diagnose(a, b, q).unwrap_or(LqrError::NoConvergence { iterations }));
     }
     let s = hk;
-    let rbsb = r + b.transpose() * &s * b;
-    let Some(k) = rbsb.lu().solve(&(b.transpose() * &s * a)) else {
+    let bs = mul(&b.transpose(), &s);
+    let rbsb = r + mul(&bs, b);
+    let Some(k) = rbsb.lu().solve(&mul(&bs, a)) else {
         return Err(diagnose(a, b, q).unwrap_or(LqrError::NonFinite));
     };
-    let closed = a - b * &k;
+    let closed = a - mul(b, &k);
     let radius = spectral_radius(&closed);
     if radius.is_nan() || radius >= 1.0 || !k.iter().all(|v| v.is_finite()) {
         return Err(diagnose(a, b, q).unwrap_or(LqrError::ClosedLoopUnstable { radius }));
@@ -213,6 +214,32 @@ pub fn dlqr(
         iterations,
         closed_loop_radius: radius,
     })
+}
+
+/// A·B with each entry summed over k in order from 0.0, one product and one sum at a time.
+/// nalgebra hands products of matrices larger than 5 × 5 to `matrixmultiply`, whose native
+/// kernels fuse multiply and add (FMA) where the CPU has it and block the sums by its
+/// micro-kernel, while wasm has neither: the gain then differed from the page's in its last
+/// bits (4e-15 of K at the paper's settings; at M = 50, where the DARE is ill-conditioned, the
+/// closed-loop spectral radius read 1.07 natively and 1.26 in wasm). This product gives the same
+/// bits everywhere, at sizes (n ≤ 5 + M) where its speed does not matter.
+pub fn mul(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    assert_eq!(a.ncols(), b.nrows(), "mul: A is {}×{}, B {}×{}", a.nrows(), a.ncols(), b.nrows(), b.ncols());
+    let (n, m) = (a.nrows(), b.ncols());
+    let mut c = DMatrix::zeros(n, m);
+    // Column-major: column j of C gathers the columns of A, each scaled by B(k, j), k in order
+    // (entry by entry the same sum; the loop over i vectorises without reassociating).
+    let (av, cv) = (a.as_slice(), c.as_mut_slice());
+    for j in 0..m {
+        let cj = &mut cv[j * n..(j + 1) * n];
+        for k in 0..a.ncols() {
+            let bkj = b[(k, j)];
+            for (x, &aik) in cj.iter_mut().zip(&av[k * n..(k + 1) * n]) {
+                *x += aik * bkj;
+            }
+        }
+    }
+    c
 }
 
 fn symmetrize(m: DMatrix<f64>) -> DMatrix<f64> {

@@ -152,3 +152,22 @@ fn every_lqr_failure_names_the_fault_and_the_remedy() {
         assert!(s.contains(what) && s.contains(remedy), "{s}");
     }
 }
+
+#[test]
+fn the_gains_product_sums_each_entry_in_order_without_fusing() {
+    // lqr::mul against the definition, entry by entry (k in order from 0.0, one product and one
+    // sum at a time), bit for bit, and against nalgebra's product to rounding; shapes below,
+    // at and above nalgebra's 5 × 5 threshold for matrixmultiply, vectors included.
+    use cck_lab::lqr::mul;
+    let mut rng = cck_lab::rng::MatlabRng::new(11);
+    for (n, k, m) in [(1, 1, 1), (3, 7, 2), (14, 14, 14), (55, 55, 55), (55, 1, 55), (1, 55, 55), (6, 9, 13)] {
+        let a = DMatrix::from_fn(n, k, |_, _| rng.uniform(-3.0, 3.0));
+        let b = DMatrix::from_fn(k, m, |_, _| rng.uniform(-3.0, 3.0));
+        let c = mul(&a, &b);
+        let expect = DMatrix::from_fn(n, m, |i, j| (0..k).fold(0.0, |s, l| s + a[(i, l)] * b[(l, j)]));
+        let bits = |x: &DMatrix<f64>| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&c), bits(&expect), "{n}×{k} · {k}×{m}");
+        let scale = (k as f64) * 9.0;
+        assert!((&c - &a * &b).amax() <= 1e-13 * scale, "{n}×{k} · {k}×{m}");
+    }
+}

@@ -14,6 +14,6 @@ fn web_parity_fixture_is_the_native_output() {
     }
     let text = std::fs::read_to_string(FIXTURE).expect("tests/fixtures/web_parity.json");
     let stored: serde_json::Value = serde_json::from_str(&text).unwrap();
-    parity_case::compare(&now, &stored, 1e-9, "")
+    parity_case::compare(&now, &stored, 0.0, "")
         .unwrap_or_else(|e| panic!("the fixture is out of date ({e}); rerun with CCK_UPDATE_FIXTURES=1"));
 }

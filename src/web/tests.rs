@@ -25,7 +25,9 @@ const FIXTURE: &str = include_str!("../../tests/fixtures/web_parity.json");
 fn wasm_core_matches_the_native_core() {
     let now = parity_case::compute();
     let native: Value = serde_json::from_str(FIXTURE).unwrap();
-    parity_case::compare(&now, &native, 1e-9, "").unwrap_or_else(|e| panic!("wasm differs from native: {e}"));
+    // Bit for bit (tolerance 0): the data, centres, fit, DARE and closed loop use the same
+    // arithmetic natively and in wasm.
+    parity_case::compare(&now, &native, 0.0, "").unwrap_or_else(|e| panic!("wasm differs from native: {e}"));
 }
 
 fn request(id: u64, config: &str) -> Value {
