@@ -7,7 +7,7 @@
 //! time, and v = x / v₀, nothing fused. So every build gives the same bits (tested in `fit` and
 //! `tests/pipeline.rs`). Four partial sums rather than eight: a panel's four dots then take
 //! eight simd128 registers, where with eight sums they took all 16 that V8 gives wasm and
-//! spilled (in Node the fit at the paper's settings 27.7–28.3 → 23.1–23.2 ms, at N = 100 000,
+//! spilled (in Node the fit at the paper's settings 27.7–28.4 → 23.1–23.2 ms, at N = 100 000,
 //! M = 50 511–516 → 399–405 ms; natively the same speed).
 //!
 //! The reflections go in panels of [`PANEL`] = 4 ([`flush_panel`]). A panel's reflections are
