@@ -1962,6 +1962,9 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
     let mut full_search = true;
     let (mut iterations, mut reseeds, mut converged) = (0, 0, false);
     while iterations < cfg.max_iter {
+        // A stale retrain stops between passes (the page moved on; `crate::cancel`). A split's
+        // other side then finds this one gone at its next swap.
+        crate::cancel::check()?;
         iterations += 1;
         let full = !hamerly || full_search;
         let g = 2.0 * drift_max;

@@ -8,8 +8,10 @@
 //! [`plant`] (dynamics, contact, pre-filter) → [`data`] (one-step pairs) → [`observables`] and
 //! [`kmeans`] (RBF lift and centres) → [`fit`] (CCK, DMDc) → [`lqr`] (DARE) →
 //! [`closed_loop`] and [`metrics`]. [`pipeline`] chains them; [`model`] reads and writes
-//! model files; [`rng`] reproduces MATLAB's `rng(seed)` initial conditions.
+//! model files; [`rng`] reproduces MATLAB's `rng(seed)` initial conditions; [`cancel`] lets the
+//! page stop a retrain a newer setting has made stale.
 
+pub mod cancel;
 pub mod closed_loop;
 pub mod data;
 pub mod fit;

@@ -183,6 +183,15 @@ pub enum TrainError {
     Fit(String),
     /// The model was identified but has no stabilizing LQR gain.
     Lqr(LqrError),
+    /// A newer request made this retrain stale and it stopped ([`crate::cancel`]).
+    Cancelled,
+}
+
+impl TrainError {
+    /// A stage's error: [`TrainError::Cancelled`] where the stage stopped for a cancellation.
+    fn of_stage(stage: fn(String) -> TrainError, e: String) -> TrainError {
+        if e == crate::cancel::CANCELLED { TrainError::Cancelled } else { stage(e) }
+    }
 }
 
 impl std::fmt::Display for TrainError {
@@ -192,6 +201,7 @@ impl std::fmt::Display for TrainError {
             TrainError::Centers(s) => write!(f, "centres: {s}"),
             TrainError::Fit(s) => write!(f, "fit: {s}"),
             TrainError::Lqr(e) => write!(f, "{e}"),
+            TrainError::Cancelled => f.write_str(crate::cancel::CANCELLED),
         }
     }
 }
@@ -522,6 +532,7 @@ pub fn prepare_split(
     let Some((_, pairs, rng_after_data)) = reuse.data.as_ref() else { unreachable!() };
     let t1 = clock();
     progress(Stage::Centers);
+    crate::cancel::check().map_err(|_| TrainError::Cancelled)?;
     let centers_key = Reuse::centers_key(cfg);
     let mut kmeans_split = None;
     let km = match &reuse.centers {
@@ -536,14 +547,15 @@ pub fn prepare_split(
                         kmeans_split = Some(Ok(()));
                         km
                     }
+                    Err(e) if e == crate::cancel::CANCELLED => return Err(TrainError::Cancelled),
                     Err(e) => {
                         // Alone: a real error of the data comes back the same; a failed
                         // split leaves the one-worker centres.
                         kmeans_split = Some(Err(e));
-                        centers(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly).map_err(TrainError::Centers)?
+                        centers(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly).map_err(|e| TrainError::of_stage(TrainError::Centers, e))?
                     }
                 },
-                None => centers(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly).map_err(TrainError::Centers)?,
+                None => centers(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly).map_err(|e| TrainError::of_stage(TrainError::Centers, e))?,
             };
             reuse.centers = Some((centers_key, km.clone()));
             km
@@ -569,6 +581,7 @@ pub fn prepare_split(
     crate::fit::check_data(&obs, pairs, cfg.method == FitMethod::Dmdc).map_err(TrainError::Fit)?;
     let t2 = clock();
     progress(Stage::Fit);
+    crate::cancel::check().map_err(|_| TrainError::Cancelled)?;
     Ok(Prepared { obs, kmeans: km, reused, kmeans_split, warnings, scale, t: [t0, t1, t2] })
 }
 
@@ -594,6 +607,14 @@ pub fn finish(
     progress: &mut dyn FnMut(Stage),
 ) -> Result<Trained, TrainError> {
     let Prepared { obs, kmeans: km, reused, kmeans_split: _, mut warnings, scale, t: [t0, t1, t2] } = prep;
+    // A cancelled fit skipped chunks (`crate::fit::accumulate_part`): fewer samples than data.
+    if qr.samples != pairs.len() {
+        return Err(if crate::cancel::requested() {
+            TrainError::Cancelled
+        } else {
+            TrainError::Fit(format!("the regression holds {} of the {} samples", qr.samples, pairs.len()))
+        });
+    }
     let clustered = if cfg.kmeans_sample > 0 { cfg.kmeans_sample.min(pairs.len()) } else { pairs.len() };
     let fit = match cfg.method {
         FitMethod::Cck => crate::fit::fit_cck_from(&obs, qr, cfg.params.tau, DT, &cfg.fit),
@@ -614,6 +635,7 @@ pub fn finish(
     }
     let t3 = clock();
     progress(Stage::Lqr);
+    crate::cancel::check().map_err(|_| TrainError::Cancelled)?;
     let n = obs.lifted_dim();
     let q_diag = paper_q_diag(n);
     let q = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&q_diag));

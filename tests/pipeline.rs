@@ -390,3 +390,44 @@ fn the_fit_split_into_parts_anywhere_and_merged_in_order_gives_the_same_bits() {
     assert!(StreamQr::from_flat(&[2.0, 2.0, 5.0]).is_err());
     assert!(StreamQr::from_flat(&[]).is_err());
 }
+
+/// A retrain the page cancels (`cck_lab::cancel`) stops at the next check, before a stage or a
+/// Lloyd pass: it answers `Cancelled`, keeps only the stages it finished, and the next retrain
+/// on the same `Reuse` gives the uncancelled model bit for bit.
+#[test]
+fn a_cancelled_retrain_stops_keeps_its_finished_stages_and_changes_no_result() {
+    use cck_lab::pipeline::{train_reusing, Reuse};
+    use std::cell::Cell;
+    use std::rc::Rc;
+    let cfg = TrainConfig::paper(Scenario::WallsSpring, 2.0, 9, 1.1, 5000, 3);
+    let fresh = train(&cfg, &|| 0.0, &mut |_| {}).expect("the uncancelled retrain");
+    let passes = fresh.kmeans.iterations;
+    assert!(passes >= 3, "the k-means ran {passes} passes");
+    // The checks on the calling thread: before the centres, before each pass, before the fit.
+    for (stale_after, keeps_centres) in [(0, false), (3, false), (1 + passes, true)] {
+        let calls = Rc::new(Cell::new(0usize));
+        let c = calls.clone();
+        cck_lab::cancel::set_hook(Some(Rc::new(move || {
+            c.set(c.get() + 1);
+            c.get() > stale_after
+        })));
+        let mut reuse = Reuse::default();
+        let got = train_reusing(&cfg, &mut reuse, &|| 0.0, &mut |_| {});
+        cck_lab::cancel::set_hook(None);
+        assert!(matches!(got, Err(TrainError::Cancelled)), "stale after {stale_after} checks: {:?}", got.map(|t| t.kmeans.iterations));
+        assert_eq!(calls.get(), stale_after + 1, "it stopped at the first stale check");
+        assert!(reuse.pairs().is_some(), "the data are kept");
+        assert_eq!(reuse.keeps_centers(&cfg), keeps_centres, "stale after {stale_after} checks");
+        let again = train_reusing(&cfg, &mut reuse, &|| 0.0, &mut |_| {}).expect("the retrain after the cancelled one");
+        assert_eq!((again.reused.data, again.reused.centers), (true, keeps_centres));
+        assert_eq!(again.model.to_json(), fresh.model.to_json(), "stale after {stale_after} checks");
+    }
+    // A fit whose chunks were skipped is reported cancelled, not fitted from part of the data.
+    let prep_reuse = &mut Reuse::default();
+    let prep = cck_lab::pipeline::prepare_reusing(&cfg, prep_reuse, &|| 0.0, &mut |_| {}).expect("prepared");
+    let pairs = prep_reuse.pairs().unwrap();
+    let parts = cck_lab::fit::accumulate_part(&prep.obs, pairs, false, 0..1);
+    let partial = cck_lab::fit::merge_parts(&prep.obs, false, parts);
+    let r = cck_lab::pipeline::finish(&cfg, prep, pairs, partial, &|| 0.0, &mut |_| {});
+    assert!(matches!(&r, Err(TrainError::Fit(m)) if m.contains("of the 5000 samples")), "{:?}", r.err());
+}

@@ -472,12 +472,15 @@ fn trained_reply(id: u64, result: Result<Trained, crate::pipeline::TrainError>, 
             }
             v.to_string()
         }
+        // Stopped by the page (a newer request): not a failure, the page starts the new job.
+        Err(crate::pipeline::TrainError::Cancelled) => json!({"type": "cancelled", "id": id}).to_string(),
         Err(e) => {
             let stage = match &e {
                 crate::pipeline::TrainError::Config(_) => "config",
                 crate::pipeline::TrainError::Centers(_) => "centres",
                 crate::pipeline::TrainError::Fit(_) => "fit",
                 crate::pipeline::TrainError::Lqr(_) => "lqr",
+                crate::pipeline::TrainError::Cancelled => unreachable!("answered above"),
             };
             fail(id, stage, e.to_string())
         }
@@ -528,6 +531,17 @@ pub fn runs_kmeans(request: &str) -> bool {
     let Ok(req) = serde_json::from_str::<Req>(request) else { return false };
     let Ok(cfg) = req.config.to_train_config() else { return false };
     cfg.validate().is_ok() && (req.fresh || !REUSE.with(|r| r.borrow().keeps_centers(&cfg)))
+}
+
+/// The page's cancellation check for this worker's retrains (`crate::cancel`): `stale()` is
+/// called before each stage, k-means pass and fit chunk, and a truthy answer stops the running
+/// retrain, which then answers `{"type":"cancelled","id":n}`. web/js/worker.js installs one that
+/// reads the page's flag in a SharedArrayBuffer; `undefined` or `null` removes it.
+#[wasm_bindgen]
+pub fn set_cancel_check(stale: Option<js_sys::Function>) {
+    crate::cancel::set_hook(stale.map(|f| {
+        std::rc::Rc::new(move || f.call0(&JsValue::NULL).is_ok_and(|v| v.is_truthy())) as std::rc::Rc<dyn Fn() -> bool>
+    }));
 }
 
 /// The worker's entry point: [`handle_request_with`] with JS callbacks

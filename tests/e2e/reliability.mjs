@@ -287,19 +287,26 @@ async function main() {
     }
 
     {
-      // A change while a long job runs: the pending request waits WAIT_FOR_JOB_MS, then
-      // terminates the stale job.
+      // A change while a long job runs: the debounced request (the input has stopped) flags the
+      // stale job, which stops at its next check and leaves the same worker to the new job (the
+      // page is cross-origin isolated). Where the flag cannot reach the job, it is terminated
+      // after WAIT_FOR_JOB_MS instead; either way one job is cancelled and one done.
       const before = (await app(page, (a) => a.reliability())).jobs;
       const v0 = await version(page);
+      const isolated = await page.evaluate(() => globalThis.crossOriginIsolated === true);
       await app(page, (a) => {
         a.cfg.samples = 400000; a.retrain(); // seconds of work: still running 250 ms later
         a.cfg.samples = 2000; a.onSetting('observables', 4);
+        a.staleTestWorker = a.worker;
       });
       const s = await waitStatus(page, v0, /M=4\b.*LQR ok/, 'stale job cancelled');
-      const r = await app(page, (a) => a.reliability());
+      const r = await app(page, (a) => ({ ...a.reliability(), sameWorker: a.worker === a.staleTestWorker }));
       const d = Object.fromEntries(Object.keys(before).map((k) => [k, r.jobs[k] - before[k]]));
-      log(`change during a job → ${s}; jobs ${JSON.stringify(d)}`);
+      log(`change during a job → ${s}; jobs ${JSON.stringify(d)}; same worker ${r.sameWorker} (cross-origin isolated ${isolated})`);
       check(d.started === 2 && d.cancelled === 1 && d.done === 1 && r.jobs.maxQueued <= 2 && (await version(page)) === v0 + 1, `stale job: not cancelled as expected: ${JSON.stringify(d)}`);
+      if (isolated) {
+        check(d.cancelRequests === 1 && d.stoppedInPlace === 1 && r.sameWorker, `stale job: not stopped in place: ${JSON.stringify(d)}, same worker ${r.sameWorker}`);
+      }
     }
 
     // ---------- device loss ----------

@@ -14,9 +14,12 @@ const DT = 0.01;
 const PRED_STEPS = 200;
 // Retrains: a change waits DEBOUNCE_MS for the next one (a burst of input events is one
 // change), but a drag still retrains at least every MAX_WAIT_MS, so the model follows the
-// slider. A request due while a job runs waits up to WAIT_FOR_JOB_MS for it to finish (at the
-// paper's settings a retrain takes tens of ms; cancelling it would cost a fresh worker as well),
-// then cancels it. At most one job runs and one request waits. The first change after a quiet
+// slider. A request due while a job runs waits up to WAIT_FOR_JOB_MS for it to finish, then
+// cancels it; but a request after input has stopped for DEBOUNCE_MS (the end of a drag, a typed
+// value) cancels the stale job at once where the worker can stop it between stages (a
+// SharedArrayBuffer flag, cross-origin isolated pages: the worker, its data and its centres
+// stay). Elsewhere cancelling costs a fresh worker, and a job that does not stop soon is
+// terminated. At most one job runs and one request waits. The first change after a quiet
 // spell (no change for DEBOUNCE_MS, no job running or waiting) starts at once instead: a click
 // on a slider's track or an arrow key costs the retrain alone, not the debounce as well.
 const DEBOUNCE_MS = 60;
@@ -78,9 +81,12 @@ export class LabApp {
     this.hiddenPaused = false; // paused because the tab was hidden (resumes when visible)
     this.requestExtra = null; // benchmarks: fields added to every train request
     // Retrain bookkeeping, read by the tests (reliability()).
-    this.jobs = { requested: 0, coalesced: 0, leading: 0, started: 0, cancelled: 0, done: 0, failed: 0, workerLost: 0, retried: 0, maxQueued: 0 };
+    // cancelled: stale jobs stopped (cooperatively or by terminating the worker); cancelRequests:
+    // stale flags set, of which stoppedInPlace ended with the worker's "cancelled".
+    this.jobs = { requested: 0, coalesced: 0, leading: 0, started: 0, cancelled: 0, cancelRequests: 0, stoppedInPlace: 0, done: 0, failed: 0, workerLost: 0, retried: 0, maxQueued: 0 };
     this.watchdogMs = WATCHDOG_MS;
     this.waitForJobMs = WAIT_FOR_JOB_MS; // tests lengthen it
+    this.stopInPlace = true; // stale jobs stopped by the flag where it reaches them (a benchmark turns it off)
     this.pendingSince = 0;
     this.lastRequest = -Infinity; // when the last change asked for a retrain
     this.leading = false; // the pending request is a leading one (it fires at the end of this task)
@@ -294,8 +300,11 @@ export class LabApp {
     if (!this.debounce && !this.busy && !this.afterJob && quiet) { this.leading = true; this.jobs.leading++; }
     if (this.debounce) { clearTimeout(this.debounce); this.jobs.coalesced++; } else this.pendingSince = now;
     const wait = this.leading ? 0 : Math.max(0, Math.min(delay, this.pendingSince + MAX_WAIT_MS - now));
+    // Trailing: fired because the input stopped (not by MAX_WAIT_MS mid-drag): a running job is
+    // then stale for good.
+    const trailing = !this.leading && wait >= delay;
     this.progress.textContent = 'retrain queued…';
-    this.debounce = setTimeout(() => { this.debounce = null; this.leading = false; this.retrain(); }, wait);
+    this.debounce = setTimeout(() => { this.debounce = null; this.leading = false; this.retrain(trailing); }, wait);
     this.countQueued();
   }
 
@@ -315,6 +324,12 @@ export class LabApp {
 
   spawnWorker() {
     const w = startWorker();
+    // The stale-job flag this worker's core checks (worker.js): cross-origin isolated pages only.
+    this.cancelCtl = null;
+    if (globalThis.crossOriginIsolated && typeof SharedArrayBuffer !== 'undefined') {
+      this.cancelCtl = new Int32Array(new SharedArrayBuffer(4));
+      w.postMessage({ type: 'cancel-buffer', sab: this.cancelCtl.buffer });
+    }
     // Events of a worker already replaced (terminated as stale or dead) are ignored.
     w.onmessage = (ev) => { if (w === this.worker) this.onWorkerMessage(ev.data); };
     w.onerror = (ev) => {
@@ -325,16 +340,34 @@ export class LabApp {
     return w;
   }
 
-  retrain() {
+  // Flags the running job stale where its worker can stop it in place (it then answers
+  // "cancelled" at its next check and nextJob starts the waiting request); false where not.
+  flagStale() {
+    if (!(this.stopInPlace && this.cancelCtl && this.job) || this.job.flagged) return false;
+    Atomics.store(this.cancelCtl, 0, this.job.id);
+    this.job.flagged = true;
+    this.jobs.cancelRequests++;
+    return true;
+  }
+
+  retrain(trailing = false) {
     if (this.busy && this.worker) {
+      // The input has stopped: the running job is stale for good, stop it now.
+      if (trailing) this.flagStale();
       // Let the running job finish if it does so soon (then nextJob starts this one); else
-      // cancel it. A second request meanwhile changes nothing: this.cfg is read when it starts.
+      // cancel it: in place if it has not been flagged yet (one more wait for its answer),
+      // else by terminating its worker. A second request meanwhile changes nothing: this.cfg
+      // is read when it starts.
       if (!this.afterJob) {
-        this.afterJob = setTimeout(() => {
+        const giveUp = () => {
           this.afterJob = null;
-          if (this.busy && this.worker) { this.worker.terminate(); this.worker = null; this.jobs.cancelled++; } // the stale job
+          if (this.busy && this.worker) {
+            if (this.flagStale()) { this.afterJob = setTimeout(giveUp, this.waitForJobMs); return; }
+            this.worker.terminate(); this.worker = null; this.jobs.cancelled++; // the stale job
+          }
           this.startJob(this.cfg);
-        }, this.waitForJobMs);
+        };
+        this.afterJob = setTimeout(giveUp, this.waitForJobMs);
         this.progress.textContent = 'retrain queued after the running one…';
       }
       this.countQueued();
@@ -411,6 +444,15 @@ export class LabApp {
       return;
     }
     if (msg.type === 'failed' && msg.stage === 'worker') { this.workerLost(`failed (${msg.message})`); return; }
+    if (msg.type === 'cancelled') {
+      // Stopped in place: the same worker takes the waiting request at once.
+      clearTimeout(this.watchdog);
+      this.busy = false;
+      this.jobs.cancelled++;
+      this.jobs.stoppedInPlace++;
+      this.nextJob();
+      return;
+    }
     clearTimeout(this.watchdog);
     this.busy = false;
     const cfg = this.job.cfg;

@@ -11,11 +11,16 @@
 //                  worker waited for the helper, "swap_wait_ms", "swap_sleeps")
 //                  {"type":"failed","id":n,"stage":"config|centres|fit|lqr|worker","message":"…"}
 //                  {"type":"memory","bytes":n}  (after each job: the worker's wasm memory, for the soak test)
+//                  {"type":"cancelled","id":n}  (the page flagged job n stale and it stopped; see below)
 //   The search panel (search.js) sends {"type":"score","id":n,"config":{…},"trials":k} to a pool of
 //   these workers → {"type":"scored","id":n,"row":{…search row},"model":"<model JSON>"|null,"ms":t}.
 //   Train requests may also carry "kmeans_split" and "fit_split" (true forces, false forbids;
 //   benchmarks and tests), "swap_spins" (benchmarks), "debug" (test hooks).
-// A stale job is cancelled by terminating the worker (the page starts a fresh one).
+// A stale job: where the page is cross-origin isolated it first sends {type: 'cancel-buffer', sab}
+// (a SharedArrayBuffer, not JSON) and stores the id of a stale job in it (Atomics); the core checks
+// it before each stage, k-means pass and fit chunk (src/cancel.rs) and the job answers "cancelled",
+// keeping this worker and its data and centres. Otherwise, or if the job does not stop soon, the
+// page terminates the worker and starts a fresh one.
 //
 // The k-means splits with the helper (below) where the page is cross-origin isolated (the server
 // sends COOP/COEP headers, as `cargo xtask serve` does) and there are four or more cores (see
@@ -36,9 +41,11 @@
 // merges them in chunk order (the same model bit for bit as one worker computes; see
 // handle_request_with in src/web/mod.rs). A helper that fails or is slow is dropped and this
 // worker lifts its chunks itself. {"split": false} in a train request keeps the fit here.
-import init, { handle_request, handle_request_split, runs_kmeans, last_panic, take_fit_parts, give_fit_parts } from '../pkg/cck_lab.js';
+import init, { handle_request, handle_request_split, runs_kmeans, last_panic, take_fit_parts, give_fit_parts, set_cancel_check } from '../pkg/cck_lab.js';
 
 let wasm = null;
+// The page's stale-job flag (Int32 0: the id of the newest job the page has cancelled), or null.
+let cancelCtl = null;
 let ready = null;
 let moduleObj = null;
 // The page sends its compiled core first ({type: 'module'}, js/wasm.js); without it the worker
@@ -57,6 +64,10 @@ function start(module) {
 self.onmessage = async (ev) => {
   if (ev.data && typeof ev.data === 'object' && ev.data.type === 'module' && ev.data.module instanceof WebAssembly.Module) {
     start(ev.data.module);
+    return;
+  }
+  if (ev.data && typeof ev.data === 'object' && ev.data.type === 'cancel-buffer' && ev.data.sab instanceof SharedArrayBuffer) {
+    cancelCtl = new Int32Array(ev.data.sab, 0, 1);
     return;
   }
   start();
@@ -83,6 +94,9 @@ async function work(text, id) {
   }
   try {
     const progress = (stage) => self.postMessage(JSON.stringify({ type: 'progress', id, stage, t: performance.now() }));
+    // The core asks this before each stage, k-means pass and fit chunk (a stale job stops).
+    const ctl = cancelCtl;
+    set_cancel_check(ctl ? () => Atomics.load(ctl, 0) >= id : null);
     const req = safeParse(text);
     // The helper must be running before a k-means split: while this worker is busy in the core,
     // Chromium cannot start a nested worker (the script load needs this worker's event loop),
@@ -154,7 +168,7 @@ function largeFit(config) {
 // two-core machine (no GPU) a worker beside an idle page gained (bench-split.mjs: 34–38 ms
 // against 53 ms), but the page's own T change did not (bench-slider.mjs SPLIT_AB=1: 79–92 ms
 // split against 77–81 ms): the browser's software rasteriser repaints the page's text on the
-// same two cores meanwhile (README, tenth session).
+// same two cores meanwhile (docs/performance-history.md, tenth session).
 const KMEANS_SPLIT_CORES = 4;
 function kmeansSplitWanted(req) {
   if (req.split === false || req.kmeans_split === false || helperFails >= 3 || typeof Worker === 'undefined') return false;
@@ -355,6 +369,9 @@ async function trainSplit(req, progress, { kmeans, fit }) {
   const t0 = performance.now();
   handle_request(JSON.stringify({ type: 'fit-local', id: req.id }), clock, progress);
   const mine = performance.now() - t0;
+  // Stale meanwhile: answer now rather than wait for the helper's half (its answer is dropped;
+  // the next retrain gives up the pending fit).
+  if (cancelCtl && Atomics.load(cancelCtl, 0) >= req.id) return JSON.stringify({ type: 'cancelled', id: req.id });
   // The helper's half is as much work as ours (plus making the data if it had none): give it
   // that long again, and at least a second, before lifting its chunks here.
   let timer;
