@@ -12,7 +12,7 @@ Prints one JSON object with the median time (ms) of each stage over --repeat run
 fraction of trials whose full-state MSE over the last second ends below 1 (a correctness check
 that the baseline is a working pipeline, not only a timing loop).
 
-    python3 bench/baseline.py [--samples 50000] [--observables 9] [--repeat 5] [--kmeans-tol 0]
+    python3 bench/baseline.py [--samples 50000] [--observables 9] [--repeat 5] [--kmeans-tol 0] [--retrain-only]
 
 scikit-learn's own default tolerance (--kmeans-tol 1e-4) also stops once the centres move little:
 at the paper's settings after about 21 iterations instead of 100, less work than the method asks
@@ -104,14 +104,18 @@ def main():
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--trials", type=int, default=100)
     p.add_argument("--kmeans-tol", type=float, default=0.0, help="KMeans tol: 0 = until no assignment changes (the method's rule); scikit-learn's default is 1e-4")
+    p.add_argument("--retrain-only", action="store_true", help="time the retrain's stages only, not the closed loop (the interleaved rounds of `cargo xtask bench-baseline`)")
     a = p.parse_args()
+    if a.repeat < 1:
+        p.error(f"--repeat must be at least 1 (got {a.repeat})")
     runs = []
     for rep in range(a.repeat):
         t, centers, k = pipeline(a.samples, a.observables, a.dilation, a.tau, seed=rep + 1, tol=a.kmeans_tol)
-        t0 = time.perf_counter()
-        ok = closed_loop(centers, k, a.dilation, a.tau, a.trials, 1200, seed=rep)
-        t["closed_loop_ms"] = 1e3 * (time.perf_counter() - t0)
-        t["success"] = ok
+        if not a.retrain_only:
+            t0 = time.perf_counter()
+            ok = closed_loop(centers, k, a.dilation, a.tau, a.trials, 1200, seed=rep)
+            t["closed_loop_ms"] = 1e3 * (time.perf_counter() - t0)
+            t["success"] = ok
         runs.append(t)
     med = {key: float(np.median([r[key] for r in runs])) for key in runs[0]}
     med.update(samples=a.samples, observables=a.observables, repeat=a.repeat, kmeans_tol=a.kmeans_tol, numpy=np.__version__, scipy=scipy.__version__, sklearn=sklearn.__version__)

@@ -64,13 +64,13 @@ fn criterion_median_ms(id: &str) -> Option<f64> {
     Some(number_after(median, "point_estimate")? / 1e6)
 }
 
-fn baseline(py: &Path, one_thread: bool) -> Result<String, String> {
+fn baseline(py: &Path, one_thread: bool, extra: &[&str]) -> Result<String, String> {
     let mut cmd = Command::new(py);
-    cmd.current_dir(root()).args(["bench/baseline.py", "--repeat", "5"]);
+    cmd.current_dir(root()).args(["bench/baseline.py"]).args(extra);
     if one_thread {
         cmd.envs([("OMP_NUM_THREADS", "1"), ("OPENBLAS_NUM_THREADS", "1"), ("MKL_NUM_THREADS", "1")]);
     }
-    eprintln!("xtask: $ {} bench/baseline.py --repeat 5{}", py.display(), if one_thread { " (one thread)" } else { "" });
+    eprintln!("xtask: $ {} bench/baseline.py {}{}", py.display(), extra.join(" "), if one_thread { " (one thread)" } else { "" });
     let out = cmd.output().map_err(|e| format!("cannot start {}: {e}", py.display()))?;
     if !out.status.success() {
         return Err(format!("bench/baseline.py failed: {}", String::from_utf8_lossy(&out.stderr)));
@@ -78,12 +78,56 @@ fn baseline(py: &Path, one_thread: bool) -> Result<String, String> {
     Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }
 
+/// Rounds of the interleaved whole-retrain comparison.
+const ROUNDS: usize = 5;
+
+/// The median of some numbers (they are finite timings).
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+/// The whole retrain, cck-lab and the baseline in turn, ROUNDS times: this machine's speed
+/// drifts by up to 1.6× within minutes, so a ratio of two figures measured minutes apart (the
+/// stage table) moves with it. Each round's ratio compares figures taken within seconds of
+/// each other; the median of the rounds' ratios is the figure to report.
+fn interleaved(py: &Path) -> Result<(), String> {
+    let id = "whole/retrain_walls_spring_N50k_M9";
+    let (mut ours, mut one, mut all) = (Vec::new(), Vec::new(), Vec::new());
+    for round in 1..=ROUNDS {
+        eprintln!("xtask: interleaved round {round} of {ROUNDS}");
+        run("cargo", &["bench", "--bench", "pipeline", "--", &format!("^{id}$"), "--warm-up-time", "1", "--measurement-time", "3", "--noplot"])?;
+        let o = criterion_median_ms(id).ok_or_else(|| format!("no criterion estimate for {id}"))?;
+        let args = ["--repeat", "3", "--retrain-only"];
+        let b1 = number_after(&baseline(py, true, &args)?, "retrain_ms").ok_or("bench/baseline.py printed no retrain_ms")?;
+        let b2 = number_after(&baseline(py, false, &args)?, "retrain_ms").ok_or("bench/baseline.py printed no retrain_ms")?;
+        ours.push(o);
+        one.push(b1);
+        all.push(b2);
+    }
+    let r1: Vec<f64> = one.iter().zip(&ours).map(|(b, o)| b / o).collect();
+    let r2: Vec<f64> = all.iter().zip(&ours).map(|(b, o)| b / o).collect();
+    let list = |v: &[f64], unit: &str| v.iter().map(|x| format!("{x:.1}{unit}")).collect::<Vec<_>>().join(", ");
+    println!("
+Whole retrain, cck-lab and the baseline in turn ({ROUNDS} rounds; criterion median, 3 s, against the median of 3 baseline runs):
+");
+    println!("| round figures | cck-lab | baseline, 1 thread | baseline, default threads |");
+    println!("|---|---|---|---|");
+    println!("| time | {} | {} | {} |", list(&ours, " ms"), list(&one, " ms"), list(&all, " ms"));
+    println!("| speed-up | | {} | {} |", list(&r1, "×"), list(&r2, "×"));
+    println!("
+Median speed-up of the rounds: **{:.1}×** against the 1-thread baseline, **{:.1}×** against default threads (cck-lab's median {:.2} ms).", median(&r1), median(&r2), median(&ours));
+    Ok(())
+}
+
 pub fn bench() -> Result<(), String> {
     let py = python()?;
     let filter = ROWS.iter().map(|r| r.0).collect::<Vec<_>>().join("|");
     run("cargo", &["bench", "--bench", "pipeline", "--", &format!("^({filter})$")])?;
-    let one = baseline(&py, true)?;
-    let all = baseline(&py, false)?;
+    let one = baseline(&py, true, &["--repeat", "5"])?;
+    let all = baseline(&py, false, &["--repeat", "5"])?;
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|t| t.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
@@ -104,12 +148,19 @@ pub fn bench() -> Result<(), String> {
     }
     let iters = number_after(&one, "kmeans_iterations").map_or("?".into(), |v| format!("{v}"));
     println!("\nThe baseline's k-means ran {iters} Lloyd iterations (median); cck-lab's runs until no assignment changes, at most 100.");
-    Ok(())
+    interleaved(&py)
 }
 
 #[cfg(test)]
 mod tests {
     use super::number_after;
+
+    #[test]
+    fn the_median_takes_the_middle_or_the_mean_of_the_two_middles() {
+        assert_eq!(super::median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(super::median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert_eq!(super::median(&[7.0]), 7.0);
+    }
 
     #[test]
     fn numbers_are_read_after_their_key() {
