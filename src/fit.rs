@@ -444,6 +444,11 @@ fn accumulate_part_isa(obs: &Observables, pairs: &Pairs, with_u: bool, chunks: s
     crate::par::map(&idx, |&ci| {
         let lo = ci * CHUNK;
         let hi = (lo + CHUNK).min(pairs.len());
+        // A stale retrain (`crate::cancel`) skips its remaining chunks: the stream then holds
+        // fewer samples than the data, and `pipeline::finish` reports the retrain cancelled.
+        if crate::cancel::requested() {
+            return StreamQr::new(p, q);
+        }
         let mut st = match isa {
             // SAFETY: the CPU has the features (`Isa::available` above).
             #[cfg(target_arch = "x86_64")]
@@ -479,15 +484,16 @@ fn chunk(obs: &Observables, pairs: &Pairs, lo: usize, hi: usize, p: usize, q: us
     let with_u = p > q;
     let mut st = StreamQr::new(p, q);
     st.isa = isa;
+    let mut scratch = [[0.0; BLOCK]; crate::observables::N_STATE];
     let mut s = lo;
     while s < hi {
         let nb = (hi - s).min(BLOCK);
         debug_assert_eq!(st.filled, 0);
-        obs.lift_columns(&pairs.x_t[s..s + nb], off, &mut st.block, BLOCK);
+        obs.lift_columns_in(&pairs.x_t[s..s + nb], off, &mut st.block, BLOCK, &mut scratch);
         if with_u {
             st.block[q * BLOCK..q * BLOCK + nb].copy_from_slice(&pairs.u[s..s + nb]);
         }
-        obs.lift_columns(&pairs.x_tp1[s..s + nb], off, &mut st.block[p * BLOCK..], BLOCK);
+        obs.lift_columns_in(&pairs.x_tp1[s..s + nb], off, &mut st.block[p * BLOCK..], BLOCK, &mut scratch);
         st.filled = nb;
         st.samples += nb;
         if nb == BLOCK {

@@ -238,29 +238,48 @@ impl Observables {
     /// over the few centres. The fit's hot path: it lifts straight into the QR block.
     #[inline(always)]
     pub fn lift_columns(&self, zs: &[State], skip: usize, out: &mut [f64], stride: usize) {
+        self.lift_columns_in(zs, skip, out, stride, &mut [[0.0; LIFT_BLOCK]; N_STATE]);
+    }
+
+    /// [`lift_columns`](Self::lift_columns) with the caller's scratch for the RBF inputs (any
+    /// contents: each call overwrites what it reads), so that a caller lifting many blocks
+    /// does not clear 2.5 kB of stack a block.
+    #[inline(always)]
+    pub fn lift_columns_in(&self, zs: &[State], skip: usize, out: &mut [f64], stride: usize, v: &mut [[f64; LIFT_BLOCK]; N_STATE]) {
         let nb = zs.len();
         assert!(nb <= LIFT_BLOCK && nb <= stride && skip <= N_STATE);
         assert!(out.len() >= (self.lifted_dim() - skip - 1) * stride + nb);
-        for k in skip..N_STATE {
-            let col = &mut out[(k - skip) * stride..(k - skip) * stride + nb];
-            for (o, z) in col.iter_mut().zip(zs) {
-                *o = z[k];
-            }
-        }
-        // The RBF input, one array per coordinate (scaled as in `lift_into`).
         let d = self.dim();
         let first = N_STATE - d;
-        let mut v = [[0.0f64; LIFT_BLOCK]; N_STATE];
-        for (j, vj) in v.iter_mut().enumerate().take(d) {
-            let vj = &mut vj[..nb];
-            if self.scale.is_empty() {
-                for (o, z) in vj.iter_mut().zip(zs) {
-                    *o = z[first + j];
+        // The fit's case: the lifted states are the RBF inputs, unscaled (coordinate j of the
+        // RBF input is lifted component j). One pass over the states fills both.
+        let fused = self.scale.is_empty() && first == skip;
+        for k in skip..N_STATE {
+            let col = &mut out[(k - skip) * stride..(k - skip) * stride + nb];
+            if fused {
+                for ((o, vo), z) in col.iter_mut().zip(&mut v[k - skip][..nb]).zip(zs) {
+                    *o = z[k];
+                    *vo = z[k];
                 }
             } else {
-                let s = self.scale[j];
-                for (o, z) in vj.iter_mut().zip(zs) {
-                    *o = z[first + j] / s;
+                for (o, z) in col.iter_mut().zip(zs) {
+                    *o = z[k];
+                }
+            }
+        }
+        // The RBF input otherwise, one array per coordinate (scaled as in `lift_into`).
+        if !fused {
+            for (j, vj) in v.iter_mut().enumerate().take(d) {
+                let vj = &mut vj[..nb];
+                if self.scale.is_empty() {
+                    for (o, z) in vj.iter_mut().zip(zs) {
+                        *o = z[first + j];
+                    }
+                } else {
+                    let s = self.scale[j];
+                    for (o, z) in vj.iter_mut().zip(zs) {
+                        *o = z[first + j] / s;
+                    }
                 }
             }
         }
@@ -269,8 +288,8 @@ impl Observables {
             let c = &self.centers[i * d..(i + 1) * d];
             let g = &mut out[(base + i) * stride..(base + i) * stride + nb];
             match d {
-                4 => radial_args::<4>(&v, c, self.kernel, self.eps2, g),
-                5 => radial_args::<5>(&v, c, self.kernel, self.eps2, g),
+                4 => radial_args::<4>(v, c, self.kernel, self.eps2, g),
+                5 => radial_args::<5>(v, c, self.kernel, self.eps2, g),
                 _ => {
                     g.iter_mut().for_each(|x| *x = 0.0);
                     for (j, vj) in v.iter().enumerate().take(d) {
@@ -381,11 +400,17 @@ mod tests {
                 Observables::new(Kernel::Authors, 0.05, nox, &c).unwrap(), // underflowing exponentials
                 Observables::new(Kernel::Authors, 2.0, nox, &c).unwrap().with_scale(&vec![0.3; d]).unwrap().centered(),
             ];
+            // The scratch starts as NaN and keeps what earlier lifts left in it: a lift must
+            // not read what it did not write.
+            let mut scratch = [[f64::NAN; LIFT_BLOCK]; N_STATE];
             for obs in variants {
                 for skip in [0, 1] {
                     let stride = LIFT_BLOCK + 5;
                     let mut out = vec![f64::NAN; (obs.lifted_dim() - skip) * stride];
-                    obs.lift_columns(&zs, skip, &mut out, stride);
+                    obs.lift_columns_in(&zs, skip, &mut out, stride, &mut scratch);
+                    let mut fresh = vec![f64::NAN; out.len()];
+                    obs.lift_columns(&zs, skip, &mut fresh, stride);
+                    assert!(out.iter().zip(&fresh).all(|(a, b)| a.to_bits() == b.to_bits()));
                     for (s, z) in zs.iter().enumerate() {
                         let psi = obs.lift(z);
                         for k in skip..obs.lifted_dim() {
