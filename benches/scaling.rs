@@ -1,6 +1,6 @@
 //! How a whole retrain grows with the work: time against the number of samples N (M = 9) and
 //! against the number of observables M (N = 50 000), walls-spring, T = 2, ε = 1.1, seed 1;
-//! the authors' k-means on all samples and on a 10 000-sample subsample. Median of 3 runs.
+//! the authors' k-means on all samples and on a 10 000-sample subsample. Median of 5 runs.
 //!
 //! `cargo bench --bench scaling` writes target/scaling/scaling.{csv,svg} and prints the table.
 //! Where the DARE finds no stabilizing gain (`gain` = none in the CSV), the stage times come
@@ -15,11 +15,11 @@ use cck_lab::plant::Scenario;
 use plot::{color, Figure, Kind, Legend, Marker, Panel, Series};
 use std::fmt::Write;
 
-/// The median of 3 runs by total time, and whether the DARE found a stabilizing gain.
+/// The median of 5 runs by total time, and whether the DARE found a stabilizing gain.
 fn median_run(n: usize, m: usize, sample: usize) -> (StageTimes, bool) {
     let mut cfg = TrainConfig::paper(Scenario::WallsSpring, 2.0, m, 1.1, n, 1);
     cfg.kmeans_sample = sample;
-    let mut runs: Vec<(StageTimes, bool)> = (0..3)
+    let mut runs: Vec<(StageTimes, bool)> = (0..5)
         .map(|_| {
             let clock = native_clock();
             // When each stage started, for a run that fails in the DARE.
@@ -41,7 +41,7 @@ fn median_run(n: usize, m: usize, sample: usize) -> (StageTimes, bool) {
         })
         .collect();
     runs.sort_by(|a, b| a.0.total_ms.total_cmp(&b.0.total_ms));
-    runs[1]
+    runs[runs.len() / 2]
 }
 
 fn main() {

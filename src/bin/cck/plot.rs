@@ -239,6 +239,34 @@ fn pad_log((lo, hi): (f64, f64)) -> (f64, f64) {
     (10f64.powf(a - 0.25), 10f64.powf(b + 0.25))
 }
 
+/// Labelled and light ticks of a log axis over `(lo, hi)` (0 < lo < hi). The labels are the
+/// decades, with 2 and 5 between them where the range spans fewer than three decades and every
+/// other decade where it spans more than twelve; the light lines are the integer multiples 1–9
+/// of each decade. Written here because plotters' own log ticks draw a hundred light lines a
+/// decade and label the decade above twice on short ranges.
+fn log_ticks((lo, hi): (f64, f64)) -> (Vec<f64>, Vec<f64>) {
+    let (a, b) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    let span = hi.log10() - lo.log10();
+    let (mults, step): (&[f64], i32) = if span < 3.0 {
+        (&[1.0, 2.0, 5.0], 1)
+    } else if span > 12.0 {
+        (&[1.0], 2)
+    } else {
+        (&[1.0], 1)
+    };
+    let inside = |v: &f64| *v >= lo * (1.0 - 1e-12) && *v <= hi * (1.0 + 1e-12);
+    let mut bold = Vec::new();
+    let mut light = Vec::new();
+    for e in a..=b {
+        let decade = 10f64.powi(e);
+        if e.rem_euclid(step) == 0 {
+            bold.extend(mults.iter().map(|m| m * decade).filter(inside));
+        }
+        light.extend((1..10).map(|m| m as f64 * decade).filter(inside));
+    }
+    (bold, light)
+}
+
 /// Compact tick labels: 0, 0.05, 1.5, 200, 1e-3, 2.5e4.
 pub fn tick(v: f64) -> String {
     if v == 0.0 || !v.is_finite() {
@@ -471,9 +499,9 @@ fn draw_panel<DB: DrawingBackend>(
         .x_label_area_size(X_LABEL_AREA)
         .y_label_area_size(Y_LABEL_AREA);
     if p.log_y {
-        let chart = builder
-            .build_cartesian_2d(x_range.0..x_range.1, (y_range.0..y_range.1).log_scale())
-            .map_err(err)?;
+        let (bold, light) = log_ticks(y_range);
+        let y = (y_range.0..y_range.1).log_scale().with_key_points(bold).with_light_points(light);
+        let chart = builder.build_cartesian_2d(x_range.0..x_range.1, y).map_err(err)?;
         finish(chart, p, x_range, y_range)
     } else {
         let chart = builder
@@ -742,4 +770,23 @@ where
             .map_err(err)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn log_ticks_label_each_value_once_and_stay_in_range() {
+        // Under three decades: 1, 2, 5 of each decade; each value once (plotters gave 100 twice).
+        let (bold, light) = super::log_ticks((3.0, 300.0));
+        assert_eq!(bold, vec![5.0, 10.0, 20.0, 50.0, 100.0, 200.0]);
+        assert_eq!(light.len(), 7 + 9 + 3); // 3–9, 10–90, 100–300
+        assert!(light.windows(2).all(|w| w[0] < w[1]));
+        // Between three and twelve decades: the decades.
+        let (bold, _) = super::log_ticks((0.5, 2e5));
+        assert_eq!(bold, vec![1.0, 10.0, 100.0, 1e3, 1e4, 1e5]);
+        // Wider: every other decade.
+        let (bold, _) = super::log_ticks((1e-9, 1e6));
+        assert_eq!(bold.len(), 8);
+        assert!(bold.iter().all(|v| (v.log10().round() as i32).rem_euclid(2) == 0));
+    }
 }
