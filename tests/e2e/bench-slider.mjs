@@ -2,9 +2,10 @@
 // slider (every stage reruns) and of the ε slider (the fit and the DARE only), input events every
 // 16 ms as a pointer makes them. Prints per drag the models the page put in place during the
 // drag and the latency from the last input event to the model of the final value being in
-// place (medians of REPS drags). PAUSED=1 pauses the run first (the page then draws nothing
-// and splits the fit with its helper worker). Then one change after a quiet spell, started at
-// once and, beside it, after the debounce. Not part of the tests.
+// place (medians of REPS drags). PAUSED=1 pauses the run first (the page then draws nothing;
+// it still retrains in one worker, as FIT_SPLIT_AB=1 shows is as fast). Then one change after a quiet spell, started at
+// once and, beside it, after the debounce. STOP_AB=1 compares the drags' ends with and without
+// the stale job stopped in place. Not part of the tests.
 //   cargo xtask serve --port 8793 &   then   BASE_URL=http://127.0.0.1:8793/ node tests/e2e/bench-slider.mjs
 import { chromium } from 'playwright-core';
 import { openLab } from './common.mjs';
@@ -16,11 +17,18 @@ const { page, close } = await openLab(chromium, BASE, { backend: BACKEND });
 try {
   console.log(`backend ${BACKEND} (BACKEND=webgpu|webgl2)`);
   if (process.env.PAUSED === '1') await page.getByRole('button', { name: 'pause' }).click();
+  // STOP_AB=1: each drag twice in turn, with the stale job stopped in place at the end of the
+  // drag (the page's default where it is cross-origin isolated) and without (it is waited for,
+  // or terminated after WAIT_FOR_JOB_MS, as before the sixteenth session).
+  const STOP_AB = process.env.STOP_AB === '1';
   for (const [key, from, to, finalValue] of process.env.SPLIT_AB === '1' || process.env.FIT_SPLIT_AB === '1' ? [] : [['tau', 1.5, 2.5, 2], ['dilation', 0.9, 1.6, 1.1]]) {
-    const rows = [];
-    for (let r = 0; r < REPS; r++) {
-      rows.push(await page.evaluate(async ({ key, from, to, finalValue }) => {
+    const byMode = new Map();
+    for (let r = 0; r < REPS; r++) for (const stop of STOP_AB ? [true, false] : [true]) {
+      if (!byMode.has(stop)) byMode.set(stop, []);
+      const rows = byMode.get(stop);
+      rows.push(await page.evaluate(async ({ key, from, to, finalValue, stop }) => {
         const a = document.querySelector('cck-lab').app;
+        a.stopInPlace = stop;
         const input = a.inputs[key].input;
         const settled = () => !a.busy && !a.debounce && !a.afterJob;
         while (!settled()) await new Promise((res) => setTimeout(res, 20));
@@ -38,13 +46,18 @@ try {
         const during = models() - m0;
         const want = key === 'tau' ? 'tau' : 'epsilon';
         while (!(settled() && JSON.parse(a.lab.model_info())[want] === finalValue)) await new Promise((res) => setTimeout(res, 2));
-        return { during, latency: performance.now() - tLast, started: a.jobs.started, cancelled: a.jobs.cancelled };
-      }, { key, from, to, finalValue }));
+        const out = { during, latency: performance.now() - tLast, started: a.jobs.started, cancelled: a.jobs.cancelled, inPlace: a.jobs.stoppedInPlace };
+        a.stopInPlace = true;
+        return out;
+      }, { key, from, to, finalValue, stop }));
     }
     const med = (v) => [...v].sort((x, y) => x - y)[(v.length - 1) >> 1];
-    console.log(`${key} slider, 3 s drag: ${med(rows.map((r) => r.during))} models put in place during the drag, ` +
-      `${med(rows.map((r) => r.latency)).toFixed(0)} ms from the last input to the final value's model (medians of ${REPS}; ` +
-      `jobs cancelled so far: ${rows[rows.length - 1].cancelled})`);
+    for (const [stop, rows] of byMode) {
+      const lat = rows.map((r) => r.latency).sort((x, y) => x - y);
+      console.log(`${key} slider, 3 s drag${STOP_AB ? (stop ? ', stale job stopped in place' : ', stale job waited for') : ''}: ${med(rows.map((r) => r.during))} models put in place during the drag, ` +
+        `${med(lat).toFixed(0)} ms (${lat[0].toFixed(0)}–${lat[lat.length - 1].toFixed(0)}) from the last input to the final value's model (medians of ${rows.length}; ` +
+        `jobs cancelled so far: ${rows[rows.length - 1].cancelled}, ${rows[rows.length - 1].inPlace} of them in place)`);
+    }
   }
   // One change after a quiet spell (a click on the track, an arrow key): the time until its
   // model is in place. `leading: false` makes the change wait the debounce, as the page did

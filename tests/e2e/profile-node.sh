@@ -3,7 +3,7 @@
 # (not part of `cargo xtask test`; needs `perf`: apt-get install -y linux-perf):
 #   tests/e2e/profile-node.sh [PKG] [SEED] [FUNCTION]
 # PKG: a wasm-bindgen `--target web` folder (default web/pkg); SEED: the retrain's seed
-# (default 1). Runs twelve fresh retrains at the paper's settings under `perf record`, with V8
+# (default 1). Runs twelve fresh retrains (RETRAINS=n in the environment for more: the share of the baseline compiler falls) at the paper's settings under `perf record`, with V8
 # writing a jitdump of its machine code for each wasm function (`--perf-prof`), and prints the
 # functions' shares. With FUNCTION (a part of a function's name, say coarse::search_wasm) it
 # also prints that function's hottest instructions (`perf annotate` on V8's code; a stall
@@ -26,7 +26,7 @@ const [dir, seed] = [process.argv[2], Number(process.argv[3])];
 const m = await import(`file://${dir}/cck_lab.js`);
 m.initSync({ module: readFileSync(`${dir}/cck_lab_bg.wasm`) });
 const config = { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 50000, seed, method: 'cck' };
-for (let r = 0; r < 12; r++) {
+for (let r = 0; r < Number(process.env.RETRAINS ?? 12); r++) {
   const out = JSON.parse(m.handle_request(JSON.stringify({ type: 'train', id: r, fresh: true, config }), () => performance.now(), () => {}));
   if (out.type !== 'trained') throw new Error(out.message ?? 'no model');
 }

@@ -205,9 +205,9 @@ pub fn soak() -> Result<(), String> {
 
 /// The browser benchmarks (`cargo xtask bench-web`, not part of the tests): the worker's stage
 /// times (`bench-stages.mjs`), what the idle page costs the machine (`bench-idle.mjs`) and how
-/// the model follows a dragged slider (`bench-slider.mjs`) and the k-means split with the
-/// helper worker against one worker (`bench-split.mjs`), against the page served on a free
-/// port. `node tests/e2e/bench-node.mjs` times the wasm core alone.
+/// the model follows a dragged slider (`bench-slider.mjs`), the k-means split with the
+/// helper worker against one worker (`bench-split.mjs`) and how soon a first visit has its
+/// first model (`bench-load.mjs`), against the page served on a free port. `node tests/e2e/bench-node.mjs` times the wasm core alone.
 pub fn bench() -> Result<(), String> {
     chromium()?;
     build()?;
@@ -215,7 +215,7 @@ pub fn bench() -> Result<(), String> {
     let url = format!("http://127.0.0.1:{port}/");
     let artifacts = root().join("tests/artifacts");
     std::fs::create_dir_all(&artifacts).map_err(|e| e.to_string())?;
-    for script in ["bench-stages.mjs", "bench-idle.mjs", "bench-slider.mjs", "bench-split.mjs"] {
+    for script in ["bench-stages.mjs", "bench-idle.mjs", "bench-slider.mjs", "bench-split.mjs", "bench-load.mjs"] {
         node_script(script, &url, &artifacts, "webgpu")?;
     }
     Ok(())
