@@ -126,15 +126,31 @@ struct Panel<Q> {
 /// only), rounded differently, with the column read twice instead of eight times and written
 /// once instead of four.
 #[inline(always)]
-unsafe fn apply_panel<Q: Quad, const NA: usize, const NC: usize>(r: &mut [f64], w: &mut [f64], base: *mut f64, pq: (usize, usize), pn: &Panel<Q>, cols: [usize; NC]) {
+unsafe fn apply_panel<Q: Quad, const NA: usize, const NC: usize, const SWEEP: usize>(r: &mut [f64], w: &mut [f64], base: *mut f64, pq: (usize, usize), pn: &Panel<Q>, cols: [usize; NC]) {
     let ptr: [*mut f64; NC] = cols.map(|c| base.add(c * BLOCK));
+    // The dots, SWEEP reflections a sweep over the NC columns: each dot's sums are the same
+    // either way (the rows in order into its own accumulator); only the registers a sweep holds
+    // differ.
     let mut acc = [[Q::splat(0.0); NA]; NC];
-    for i in 0..G {
-        let x: [Q; NC] = ptr.map(|p| Q::load(p.add(4 * i)));
-        for a in 0..NA {
-            let v = pn.v[a][i];
-            for (accc, &xc) in acc.iter_mut().zip(&x) {
-                accc[a] = accc[a].add(v.mul(xc));
+    for s in 0..NA.div_ceil(SWEEP) {
+        let mut part = [[Q::splat(0.0); SWEEP]; NC];
+        for i in 0..G {
+            let x: [Q; NC] = ptr.map(|p| Q::load(p.add(4 * i)));
+            for k in 0..SWEEP {
+                let a = s * SWEEP + k;
+                if a < NA {
+                    let v = pn.v[a][i];
+                    for (pc, &xc) in part.iter_mut().zip(&x) {
+                        pc[k] = pc[k].add(v.mul(xc));
+                    }
+                }
+            }
+        }
+        for (accc, pc) in acc.iter_mut().zip(&part) {
+            for k in 0..SWEEP {
+                if s * SWEEP + k < NA {
+                    accc[s * SWEEP + k] = pc[k];
+                }
             }
         }
     }
@@ -150,13 +166,14 @@ unsafe fn apply_panel<Q: Quad, const NA: usize, const NC: usize>(r: &mut [f64], 
             *tp -= t[m][a];
         }
     }
-    let tv = t.map(|tc| tc.map(|x| Q::splat(x)));
-    for i in 0..G {
-        for (p, tc) in ptr.iter().zip(&tv) {
+    // The updates column by column (their t in registers, the reflectors reloaded).
+    for (p, tc) in ptr.iter().zip(&t) {
+        let tv = tc.map(|x| Q::splat(x));
+        for i in 0..G {
             let y = p.add(4 * i);
             let mut x = Q::load(y);
             for a in 0..NA {
-                x = x.sub(tc[a].mul(pn.v[a][i]));
+                x = x.sub(tv[a].mul(pn.v[a][i]));
             }
             x.store(y);
         }
@@ -165,22 +182,37 @@ unsafe fn apply_panel<Q: Quad, const NA: usize, const NC: usize>(r: &mut [f64], 
 
 /// [`apply_panel`] for the panel's number of reflections (1 to 4).
 #[inline(always)]
-unsafe fn apply_panel_n<Q: Quad, const NC: usize>(r: &mut [f64], w: &mut [f64], base: *mut f64, pq: (usize, usize), pn: &Panel<Q>, cols: [usize; NC]) {
+unsafe fn apply_panel_n<Q: Quad, const NC: usize, const SWEEP: usize>(r: &mut [f64], w: &mut [f64], base: *mut f64, pq: (usize, usize), pn: &Panel<Q>, cols: [usize; NC]) {
     match pn.n {
-        4 => apply_panel::<Q, 4, NC>(r, w, base, pq, pn, cols),
-        3 => apply_panel::<Q, 3, NC>(r, w, base, pq, pn, cols),
-        2 => apply_panel::<Q, 2, NC>(r, w, base, pq, pn, cols),
-        1 => apply_panel::<Q, 1, NC>(r, w, base, pq, pn, cols),
+        4 => apply_panel::<Q, 4, NC, SWEEP>(r, w, base, pq, pn, cols),
+        3 => apply_panel::<Q, 3, NC, SWEEP>(r, w, base, pq, pn, cols),
+        2 => apply_panel::<Q, 2, NC, SWEEP>(r, w, base, pq, pn, cols),
+        1 => apply_panel::<Q, 1, NC, SWEEP>(r, w, base, pq, pn, cols),
         _ => {}
     }
 }
 
-/// Columns [`flush_panel`] takes at a time. One: natively on one thread two (their eight dots
-/// in registers, each reflector quad loaded once for both) made `stages/stream_qr_50k`
+/// The shape of [`flush_panel`]'s sweeps: NC columns at a time, the dots of SWEEP of a panel's
+/// reflections a sweep over them (the arithmetic is the same for every shape).
+///
+/// Natively one column, all four dots a sweep: on one thread two columns (their eight dots in
+/// registers, each reflector quad loaded once for both) made `stages/stream_qr_50k`
 /// 15.4–15.5 → 16.4–17.6 ms and `stream_qr_50k_M50` 136 → 154–168 ms, three 16.2 and
-/// 156–160 ms; in wasm two would spill. (Written for NC columns: the same code for one column
-/// with the loops in another shape ran 10–15 % slower natively.)
-const NC: usize = 1;
+/// 156–160 ms. (Written for NC columns: the same code for one column with the loops in another
+/// shape ran 10–15 % slower natively.)
+///
+/// In wasm two columns, two dots a sweep: with one column and four dots V8 kept two of the
+/// eight sums on the stack (the loop's hottest instruction was the reload of one), as LLVM
+/// loads a step's five quads before its products; two columns and two dots hold eight sums,
+/// four column quads and four reflector quads, and each reflector quad serves both columns.
+/// In Node (the fit alone, builds alternated, eighteenth session) the fit at the paper's
+/// settings took 14.31 against 14.58–14.59 ms, at N = 100 000, M = 50 268.4–269.3 against
+/// 297.4–297.8 ms (and 247.8–251.2 against 258.4–261.9 ms in faster minutes). One column with
+/// two dots a sweep ran as one with four; two columns with one dot or four were slower.
+#[cfg(not(target_arch = "wasm32"))]
+const SHAPE: (usize, usize) = (1, PANEL);
+#[cfg(target_arch = "wasm32")]
+const SHAPE: (usize, usize) = (2, 2);
 
 /// The block update of a full block, panel by panel: a panel's reflections are formed on its
 /// own columns one after another, then reach every later column together ([`apply_panel`]).
@@ -188,7 +220,7 @@ const NC: usize = 1;
 /// # Safety
 /// The CPU must have `Q`'s instruction set.
 #[inline(always)]
-unsafe fn flush_panel<Q: Quad>(r: &mut [f64], w: &mut [f64], block: &mut [f64], p: usize, q: usize) {
+unsafe fn flush_panel<Q: Quad, const NC: usize, const SWEEP: usize>(r: &mut [f64], w: &mut [f64], block: &mut [f64], p: usize, q: usize) {
     assert!(block.len() >= BLOCK * (p + q) && r.len() >= p * p && w.len() >= p * q);
     let base = block.as_mut_ptr();
     let n = p + q;
@@ -219,11 +251,11 @@ unsafe fn flush_panel<Q: Quad>(r: &mut [f64], w: &mut [f64], block: &mut [f64], 
         }
         let mut c = j + jb;
         while c + NC <= n {
-            apply_panel_n::<Q, NC>(r, w, base, (p, q), &pn, std::array::from_fn(|m| c + m));
+            apply_panel_n::<Q, NC, SWEEP>(r, w, base, (p, q), &pn, std::array::from_fn(|m| c + m));
             c += NC;
         }
         while c < n {
-            apply_panel_n::<Q, 1>(r, w, base, (p, q), &pn, [c]);
+            apply_panel_n::<Q, 1, SWEEP>(r, w, base, (p, q), &pn, [c]);
             c += 1;
         }
         j += jb;
@@ -232,7 +264,7 @@ unsafe fn flush_panel<Q: Quad>(r: &mut [f64], w: &mut [f64], block: &mut [f64], 
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::{flush_panel, Quad};
+    use super::{flush_panel, Quad, SHAPE};
     use std::arch::x86_64::*;
 
     /// One AVX2 register.
@@ -283,7 +315,7 @@ mod x86 {
     /// The CPU must have AVX-512 F and VL.
     #[target_feature(enable = "avx2,avx512f,avx512vl")]
     pub(in crate::fit) unsafe fn flush_avx512(r: &mut [f64], w: &mut [f64], block: &mut [f64], p: usize, q: usize) {
-        flush_panel::<Y>(r, w, block, p, q)
+        flush_panel::<Y, { SHAPE.0 }, { SHAPE.1 }>(r, w, block, p, q)
     }
 
     /// The block update of a full block with AVX2.
@@ -292,7 +324,17 @@ mod x86 {
     /// The CPU must have AVX2.
     #[target_feature(enable = "avx2")]
     pub(in crate::fit) unsafe fn flush_avx2(r: &mut [f64], w: &mut [f64], block: &mut [f64], p: usize, q: usize) {
-        flush_panel::<Y>(r, w, block, p, q)
+        flush_avx2_shaped::<{ SHAPE.0 }, { SHAPE.1 }>(r, w, block, p, q)
+    }
+
+    /// [`flush_avx2`] in any sweep shape (NC columns, SWEEP dots a sweep), for the tests: the
+    /// shape the wasm build uses runs natively too.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(in crate::fit) unsafe fn flush_avx2_shaped<const NC: usize, const SWEEP: usize>(r: &mut [f64], w: &mut [f64], block: &mut [f64], p: usize, q: usize) {
+        flush_panel::<Y, NC, SWEEP>(r, w, block, p, q)
     }
 }
 
@@ -301,7 +343,7 @@ pub(super) use x86::{flush_avx2, flush_avx512};
 
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 mod wasm {
-    use super::{flush_panel, Quad};
+    use super::{flush_panel, Quad, SHAPE};
     use std::arch::wasm32::*;
 
     /// Two simd128 registers: rows (4i, 4i + 1) and (4i + 2, 4i + 3).
@@ -351,9 +393,53 @@ mod wasm {
     /// spilled: the fit at N = 100 000, M = 50 took 527–561 ms in Node against 425–427 ms).
     pub(in crate::fit) fn flush_simd128(r: &mut [f64], w: &mut [f64], block: &mut [f64], p: usize, q: usize) {
         // SAFETY: this build has simd128 (the cfg above); `flush_panel` checks the sizes.
-        unsafe { flush_panel::<W>(r, w, block, p, q) }
+        unsafe { flush_panel::<W, { SHAPE.0 }, { SHAPE.1 }>(r, w, block, p, q) }
     }
 }
 
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 pub(super) use wasm::flush_simd128;
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::x86::flush_avx2_shaped;
+    use super::*;
+
+    /// A block update of some shape (R, W, block, p, q).
+    type Flush = unsafe fn(&mut [f64], &mut [f64], &mut [f64], usize, usize);
+
+    /// Every sweep shape gives the bits of the native one (which `fit`'s tests hold to the
+    /// portable update): the wasm build's shape among them, and column counts that leave a
+    /// remainder.
+    #[test]
+    fn every_sweep_shape_gives_the_same_bits() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        for (p, q) in [(14, 14), (55, 55), (56, 55), (9, 2), (3, 1), (6, 5)] {
+            let mut rng = crate::rng::MatlabRng::new((p * 100 + q) as u32);
+            let mut r0: Vec<f64> = (0..p * p).map(|k| if k / p <= k % p { rng.uniform(-2.0, 2.0) } else { 0.0 }).collect();
+            let mut w0: Vec<f64> = (0..p * q).map(|_| rng.uniform(-2.0, 2.0)).collect();
+            let mut b0: Vec<f64> = (0..BLOCK * (p + q)).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            // A zero column (a skipped reflection).
+            b0[2 * BLOCK..3 * BLOCK].iter_mut().for_each(|x| *x = 0.0);
+            let start = (r0.clone(), w0.clone(), b0.clone());
+            unsafe { flush_avx2_shaped::<1, PANEL>(&mut r0, &mut w0, &mut b0, p, q) };
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let shapes: [(usize, usize, Flush); 6] = [
+                (2, 2, flush_avx2_shaped::<2, 2>),
+                (2, 1, flush_avx2_shaped::<2, 1>),
+                (1, 2, flush_avx2_shaped::<1, 2>),
+                (2, 4, flush_avx2_shaped::<2, 4>),
+                (3, 3, flush_avx2_shaped::<3, 3>),
+                (1, 1, flush_avx2_shaped::<1, 1>),
+            ];
+            for (nc, sweep, f) in shapes {
+                let (mut r, mut w, mut b) = start.clone();
+                unsafe { f(&mut r, &mut w, &mut b, p, q) };
+                assert_eq!(bits(&r), bits(&r0), "R: p = {p}, q = {q}, {nc} columns, {sweep} dots a sweep");
+                assert_eq!(bits(&w), bits(&w0), "W: p = {p}, q = {q}, {nc} columns, {sweep} dots a sweep");
+            }
+        }
+    }
+}
