@@ -34,6 +34,14 @@ try {
         while (!settled()) await new Promise((res) => setTimeout(res, 20));
         const models = () => a.jobs.done;
         const m0 = models();
+        // The page's frames meanwhile: the canvas frames it drew, and the intervals between
+        // animation frames (the main thread's pace while the worker retrains beside it).
+        const f0 = a.framesDrawn;
+        const gaps = [];
+        let rafOn = true;
+        let last = performance.now();
+        const tick = (t) => { gaps.push(t - last); last = t; if (rafOn) requestAnimationFrame(tick); };
+        requestAnimationFrame(tick);
         const steps = 188; // 3 s at 16 ms
         for (let i = 0; i <= steps; i++) {
           const s = i / steps;
@@ -44,9 +52,13 @@ try {
         }
         const tLast = performance.now();
         const during = models() - m0;
+        rafOn = false;
+        const drawn = a.framesDrawn - f0;
+        gaps.sort((x, y) => x - y);
+        const frames = { drawn, p50: gaps[gaps.length >> 1], p95: gaps[Math.floor(0.95 * (gaps.length - 1))], max: gaps[gaps.length - 1] };
         const want = key === 'tau' ? 'tau' : 'epsilon';
         while (!(settled() && JSON.parse(a.lab.model_info())[want] === finalValue)) await new Promise((res) => setTimeout(res, 2));
-        const out = { during, latency: performance.now() - tLast, started: a.jobs.started, cancelled: a.jobs.cancelled, inPlace: a.jobs.stoppedInPlace };
+        const out = { during, frames, latency: performance.now() - tLast, started: a.jobs.started, cancelled: a.jobs.cancelled, inPlace: a.jobs.stoppedInPlace };
         a.stopInPlace = true;
         return out;
       }, { key, from, to, finalValue, stop }));
@@ -56,7 +68,8 @@ try {
       const lat = rows.map((r) => r.latency).sort((x, y) => x - y);
       console.log(`${key} slider, 3 s drag${STOP_AB ? (stop ? ', stale job stopped in place' : ', stale job waited for') : ''}: ${med(rows.map((r) => r.during))} models put in place during the drag, ` +
         `${med(lat).toFixed(0)} ms (${lat[0].toFixed(0)}–${lat[lat.length - 1].toFixed(0)}) from the last input to the final value's model (medians of ${rows.length}; ` +
-        `jobs cancelled so far: ${rows[rows.length - 1].cancelled}, ${rows[rows.length - 1].inPlace} of them in place)`);
+        `jobs cancelled so far: ${rows[rows.length - 1].cancelled}, ${rows[rows.length - 1].inPlace} of them in place); ` +
+        `canvas frames drawn during the drag ${med(rows.map((r) => r.frames.drawn))}, animation-frame gaps median ${med(rows.map((r) => r.frames.p50)).toFixed(0)}, p95 ${med(rows.map((r) => r.frames.p95)).toFixed(0)}, max ${Math.max(...rows.map((r) => r.frames.max)).toFixed(0)} ms`);
     }
   }
   // One change after a quiet spell (a click on the track, an arrow key): the time until its

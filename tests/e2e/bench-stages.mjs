@@ -7,7 +7,7 @@
 // seven times (the worker keeps data and centres), T alone moved seven times (the worker keeps
 // the data and recomputes their filter row), then N = 500 000
 // with M = 50 (where the DARE finds no stabilizing gain: the worker's progress stamps give the
-// stages before it). It prints, per setting, the median of the stage times the worker measures with
+// stages before it). It prints, per setting, the median (of an even count, the lower middle one) of the stage times the worker measures with
 // performance.now around pipeline::train (data, k-means++, fit, DARE, total), the round trip seen
 // by the page (post → reply), and the worker's wasm memory after the job (its peak: wasm memory
 // never shrinks), plus the page's JS heap (performance.memory, Chromium).
@@ -21,6 +21,8 @@ import { join } from 'node:path';
 
 const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
 const REPS = Number(process.env.REPS ?? 5);
+// Repetitions of each N = 500 000 row (LARGE_REPS=…; each takes one to three seconds).
+const LARGE_REPS = Number(process.env.LARGE_REPS ?? 3);
 const args = ['--no-sandbox', '--disable-background-networking', '--disable-component-update', '--disable-sync',
   '--no-first-run', '--disable-quic', '--disable-dev-shm-usage', '--hide-scrollbars', '--use-angle=swiftshader'];
 const paper = { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 50000, seed: 1, method: 'cck' };
@@ -34,10 +36,10 @@ const settings = [
   { name: 'paper, T slider (data kept, their filter row recomputed; centres made again)', configs: [1.5, 2.5, 3.0, 1.8, 2.2, 2.7, 2.0].map((tau) => ({ ...paper, tau })), fresh: false },
   ...(QUICK ? [] : [
     // split: false, the one-worker rows: on two cores the page itself now splits fits this large.
-    { name: 'N = 500 000, M = 50, whole retrain, one worker', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true, split: false },
-    { name: 'N = 500 000, M = 50, whole retrain, fit split with a helper worker (forced)', config: { ...paper, samples: 500000, observables: 50 }, reps: 2, fresh: true, split: true },
-    { name: 'N = 500 000, M = 50, k-means on 10 000 samples, whole retrain, one worker', config: { ...paper, samples: 500000, observables: 50, kmeans_sample: 10000 }, reps: 2, fresh: true, split: false },
-    { name: 'N = 500 000, M = 50, k-means on 10 000 samples, fit split with a helper worker (forced)', config: { ...paper, samples: 500000, observables: 50, kmeans_sample: 10000 }, reps: 2, fresh: true, split: true },
+    { name: 'N = 500 000, M = 50, whole retrain, one worker', config: { ...paper, samples: 500000, observables: 50 }, reps: LARGE_REPS, fresh: true, split: false },
+    { name: 'N = 500 000, M = 50, whole retrain, fit split with a helper worker (forced)', config: { ...paper, samples: 500000, observables: 50 }, reps: LARGE_REPS, fresh: true, split: true },
+    { name: 'N = 500 000, M = 50, k-means on 10 000 samples, whole retrain, one worker', config: { ...paper, samples: 500000, observables: 50, kmeans_sample: 10000 }, reps: LARGE_REPS, fresh: true, split: false },
+    { name: 'N = 500 000, M = 50, k-means on 10 000 samples, fit split with a helper worker (forced)', config: { ...paper, samples: 500000, observables: 50, kmeans_sample: 10000 }, reps: LARGE_REPS, fresh: true, split: true },
   ]),
   // The fit split with the worker's helper (web/js/worker.js), which the page does by itself on
   // three or more cores only: forced here, beside the page's own drawing on a 2-core machine.
@@ -109,12 +111,13 @@ try {
     const heap = performance.memory ? performance.memory.usedJSHeapSize : null;
     return { out, heap };
   }, { settings, paper, QUICK, REPS });
+  const range = (v) => `${Math.min(...v).toFixed(1)}–${Math.max(...v).toFixed(1)}`;
   const med = (v) => { const s = v.filter((x) => typeof x === 'number').sort((a, b) => a - b); return s.length ? s[(s.length - 1) >> 1] : NaN; };
   for (const { name, runs } of results.out) {
     const t = (k) => med(runs.map((r) => r.times?.[k])).toFixed(1);
     const kinds = [...new Set(runs.map((r) => r.type + (r.type === 'failed' ? ` at ${r.stage}: ${r.message}` : '')))].join('; ');
     console.log(`${name}: data ${t('data_ms')} · k-means++ ${t('centers_ms')} · fit ${t('fit_ms')} · DARE ${t('lqr_ms')} · total ${t('total_ms')} ms`
-      + ` · round trip ${med(runs.map((r) => r.roundtrip_ms)).toFixed(1)} ms · worker wasm memory ${(Math.max(...runs.map((r) => r.wasm_bytes)) / 2 ** 20).toFixed(1)} MiB`
+      + ` · round trip ${med(runs.map((r) => r.roundtrip_ms)).toFixed(1)} ms (${range(runs.map((r) => r.roundtrip_ms))}) · worker wasm memory ${(Math.max(...runs.map((r) => r.wasm_bytes)) / 2 ** 20).toFixed(1)} MiB`
       + ` (median of ${runs.length}; ${kinds})`);
   }
   if (results.heap !== null) console.log(`page JS heap: ${(results.heap / 2 ** 20).toFixed(1)} MiB`);

@@ -5,6 +5,8 @@
 # PKG: a wasm-bindgen `--target web` folder (default web/pkg); SEED: the retrain's seed
 # (default 1). Runs twelve fresh retrains (RETRAINS=n in the environment for more: the share of the baseline compiler falls) at the paper's settings under `perf record`, with V8
 # writing a jitdump of its machine code for each wasm function (`--perf-prof`), and prints the
+# (M=…, N=…, EPS=…, KMEANS=… and SCENARIO=… in the environment change the settings, as in
+# bench-ab.mjs)
 # functions' shares. With FUNCTION (a part of a function's name, say coarse::search_wasm) it
 # also prints that function's hottest instructions (`perf annotate` on V8's code; a stall
 # shows on the instruction after the one that waits).
@@ -25,10 +27,12 @@ import { readFileSync } from 'node:fs';
 const [dir, seed] = [process.argv[2], Number(process.argv[3])];
 const m = await import(`file://${dir}/cck_lab.js`);
 m.initSync({ module: readFileSync(`${dir}/cck_lab_bg.wasm`) });
-const config = { scenario: 'walls-spring', tau: 2, observables: 9, dilation: 1.1, samples: 50000, seed, method: 'cck' };
+const env = process.env;
+const config = { scenario: env.SCENARIO ?? 'walls-spring', tau: 2, observables: Number(env.M ?? 9), dilation: Number(env.EPS ?? 1.1), samples: Number(env.N ?? 50000), seed, method: 'cck', ...(env.KMEANS ? { kmeans_sample: Number(env.KMEANS) } : {}) };
 for (let r = 0; r < Number(process.env.RETRAINS ?? 12); r++) {
   const out = JSON.parse(m.handle_request(JSON.stringify({ type: 'train', id: r, fresh: true, config }), () => performance.now(), () => {}));
-  if (out.type !== 'trained') throw new Error(out.message ?? 'no model');
+  // A DARE that finds no gain (M = 50 often) still ran every stage of the retrain.
+  if (out.type !== 'trained' && out.stage !== 'lqr') throw new Error(out.message ?? 'no model');
 }
 EOF
 cd "$work"
@@ -42,4 +46,6 @@ if [[ -n "$func" ]]; then
   echo "hottest instructions of $sym (percent of its samples):"
   perf annotate -i jit.data --stdio -s "$sym" 2> /dev/null > annotate.txt || true
   grep -E '^ +[0-9.]+ :' annotate.txt | sort -rn | sed -n 1,25p
+  # ANNOTATE_OUT=file keeps the whole annotated listing.
+  if [[ -n "${ANNOTATE_OUT:-}" ]]; then cp annotate.txt "$ANNOTATE_OUT"; fi
 fi
