@@ -23,8 +23,19 @@ const PRED_STEPS = 200;
 // spell (no change for DEBOUNCE_MS, no job running or waiting) starts at once instead: a click
 // on a slider's track or an arrow key costs the retrain alone, not the debounce as well.
 const DEBOUNCE_MS = 60;
-const MAX_WAIT_MS = 250;
+// As short as the debounce: a drag then retrains as often as the worker keeps up (at the paper's
+// settings about 16 models a second on two cores; bench-slider.mjs, eighteenth session: 47–49
+// models in a 3 s drag against 14 at 250 ms, 26 at 120 ms and 33 at 100 ms, the final value's
+// model no later). The page, drawn in software beside it on the same two cores, drew about a
+// fifth fewer canvas frames during the drag (22–31 against 30–40). Before stale jobs stopped
+// in place (sixteenth session) a shorter wait cost a fresh worker whenever a T job ran long.
+const MAX_WAIT_MS = 60;
 const WAIT_FOR_JOB_MS = 150;
+// The progress line tells of a wait (queued, the stage running) only once it has lasted this
+// long: a retrain at the paper's settings takes about 40 ms, its four stage lines would only
+// flicker, and where the page draws in software each text change is a repaint on the cores the
+// retrain needs.
+const PROGRESS_AFTER_MS = 150;
 // A worker that sends nothing for this long while it trains is taken for dead. The longest
 // stage at the largest setting the page accepts (N = 400 000, M = 40: the fit) takes about 5 s
 // on a 2-core Xeon; a slow device gets ample margin.
@@ -300,12 +311,35 @@ export class LabApp {
     if (!this.debounce && !this.busy && !this.afterJob && quiet) { this.leading = true; this.jobs.leading++; }
     if (this.debounce) { clearTimeout(this.debounce); this.jobs.coalesced++; } else this.pendingSince = now;
     const wait = this.leading ? 0 : Math.max(0, Math.min(delay, this.pendingSince + MAX_WAIT_MS - now));
-    // Trailing: fired because the input stopped (not by MAX_WAIT_MS mid-drag): a running job is
-    // then stale for good.
-    const trailing = !this.leading && wait >= delay;
-    this.progress.textContent = 'retrain queued…';
-    this.debounce = setTimeout(() => { this.debounce = null; this.leading = false; this.retrain(trailing); }, wait);
+    const leading = this.leading;
+    this.waiting('retrain queued…');
+    this.debounce = setTimeout(() => {
+      this.debounce = null;
+      this.leading = false;
+      // Trailing: the input has stopped for the debounce (the end of a drag, a typed value),
+      // not MAX_WAIT_MS passed mid-drag: a running job is then stale for good. Judged when the
+      // timer fires, as the two waits may be equal (a timer may fire a millisecond early).
+      const trailing = !leading && performance.now() - this.lastRequest >= delay - 2;
+      this.retrain(trailing);
+    }, wait);
     this.countQueued();
+  }
+
+  // A wait's line (see PROGRESS_AFTER_MS): shown once the wait has lasted that long, and from
+  // then on at once until a result ends the wait ([`settled`]).
+  waiting(text) {
+    this.waitText = text;
+    if (this.waitShown) { setText(this.progress, text); return; }
+    if (!this.waitTimer) {
+      this.waitTimer = setTimeout(() => { this.waitTimer = null; this.waitShown = true; setText(this.progress, this.waitText); }, PROGRESS_AFTER_MS);
+    }
+  }
+
+  // A result (a model, a failure, a loaded model) ends the wait: its own line replaces it.
+  settled() {
+    clearTimeout(this.waitTimer);
+    this.waitTimer = null;
+    this.waitShown = false;
   }
 
   countQueued() {
@@ -368,7 +402,7 @@ export class LabApp {
           this.startJob(this.cfg);
         };
         this.afterJob = setTimeout(giveUp, this.waitForJobMs);
-        this.progress.textContent = 'retrain queued after the running one…';
+        this.waiting('retrain queued after the running one…');
       }
       this.countQueued();
       return;
@@ -392,7 +426,7 @@ export class LabApp {
     this.busy = true;
     this.jobs.started++;
     this.job = { id, cfg: { ...cfg }, retried, start: performance.now() };
-    this.progress.textContent = 'retraining: starting the worker…';
+    this.waiting('retraining: starting the worker…');
     // requestExtra: worker-protocol fields a benchmark adds (e.g. {kmeans_split: true}).
     const req = { type: 'train', id, config: trainConfig(cfg), ...this.requestExtra };
     if (this.debugCrashNext) { this.debugCrashNext = false; req.debug = 'crash'; }
@@ -440,7 +474,7 @@ export class LabApp {
     if (!this.job || msg.id !== this.job.id || !this.busy) return; // a stale job
     this.armWatchdog();
     if (msg.type === 'progress') {
-      this.progress.textContent = `retraining: ${msg.stage}…`;
+      this.waiting(`retraining: ${msg.stage}…`);
       return;
     }
     if (msg.type === 'failed' && msg.stage === 'worker') { this.workerLost(`failed (${msg.message})`); return; }
@@ -468,6 +502,7 @@ export class LabApp {
         this.setStatus(`${describe(cfg)} · trained in ${Math.round(t.total_ms)} ms · LQR ok${warn}`, false);
         this.status.setAttribute('data-warnings', String(msg.warnings?.length ?? 0));
         const ms = (v, kept) => (kept ? 'kept' : `${Math.round(v)} ms`);
+        this.settled();
         this.progress.textContent = `data ${ms(t.data_ms, msg.reused?.data)} · centres ${ms(t.centers_ms, msg.reused?.centers)} · fit ${Math.round(t.fit_ms)} ms${msg.split === 'helper' ? ' (split with a helper worker)' : ''} · DARE ${Math.round(t.lqr_ms)} ms · worker round trip ${Math.round(performance.now() - this.job.start)} ms · ρ(A−BK) = ${fmt(msg.radius, 4)}`;
         this.modelChanged();
       } catch (e) {
@@ -482,6 +517,7 @@ export class LabApp {
   fail(cfg, stage, message) {
     const keep = this.lastGood ? ` — still running the last good controller (${this.lastGood})` : ' — no controller yet: the cart runs open loop';
     this.setStatus(`${describe(cfg)} · ${explain(stage, message)}${keep}`, true);
+    this.settled();
     this.progress.textContent = '';
     this.modelChanged(false);
   }
@@ -545,6 +581,7 @@ export class LabApp {
     if (this.scaleIn) this.scaleIn.checked = this.cfg.scale;
     this.lastGood = describe(this.cfg);
     this.setStatus(`${describe(this.cfg)} · loaded ${source} · LQR ok (stored K)`, false);
+    this.settled();
     this.progress.textContent = '';
     this.modelChanged();
   }
