@@ -220,7 +220,8 @@ async function main() {
 
     // ---------- retrain storm ----------
     {
-      const before = (await app(page, (a) => a.reliability())).jobs;
+      const rel0 = await app(page, (a) => a.reliability());
+      const before = rel0.jobs;
       const storm = await app(page, async (a) => {
         const input = a.inputs.tau.input;
         const t = performance.now();
@@ -237,13 +238,23 @@ async function main() {
       const d = Object.fromEntries(Object.keys(before).map((k) => [k, r.jobs[k] - before[k]]));
       log(`storm: 200 changes in ${(storm / 1000).toFixed(1)} s → jobs ${JSON.stringify(d)}, max queued ${r.jobs.maxQueued}; ${r.status}`);
       check(d.requested === 200, `storm: ${d.requested} requests counted, expected 200`);
-      // A drag retrains at most once a MAX_WAIT (250 ms), plus the leading one (the first change
-      // after a quiet spell starts at once) and the final one: a handful, not 200.
+      // A drag retrains at most once a MAX_WAIT_MS, plus the leading one (the first change after
+      // a quiet spell starts at once) and the final one: not one job per change.
       const most = Math.ceil(storm / r.maxWaitMs) + 2;
       check(d.started >= 1 && d.started <= most, `storm: ${d.started} jobs started for 200 changes in ${(storm / 1000).toFixed(1)} s (expected 1…${most})`);
       check(d.started === d.cancelled + d.done + d.failed, `storm: started ${d.started} ≠ cancelled + done + failed`);
       check(r.jobs.maxQueued <= 2, `storm: ${r.jobs.maxQueued} jobs queued at once (at most one running and one pending)`);
       check(r.slider === '2.37' && r.info.tau === 2.37 && /T=2.37 s .*LQR ok/.test(r.status), `storm: the final model is not the final slider value's (slider ${r.slider}, model T=${r.info.tau}, ${r.status})`);
+      // The address bar: the final value within URL_SYNC_MS of the last change, written a few
+      // times a second during the storm, not 200 times (browsers limit history.replaceState:
+      // Chromium about 200 calls in 10 s, Firefox throws after 100).
+      await page.waitForFunction((ms) => performance.now() - document.querySelector('cck-lab').app.lastRequest > ms + 50, r.urlSyncMs, { timeout: LONG, polling: 50 });
+      const url = await app(page, (a) => ({ search: location.search, writes: a.reliability().urlWrites }));
+      const writes = url.writes - rel0.urlWrites;
+      log(`storm: the address bar written ${writes} times, now ${url.search}`);
+      check(new URLSearchParams(url.search).get('T') === '2.37', `storm: the address bar says ${url.search}, not T=2.37`);
+      const mostWrites = Math.ceil(storm / r.urlSyncMs) + 2;
+      check(writes >= 1 && writes <= mostWrites, `storm: the address bar was written ${writes} times for 200 changes (expected 1…${mostWrites})`);
     }
 
     {
@@ -251,7 +262,8 @@ async function main() {
       // sliders moved in one task still make one job, with both values.
       await page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.debounce && !a.afterJob; }, null, { timeout: LONG, polling: 100 });
       await page.waitForTimeout(150);
-      const before = (await app(page, (a) => a.reliability())).jobs;
+      const rel0 = await app(page, (a) => a.reliability());
+      const before = rel0.jobs;
       const v0 = await version(page);
       const r = await app(page, async (a) => {
         const move = (key, v) => { const input = a.inputs[key].input; input.value = String(v); input.dispatchEvent(new Event('input', { bubbles: true })); };
@@ -271,7 +283,8 @@ async function main() {
     {
       // A request due while a short job runs waits for it (no cancel, no fresh worker) and
       // runs right after it; the waiting is made long here so that a slow machine passes too.
-      const before = (await app(page, (a) => a.reliability())).jobs;
+      const rel0 = await app(page, (a) => a.reliability());
+      const before = rel0.jobs;
       const v0 = await version(page);
       await app(page, (a) => {
         a.waitForJobMs = 30_000;
@@ -291,7 +304,8 @@ async function main() {
       // stale job, which stops at its next check and leaves the same worker to the new job (the
       // page is cross-origin isolated). Where the flag cannot reach the job, it is terminated
       // after WAIT_FOR_JOB_MS instead; either way one job is cancelled and one done.
-      const before = (await app(page, (a) => a.reliability())).jobs;
+      const rel0 = await app(page, (a) => a.reliability());
+      const before = rel0.jobs;
       const v0 = await version(page);
       const isolated = await page.evaluate(() => globalThis.crossOriginIsolated === true);
       await app(page, (a) => {

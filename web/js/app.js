@@ -31,6 +31,12 @@ const DEBOUNCE_MS = 60;
 // in place (sixteenth session) a shorter wait cost a fresh worker whenever a T job ran long.
 const MAX_WAIT_MS = 60;
 const WAIT_FOR_JOB_MS = 150;
+// The settings reach the address bar this long after a change (a drag writes them a few times a
+// second; the last change's are always written, and a page left meanwhile writes them at once).
+// Event by event, a 3 s drag would call history.replaceState 180 times, near Chromium's limit
+// of 200 in 10 s, and each call is work in the browser process beside the retrain: a T change
+// by slider (paused page, no GPU) took the worker 47–65 ms against 41–57 ms without the write.
+const URL_SYNC_MS = 250;
 // The progress line tells of a wait (queued, the stage running) only once it has lasted this
 // long: a retrain at the paper's settings takes about 40 ms, its four stage lines would only
 // flicker, and where the page draws in software each text change is a repaint on the cores the
@@ -270,6 +276,8 @@ export class LabApp {
     }
     new ResizeObserver(() => { this.resizeCanvas(); this.drawnInfo = undefined; this.predT = -1; this.plotKey = undefined; }).observe(this.root);
     document.addEventListener('visibilitychange', () => this.onVisibility());
+    // A change whose settings are still on their way to the address bar is written on leaving.
+    window.addEventListener('pagehide', () => { if (this.urlTimer) this.writeUrl(); });
     this.lastFrame = performance.now();
     requestAnimationFrame((t) => this.frame(t));
     if (this.cfg.preset) await this.onPreset(this.cfg.preset, true);
@@ -612,10 +620,19 @@ export class LabApp {
     navigator.clipboard?.writeText(url).then(() => this.note('link copied'), () => this.note(url));
   }
 
+  // The address bar follows the settings URL_SYNC_MS after a change, not event by event.
   syncUrl() {
+    if (!this.urlState || this.urlTimer) return; // a pending write takes the latest settings
+    this.urlTimer = setTimeout(() => this.writeUrl(), URL_SYNC_MS);
+  }
+
+  writeUrl() {
+    clearTimeout(this.urlTimer);
+    this.urlTimer = null;
     if (!this.urlState) return;
     const q = toQuery(this.cfg);
     history.replaceState(null, '', q ? `?${q}` : location.pathname);
+    this.urlWrites = (this.urlWrites ?? 0) + 1;
   }
 
   // ---------- simulation ----------
@@ -645,6 +662,7 @@ export class LabApp {
   // A hidden tab pauses the run (the browser would throttle it anyway) and resumes it when visible.
   onVisibility() {
     if (document.visibilityState === 'hidden') {
+      if (this.urlTimer) this.writeUrl();
       if (this.playing) { this.setPlaying(false); this.hiddenPaused = true; }
     } else if (this.hiddenPaused) {
       this.lastFrame = performance.now();
@@ -873,7 +891,7 @@ export class LabApp {
   debugTurbo(steps) { this.turbo = Math.max(0, Math.floor(steps)); }
 
   reliability() {
-    return { jobs: { ...this.jobs }, busy: this.busy, pending: !!(this.debounce || this.afterJob), maxWaitMs: MAX_WAIT_MS, workerMemBytes: this.workerMemBytes,
+    return { jobs: { ...this.jobs }, busy: this.busy, pending: !!(this.debounce || this.afterJob), maxWaitMs: MAX_WAIT_MS, urlWrites: this.urlWrites ?? 0, urlSyncMs: URL_SYNC_MS, workerMemBytes: this.workerMemBytes,
              wasmMemBytes: this.wasm?.memory?.buffer?.byteLength ?? 0, simSteps: this.simSteps,
              renderRecoveries: this.renderRecoveries.slice(), framesDrawn: this.framesDrawn, hiddenPaused: this.hiddenPaused, playing: this.playing,
              diverged: this.divergedShown };
