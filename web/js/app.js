@@ -24,11 +24,12 @@ const PRED_STEPS = 200;
 // on a slider's track or an arrow key costs the retrain alone, not the debounce as well.
 const DEBOUNCE_MS = 60;
 // As short as the debounce: a drag then retrains as often as the worker keeps up (at the paper's
-// settings about 16 models a second on two cores; bench-slider.mjs, eighteenth session: 47–49
-// models in a 3 s drag against 14 at 250 ms, 26 at 120 ms and 33 at 100 ms, the final value's
-// model no later). The page, drawn in software beside it on the same two cores, drew about a
-// fifth fewer canvas frames during the drag (22–31 against 30–40). Before stale jobs stopped
-// in place (sixteenth session) a shorter wait cost a fresh worker whenever a T job ran long.
+// settings about 16 models a second on two cores; bench-slider.mjs, eighteenth session: 46–49
+// models in a 3 s drag against 13–14 at 250 ms, 26 at 120 ms and 33 at 100 ms, the final
+// value's model no later). The page, drawn in software on the same two cores, drew 36–42
+// canvas frames during the drag against 39–43 at 250 ms (once the address bar was no longer
+// written event by event, URL_SYNC_MS). Before stale jobs stopped in place (sixteenth session)
+// a shorter wait cost a fresh worker whenever a T job ran long.
 const MAX_WAIT_MS = 60;
 const WAIT_FOR_JOB_MS = 150;
 // The settings reach the address bar this long after a change (a drag writes them a few times a
