@@ -258,12 +258,40 @@ async function main() {
     }
 
     {
+      // A drag over jobs longer than the input spacing (N = 50 000: tens of milliseconds a job):
+      // the model follows it, and a request that MAX_WAIT_MS fires mid-drag waits for the
+      // running job; only the end of the drag (the input stopped) may flag one stale.
+      const settledNow = () => page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.debounce && !a.afterJob; }, null, { timeout: LONG, polling: 100 });
+      await app(page, (a) => a.onSetting('samples', 50000));
+      await settledNow();
+      const before = (await app(page, (a) => a.reliability())).jobs;
+      const ms = await app(page, async (a) => {
+        const input = a.inputs.tau.input;
+        const t = performance.now();
+        for (let i = 0; i <= 90; i++) {
+          input.value = (1.5 + 0.01 * i).toFixed(2);
+          input.dispatchEvent(new Event('input', { bubbles: true }));
+          await new Promise((r) => setTimeout(r, 16));
+        }
+        return performance.now() - t;
+      });
+      await settledNow();
+      const r = await app(page, (a) => ({ ...a.reliability(), info: JSON.parse(a.lab.model_info()) }));
+      const d = Object.fromEntries(Object.keys(before).map((k) => [k, r.jobs[k] - before[k]]));
+      log(`drag over N = 50 000 jobs: ${(ms / 1000).toFixed(1)} s, ${d.done} models, ${d.cancelRequests} stale flags, ${d.cancelled} cancelled; model T=${r.info.tau}`);
+      check(d.cancelRequests <= 1, `drag: ${d.cancelRequests} running jobs flagged stale mid-drag (at most the one at the end)`);
+      check(d.done >= 3, `drag: only ${d.done} models during a ${(ms / 1000).toFixed(1)} s drag`);
+      check(r.info.tau === 2.4, `drag: the final model has T=${r.info.tau}, not the final slider value 2.4`);
+      await app(page, (a) => a.onSetting('samples', 2000));
+      await settledNow();
+    }
+
+    {
       // The first change after a quiet spell starts its job at once, without the debounce; two
       // sliders moved in one task still make one job, with both values.
       await page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.debounce && !a.afterJob; }, null, { timeout: LONG, polling: 100 });
       await page.waitForTimeout(150);
-      const rel0 = await app(page, (a) => a.reliability());
-      const before = rel0.jobs;
+      const before = (await app(page, (a) => a.reliability())).jobs;
       const v0 = await version(page);
       const r = await app(page, async (a) => {
         const move = (key, v) => { const input = a.inputs[key].input; input.value = String(v); input.dispatchEvent(new Event('input', { bubbles: true })); };
@@ -283,8 +311,7 @@ async function main() {
     {
       // A request due while a short job runs waits for it (no cancel, no fresh worker) and
       // runs right after it; the waiting is made long here so that a slow machine passes too.
-      const rel0 = await app(page, (a) => a.reliability());
-      const before = rel0.jobs;
+      const before = (await app(page, (a) => a.reliability())).jobs;
       const v0 = await version(page);
       await app(page, (a) => {
         a.waitForJobMs = 30_000;
@@ -304,8 +331,7 @@ async function main() {
       // stale job, which stops at its next check and leaves the same worker to the new job (the
       // page is cross-origin isolated). Where the flag cannot reach the job, it is terminated
       // after WAIT_FOR_JOB_MS instead; either way one job is cancelled and one done.
-      const rel0 = await app(page, (a) => a.reliability());
-      const before = rel0.jobs;
+      const before = (await app(page, (a) => a.reliability())).jobs;
       const v0 = await version(page);
       const isolated = await page.evaluate(() => globalThis.crossOriginIsolated === true);
       await app(page, (a) => {
