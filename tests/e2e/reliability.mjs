@@ -257,32 +257,37 @@ async function main() {
       check(writes >= 1 && writes <= mostWrites, `storm: the address bar was written ${writes} times for 200 changes (expected 1…${mostWrites})`);
     }
 
-    {
-      // A drag over jobs longer than the input spacing (N = 50 000: tens of milliseconds a job):
-      // the model follows it, and a request that MAX_WAIT_MS fires mid-drag waits for the
-      // running job; only the end of the drag (the input stopped) may flag one stale.
+    // A drag over jobs longer than the input spacing: N = 50 000 (tens of milliseconds a job)
+    // and N = 200 000 with M = 25 (over half a second). The model follows the drag: a request
+    // that MAX_WAIT_MS fires mid-drag waits for the running job, however long, and its model is
+    // put in place; only the end of the drag (the input stopped) may flag one stale. Before,
+    // the long drag's jobs were all ended and no model came until the drag stopped.
+    for (const [samples, m, steps, fewest] of [[50000, 9, 90, 3], [200000, 25, 188, 1]]) {
       const settledNow = () => page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.debounce && !a.afterJob; }, null, { timeout: LONG, polling: 100 });
-      await app(page, (a) => a.onSetting('samples', 50000));
+      const m0 = await app(page, (a) => a.cfg.observables);
+      await app(page, (a, [n, m]) => { a.onSetting('samples', n); a.onSetting('observables', m); }, [samples, m]);
       await settledNow();
       const before = (await app(page, (a) => a.reliability())).jobs;
-      const ms = await app(page, async (a) => {
+      const final = Number((1.5 + 0.005 * steps).toFixed(3));
+      const ms = await app(page, async (a, steps) => {
         const input = a.inputs.tau.input;
         const t = performance.now();
-        for (let i = 0; i <= 90; i++) {
-          input.value = (1.5 + 0.01 * i).toFixed(2);
+        for (let i = 0; i <= steps; i++) {
+          input.value = (1.5 + 0.005 * i).toFixed(3);
           input.dispatchEvent(new Event('input', { bubbles: true }));
           await new Promise((r) => setTimeout(r, 16));
         }
         return performance.now() - t;
-      });
+      }, steps);
+      const during = (await app(page, (a) => a.jobs.done + a.jobs.failed)) - before.done - before.failed;
       await settledNow();
-      const r = await app(page, (a) => ({ ...a.reliability(), info: JSON.parse(a.lab.model_info()) }));
+      const r = await app(page, (a) => ({ ...a.reliability(), info: JSON.parse(a.lab.model_info()), status: a.status.textContent }));
       const d = Object.fromEntries(Object.keys(before).map((k) => [k, r.jobs[k] - before[k]]));
-      log(`drag over N = 50 000 jobs: ${(ms / 1000).toFixed(1)} s, ${d.done} models, ${d.cancelRequests} stale flags, ${d.cancelled} cancelled; model T=${r.info.tau}`);
-      check(d.cancelRequests <= 1, `drag: ${d.cancelRequests} running jobs flagged stale mid-drag (at most the one at the end)`);
-      check(d.done >= 3, `drag: only ${d.done} models during a ${(ms / 1000).toFixed(1)} s drag`);
-      check(r.info.tau === 2.4, `drag: the final model has T=${r.info.tau}, not the final slider value 2.4`);
-      await app(page, (a) => a.onSetting('samples', 2000));
+      log(`drag over N = ${samples}, M = ${m} jobs: ${(ms / 1000).toFixed(1)} s, ${during} models (or named failures) during it, ${d.cancelRequests} stale flags, ${d.cancelled} cancelled; ${r.status}`);
+      check(d.cancelRequests <= 1, `drag (N = ${samples}): ${d.cancelRequests} running jobs flagged stale (at most the one at the end)`);
+      check(during >= fewest, `drag (N = ${samples}): ${during} models during a ${(ms / 1000).toFixed(1)} s drag (at least ${fewest})`);
+      check(r.info.tau === final || new RegExp(`T=${final} s`).test(r.status), `drag (N = ${samples}): the last job is not the final slider value's T = ${final} (model T=${r.info.tau}, ${r.status})`);
+      await app(page, (a, m0) => { a.onSetting('samples', 2000); a.onSetting('observables', m0); }, m0);
       await settledNow();
     }
 

@@ -330,8 +330,22 @@ export class LabApp {
       // timer fires, as the two waits may be equal (a timer may fire a millisecond early).
       const trailing = !leading && performance.now() - this.lastRequest >= delay - 2;
       this.retrain(trailing);
+      if (!leading && !trailing) this.armQuietCheck(delay);
     }, wait);
     this.countQueued();
+  }
+
+  // After a request MAX_WAIT_MS fired mid-drag: if the input then stops (no change for the
+  // debounce), that request, waiting for the running job, is the drag's last, and the running
+  // job is stale for good: end it now (retrain(true)) rather than let its model come first.
+  // Further input schedules a request of its own, which judges for itself.
+  armQuietCheck(delay) {
+    clearTimeout(this.quietTimer);
+    this.quietTimer = setTimeout(() => {
+      this.quietTimer = null;
+      if (this.debounce || performance.now() - this.lastRequest < delay - 2) return;
+      if (this.busy && this.afterJob) this.retrain(true);
+    }, Math.max(0, this.lastRequest + delay - performance.now()));
   }
 
   // A wait's line (see PROGRESS_AFTER_MS): shown once the wait has lasted that long, and from
@@ -359,6 +373,7 @@ export class LabApp {
   // Drops the pending request and the running job (a preset or imported model replaces them).
   cancelRetrains() {
     clearTimeout(this.debounce); this.debounce = null; this.leading = false;
+    clearTimeout(this.quietTimer); this.quietTimer = null;
     clearTimeout(this.afterJob); this.afterJob = null;
     clearTimeout(this.watchdog);
     if (this.busy && this.worker) { this.worker.terminate(); this.worker = null; this.jobs.cancelled++; }
@@ -397,10 +412,14 @@ export class LabApp {
     if (this.busy && this.worker) {
       // The input has stopped: the running job is stale for good, stop it now.
       if (trailing) this.flagStale();
-      // Let the running job finish if it does so soon (then nextJob starts this one); else
-      // cancel it: in place if it has not been flagged yet (one more wait for its answer),
-      // else by terminating its worker. A second request meanwhile changes nothing: this.cfg
-      // is read when it starts.
+      // Mid-drag (the input goes on) the running job's model is the drag's latest, however long
+      // it takes: this request waits for it, and nextJob starts it after. (Ending such jobs
+      // left a drag over 570 ms jobs with no model at all until it stopped.) A request after
+      // the input has stopped lets the running job finish if it does so soon; else it cancels
+      // it: in place if it has not been flagged yet (one more wait for its answer), else by
+      // terminating its worker. A second request meanwhile changes nothing: this.cfg is read
+      // when it starts.
+      if (this.afterJob && trailing && this.afterJobPatient) { clearTimeout(this.afterJob); this.afterJob = null; }
       if (!this.afterJob) {
         const giveUp = () => {
           this.afterJob = null;
@@ -410,7 +429,10 @@ export class LabApp {
           }
           this.startJob(this.cfg);
         };
-        this.afterJob = setTimeout(giveUp, this.waitForJobMs);
+        // Patient mid-drag: only a job silent for the watchdog's time is given up (the
+        // watchdog itself restarts a dead worker).
+        this.afterJobPatient = !trailing;
+        this.afterJob = setTimeout(giveUp, trailing ? this.waitForJobMs : this.watchdogMs);
         this.waiting('retrain queued after the running one…');
       }
       this.countQueued();
