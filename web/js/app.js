@@ -14,9 +14,10 @@ const DT = 0.01;
 const PRED_STEPS = 200;
 // Retrains: a change waits DEBOUNCE_MS for the next one (a burst of input events is one
 // change), but a drag still retrains at least every MAX_WAIT_MS, so the model follows the
-// slider. A request due while a job runs waits up to WAIT_FOR_JOB_MS for it to finish, then
-// cancels it; but a request after input has stopped for DEBOUNCE_MS (the end of a drag, a typed
-// value) cancels the stale job at once where the worker can stop it between stages (a
+// slider. A request due mid-drag while a job runs waits for it, however long (its model is the
+// drag's latest); a request after input has stopped for DEBOUNCE_MS (the end of a drag, a typed
+// value; after a mid-drag request, a quiet check) waits up to WAIT_FOR_JOB_MS for the running
+// job and cancels it, at once where the worker can stop it between stages (a
 // SharedArrayBuffer flag, cross-origin isolated pages: the worker, its data and its centres
 // stay). Elsewhere cancelling costs a fresh worker, and a job that does not stop soon is
 // terminated. At most one job runs and one request waits. The first change after a quiet
