@@ -102,6 +102,11 @@ async function app(page, fn, arg) {
   try { return await h.evaluate(fn, arg); } finally { await h.dispose(); }
 }
 
+// Until the page has no retrain running, waiting or pending.
+function idle(page) {
+  return page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.debounce && !a.afterJob; }, null, { timeout: LONG, polling: 100 });
+}
+
 async function main() {
   const dir = mkdtempSync(join(tmpdir(), 'cck-rel-'));
   userDataDir = dir;
@@ -233,7 +238,7 @@ async function main() {
         }
         return performance.now() - t;
       });
-      await page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.debounce && !a.afterJob; }, null, { timeout: LONG, polling: 100 });
+      await idle(page);
       const r = await app(page, (a) => ({ ...a.reliability(), info: JSON.parse(a.lab.model_info()), status: a.status.textContent, slider: a.inputs.tau.input.value }));
       const d = Object.fromEntries(Object.keys(before).map((k) => [k, r.jobs[k] - before[k]]));
       log(`storm: 200 changes in ${(storm / 1000).toFixed(1)} s → jobs ${JSON.stringify(d)}, max queued ${r.jobs.maxQueued}; ${r.status}`);
@@ -263,10 +268,9 @@ async function main() {
     // put in place; only the end of the drag (the input stopped) may flag one stale. Before,
     // the long drag's jobs were all ended and no model came until the drag stopped.
     for (const [samples, m, steps, fewest] of [[50000, 9, 90, 3], [200000, 25, 188, 1]]) {
-      const settledNow = () => page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.debounce && !a.afterJob; }, null, { timeout: LONG, polling: 100 });
       const m0 = await app(page, (a) => a.cfg.observables);
       await app(page, (a, [n, m]) => { a.onSetting('samples', n); a.onSetting('observables', m); }, [samples, m]);
-      await settledNow();
+      await idle(page);
       const before = (await app(page, (a) => a.reliability())).jobs;
       const final = Number((1.5 + 0.005 * steps).toFixed(3));
       const ms = await app(page, async (a, steps) => {
@@ -280,7 +284,7 @@ async function main() {
         return performance.now() - t;
       }, steps);
       const during = (await app(page, (a) => a.jobs.done + a.jobs.failed)) - before.done - before.failed;
-      await settledNow();
+      await idle(page);
       const r = await app(page, (a) => ({ ...a.reliability(), info: JSON.parse(a.lab.model_info()), status: a.status.textContent }));
       const d = Object.fromEntries(Object.keys(before).map((k) => [k, r.jobs[k] - before[k]]));
       log(`drag over N = ${samples}, M = ${m} jobs: ${(ms / 1000).toFixed(1)} s, ${during} models (or named failures) during it, ${d.cancelRequests} stale flags, ${d.cancelled} cancelled; ${r.status}`);
@@ -288,13 +292,13 @@ async function main() {
       check(during >= fewest, `drag (N = ${samples}): ${during} models during a ${(ms / 1000).toFixed(1)} s drag (at least ${fewest})`);
       check(r.info.tau === final || new RegExp(`T=${final} s`).test(r.status), `drag (N = ${samples}): the last job is not the final slider value's T = ${final} (model T=${r.info.tau}, ${r.status})`);
       await app(page, (a, m0) => { a.onSetting('samples', 2000); a.onSetting('observables', m0); }, m0);
-      await settledNow();
+      await idle(page);
     }
 
     {
       // The first change after a quiet spell starts its job at once, without the debounce; two
       // sliders moved in one task still make one job, with both values.
-      await page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.debounce && !a.afterJob; }, null, { timeout: LONG, polling: 100 });
+      await idle(page);
       await page.waitForTimeout(150);
       const before = (await app(page, (a) => a.reliability())).jobs;
       const v0 = await version(page);
