@@ -73,9 +73,10 @@ fn whole(c: &mut Criterion) {
 
 criterion_group!(benches, stages, whole);
 
-// criterion_main! with the CLI's allocator settings first (`par::keep_freed_memory`).
+// criterion_main! with the CLI's process settings first (`par::keep_freed_memory`, `par::join_pool`).
 fn main() {
     cck_lab::par::keep_freed_memory();
+    cck_lab::par::join_pool();
     benches();
     Criterion::default().configure_from_args().final_summary();
 }

@@ -46,6 +46,7 @@ fn median_run(n: usize, m: usize, sample: usize) -> (StageTimes, bool) {
 
 fn main() {
     cck_lab::par::keep_freed_memory();
+    cck_lab::par::join_pool();
     // `cargo bench` passes --bench; `cargo test --benches` runs this once quickly.
     let quick = !std::env::args().any(|a| a == "--bench");
     let ns: &[usize] = if quick { &[2_000, 5_000] } else { &[5_000, 10_000, 20_000, 50_000, 100_000, 200_000, 500_000] };

@@ -1298,11 +1298,37 @@ fn seed_chunk<const D: usize>(rows: &[f64], d: usize, c: &[f64], w: &mut [f64]) 
     w.chunks(SEED_BLOCK).map(block_sum).collect::<Vec<f64>>()
 }
 
-/// [`seed_chunk`] built for AVX2 (the same arithmetic and sum order).
+/// [`seed_chunk`] for AVX2, four points at a time with the minimum taken by `vminpd` and
+/// stored whole: compiled from the plain loop, the conditional `*wi = min2(*wi, s)` became a
+/// masked store (`vmaskmovpd`, microcoded on AMD) that took over 40 % of the seeding. The same
+/// arithmetic and sum order (the distance from 0.0 + e₀², as [`sqdist_n`]), and minpd(s, w)
+/// is min2(w, s) exactly (s when s < w, else w).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn seed_chunk_avx2<const D: usize>(rows: &[f64], d: usize, c: &[f64], w: &mut [f64]) -> Vec<f64> {
-    seed_chunk::<D>(rows, d, c, w)
+    use std::arch::x86_64::*;
+    if D == 0 {
+        return seed_chunk::<D>(rows, d, c, w);
+    }
+    assert!(d == D && c.len() == D && rows.len() == w.len() * D);
+    let quads = w.len() / 4;
+    let cv: [__m256d; D] = std::array::from_fn(|j| _mm256_set1_pd(c[j]));
+    let (r, wp) = (rows.as_ptr(), w.as_mut_ptr());
+    for q in 0..quads {
+        let p = r.add(4 * q * D);
+        let mut s = _mm256_setzero_pd();
+        for j in 0..D {
+            let x = _mm256_set_pd(*p.add(3 * D + j), *p.add(2 * D + j), *p.add(D + j), *p.add(j));
+            let e = _mm256_sub_pd(x, cv[j]);
+            s = if j == 0 { _mm256_mul_pd(e, e) } else { _mm256_add_pd(s, _mm256_mul_pd(e, e)) };
+        }
+        let at = wp.add(4 * q);
+        _mm256_storeu_pd(at, _mm256_min_pd(s, _mm256_loadu_pd(at)));
+    }
+    for i in 4 * quads..w.len() {
+        w[i] = min2(w[i], sqdist_n::<D>(&rows[i * D..(i + 1) * D], c));
+    }
+    w.chunks(SEED_BLOCK).map(block_sum).collect::<Vec<f64>>()
 }
 
 /// The sum of a block of weights: four partial sums by index mod 4, then the tail.

@@ -59,6 +59,22 @@ pub fn threads() -> usize {
     1
 }
 
+/// Makes the calling thread one of the threads of rayon's global pool, for a native process's
+/// main thread, first thing (the `cck` CLI, the benchmarks). Otherwise every parallel loop that
+/// main calls hands its work to the pool and main sleeps until the pool is done: a wake-up each
+/// way per loop, and the k-means runs one loop a Lloyd pass (up to 100 a retrain). On this
+/// 2-core machine that cost 1 ms of a 12.5 ms retrain at the paper's settings (the k-means 7.2
+/// → 6.3 ms). As a pool thread, main takes its share of each loop at once. The pool keeps its
+/// size (a thread a core, or `RAYON_NUM_THREADS`), main included. Does nothing where the pool
+/// already exists, or in wasm.
+pub fn join_pool() {
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        // Err only if the global pool was built already: it then stays as it is.
+        let _ = rayon::ThreadPoolBuilder::new().use_current_thread().build_global();
+    }
+}
+
 /// Makes glibc keep the memory a retrain frees for the next one, for native processes that
 /// retrain repeatedly (the `cck` CLI's searches, the benchmarks). By default glibc returns a
 /// freed heap top larger than its (dynamically adjusted) trim threshold to the kernel, and

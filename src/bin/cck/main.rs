@@ -746,6 +746,7 @@ fn allow_negative(cmd: clap::Command) -> clap::Command {
 fn main() -> ExitCode {
     use clap::{CommandFactory, FromArgMatches};
     cck_lab::par::keep_freed_memory();
+    cck_lab::par::join_pool();
     let matches = allow_negative(Cli::command()).get_matches();
     let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     let r = match cli.command {
