@@ -1524,9 +1524,17 @@ impl Chunk {
     }
 
     fn add(&mut self, c: usize, x: &[f64], sign: f64) {
-        let d = x.len();
+        self.add_n::<0>(c, x, sign);
+    }
+
+    /// [`add`](Self::add) with the dimension fixed at compile time (D > 0; 0: x's length), for
+    /// the moves of every pass.
+    #[inline(always)]
+    fn add_n<const D: usize>(&mut self, c: usize, x: &[f64], sign: f64) {
+        let d = if D == 0 { x.len() } else { D };
+        let (s, x) = (&mut self.sums[c * d..(c + 1) * d], &x[..d]);
         for j in 0..d {
-            self.sums[c * d + j] += sign * x[j];
+            s[j] += sign * x[j];
         }
         if sign > 0.0 {
             self.counts[c] += 1;
@@ -1901,9 +1909,9 @@ impl Pass<'_> {
         for &(j, from, to) in &moves {
             let x = self.point(base + j as usize);
             if from != UNASSIGNED {
-                ch.add(from as usize, x, -1.0);
+                ch.add_n::<D>(from as usize, x, -1.0);
             }
-            ch.add(to as usize, x, 1.0);
+            ch.add_n::<D>(to as usize, x, 1.0);
         }
         ch.moves = moves;
         ch.moves.len()

@@ -224,10 +224,13 @@ unsafe fn flush_panel<Q: Quad, const NC: usize, const SWEEP: usize>(r: &mut [f64
     assert!(block.len() >= BLOCK * (p + q) && r.len() >= p * p && w.len() >= p * q);
     let base = block.as_mut_ptr();
     let n = p + q;
+    // One panel record for the whole block (2 kB: zeroed for every panel it was 8 kB of
+    // memset a block). Only its first `n` reflections are read, each written first.
+    let mut pn = Panel { k: [0; PANEL], v: [[Q::splat(0.0); G]; PANEL], tau: [0.0; PANEL], n: 0, g: [[0.0; PANEL]; PANEL] };
     let mut j = 0;
     while j < p {
         let jb = PANEL.min(p - j);
-        let mut pn = Panel { k: [0; PANEL], v: [[Q::splat(0.0); G]; PANEL], tau: [0.0; PANEL], n: 0, g: [[0.0; PANEL]; PANEL] };
+        pn.n = 0;
         for k in j..j + jb {
             let ck = base.add(k * BLOCK);
             let x: Col<Q> = std::array::from_fn(|i| Q::load(ck.add(4 * i)));

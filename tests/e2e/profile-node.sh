@@ -39,7 +39,7 @@ cd "$work"
 perf record -q -e cpu-clock -k mono -o perf.data node --perf-prof --perf-prof-annotate-wasm retrain.mjs "$pkg" "$seed" > /dev/null 2>&1
 perf inject --jit -i perf.data -o jit.data > /dev/null 2>&1
 perf report -i jit.data --stdio --sort sym 2> /dev/null > report.txt
-grep -E '^ +[0-9]' report.txt | sed -n 1,20p | sed -E 's/-(turbofan|liftoff)$/ (\1)/'
+grep -E "^ +[0-9]" report.txt | sed -n 1,${TOP:-20}p | sed -E 's/-(turbofan|liftoff)$/ (\1)/'
 if [[ -n "$func" ]]; then
   sym="$(grep -m1 -o "JS:[^ ]*${func}[^ ]*turbofan" report.txt || true)"
   [[ -n "$sym" ]] || { echo "profile-node.sh: no optimised function matches $func" >&2; exit 1; }
