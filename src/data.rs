@@ -68,6 +68,19 @@ impl Pairs {
         self.x_t.is_empty()
     }
 
+    /// These buffers with n rows each (values left as they are, new rows zero); buffers far
+    /// larger than needed are let go rather than kept.
+    fn fit_to(self, n: usize) -> Pairs {
+        if self.x_t.capacity() > 2 * n.max(1024) {
+            return Pairs { x_t: vec![[0.0; 5]; n], x_tp1: vec![[0.0; 5]; n], u: vec![0.0; n] };
+        }
+        let Pairs { mut x_t, mut x_tp1, mut u } = self;
+        x_t.resize(n, [0.0; 5]);
+        x_tp1.resize(n, [0.0; 5]);
+        u.resize(n, 0.0);
+        Pairs { x_t, x_tp1, u }
+    }
+
     fn push(&mut self, z: State, z1: State, u: f64) {
         self.x_t.push(z);
         self.x_tp1.push(z1);
@@ -81,10 +94,16 @@ const BLOCK: usize = 2048;
 
 /// N passive pairs: z0 drawn from `ranges`, `X_tp1 = z0 + Δt·f(z0, 0)` (SPEC §5.1).
 pub fn passive_pairs(p: &Params, integrator: Integrator, dt: f64, ranges: &DataRanges, n: usize, rng: &mut MatlabRng) -> Pairs {
+    passive_pairs_in(p, integrator, dt, ranges, n, rng, Pairs::default())
+}
+
+/// [`passive_pairs`], written into the buffers of `buf` (earlier pairs, whose values do not
+/// matter): every value is overwritten, so buffers of the right size need no clearing (zeroing
+/// 4 MB of fresh buffers took 0.4 ms of a 3 ms data stage in wasm).
+pub fn passive_pairs_in(p: &Params, integrator: Integrator, dt: f64, ranges: &DataRanges, n: usize, rng: &mut MatlabRng, buf: Pairs) -> Pairs {
+    let Pairs { mut x_t, mut x_tp1, mut u } = buf.fit_to(n);
     // The draws are sequential (one RNG stream, as MATLAB's), straight into the rows; the
     // plant steps are independent.
-    let mut x_t = vec![[0.0; 5]; n];
-    let mut x_tp1 = vec![[0.0; 5]; n];
     let mut rows = x_t.chunks_mut(BLOCK).zip(x_tp1.chunks_mut(BLOCK));
     crate::par::pipeline(
         n.div_ceil(BLOCK),
@@ -96,7 +115,8 @@ pub fn passive_pairs(p: &Params, integrator: Integrator, dt: f64, ranges: &DataR
         },
         |_, (z, out)| step_rows(p, integrator, dt, z, None, out),
     );
-    Pairs { x_t, x_tp1, u: vec![0.0; n] }
+    u.fill(0.0);
+    Pairs { x_t, x_tp1, u }
 }
 
 /// The pairs' data for another pre-filter time constant T (`p.tau`), as if generated afresh:
@@ -143,9 +163,23 @@ pub fn actuated_pairs(
     n: usize,
     rng: &mut MatlabRng,
 ) -> Pairs {
-    let mut x_t = vec![[0.0; 5]; 2 * n];
-    let mut x_tp1 = vec![[0.0; 5]; 2 * n];
-    let mut u = vec![0.0; 2 * n];
+    actuated_pairs_in(p, integrator, dt, ranges, u_range, n, rng, Pairs::default())
+}
+
+/// [`actuated_pairs`] in the buffers of `buf`, as [`passive_pairs_in`].
+#[allow(clippy::too_many_arguments)]
+pub fn actuated_pairs_in(
+    p: &Params,
+    integrator: Integrator,
+    dt: f64,
+    ranges: &DataRanges,
+    u_range: (f64, f64),
+    n: usize,
+    rng: &mut MatlabRng,
+    buf: Pairs,
+) -> Pairs {
+    let Pairs { mut x_t, mut x_tp1, mut u } = buf.fit_to(2 * n);
+    u[..n].fill(0.0);
     let (z0, z1) = x_t.split_at_mut(n);
     let (x0, x1) = x_tp1.split_at_mut(n);
     let mut rows = z0
@@ -290,6 +324,21 @@ mod tests {
         let c = DataRanges::paper(&Params::scenario(Scenario::Canonical, 2.0));
         let d = passive_pairs(&p, Integrator::Euler, DT, &c, 10, &mut MatlabRng::new(3));
         assert!(d.x_t.iter().all(|z| z[0] == 0.0));
+    }
+
+    #[test]
+    fn pairs_written_into_used_buffers_are_fresh_pairs() {
+        let p = Params::scenario(Scenario::WallsSpring, 2.0);
+        let r = DataRanges::paper(&p);
+        let dirty = |n: usize| Pairs { x_t: vec![[f64::NAN; 5]; n], x_tp1: vec![[7.0; 5]; n], u: vec![3.0; n] };
+        // Buffers of the same size, larger, smaller, and far larger (let go).
+        for (had, n) in [(3000, 3000), (5000, 3000), (1000, 3000), (100_000, 3000)] {
+            let fresh = passive_pairs(&p, Integrator::Euler, DT, &r, n, &mut MatlabRng::new(5));
+            assert_eq!(passive_pairs_in(&p, Integrator::Euler, DT, &r, n, &mut MatlabRng::new(5), dirty(had)), fresh, "passive, {had} rows held");
+            let fresh = actuated_pairs(&p, Integrator::Euler, DT, &r, (-5.0, 5.0), n, &mut MatlabRng::new(5));
+            let used = actuated_pairs_in(&p, Integrator::Euler, DT, &r, (-5.0, 5.0), n, &mut MatlabRng::new(5), dirty(had));
+            assert_eq!(used, fresh, "actuated, {had} rows held");
+        }
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! The whole method from data to gain: training data (§5) → k-means++ centres (§6.3) →
 //! lift and fit (§8) → DARE / LQR (§9), with per-stage timings.
 
-use crate::data::{actuated_pairs, passive_pairs, DataRanges, Pairs};
+use crate::data::{actuated_pairs_in, passive_pairs_in, DataRanges, Pairs};
 use crate::fit::{fit_cck, fit_dmdc, Fit, FitMethod, FitOptions};
 use crate::kmeans::{kmeans, kmeans_split, Assignment, KMeansConfig, KMeansResult, Split};
 use crate::lqr::{dlqr, paper_q_diag, LqrError, LqrSolution, PAPER_R};
@@ -209,24 +209,14 @@ impl std::error::Error for TrainError {}
 
 /// Training data of a configuration (stage 1).
 pub fn training_data(cfg: &TrainConfig, rng: &mut MatlabRng) -> Pairs {
+    training_data_in(cfg, rng, Pairs::default())
+}
+
+/// [`training_data`] written into the buffers of earlier pairs (see [`passive_pairs_in`]).
+pub fn training_data_in(cfg: &TrainConfig, rng: &mut MatlabRng, buf: Pairs) -> Pairs {
     match cfg.method {
-        FitMethod::Cck => passive_pairs(
-            &cfg.params,
-            cfg.integrator,
-            DT,
-            &cfg.ranges,
-            cfg.samples,
-            rng,
-        ),
-        FitMethod::Dmdc => actuated_pairs(
-            &cfg.params,
-            cfg.integrator,
-            DT,
-            &cfg.ranges,
-            cfg.u_range,
-            cfg.samples,
-            rng,
-        ),
+        FitMethod::Cck => passive_pairs_in(&cfg.params, cfg.integrator, DT, &cfg.ranges, cfg.samples, rng, buf),
+        FitMethod::Dmdc => actuated_pairs_in(&cfg.params, cfg.integrator, DT, &cfg.ranges, cfg.u_range, cfg.samples, rng, buf),
     }
 }
 
@@ -376,6 +366,8 @@ pub fn identify(cfg: &TrainConfig, obs: &Observables, pairs: &Pairs) -> Result<F
 pub struct Reuse {
     data: Option<(TrainConfig, Pairs, MatlabRng)>,
     centers: Option<(TrainConfig, KMeansResult)>,
+    /// The buffers of data let go (their values mean nothing), for the next data to fill.
+    spare: Option<Pairs>,
 }
 
 impl Reuse {
@@ -401,9 +393,16 @@ impl Reuse {
         k
     }
 
-    /// Forgets everything (frees the training data).
+    /// Forgets everything. The training data's buffers stay for the next data to fill (in
+    /// wasm freed memory is never given back anyway).
     pub fn clear(&mut self) {
-        *self = Reuse::default();
+        let spare = self.take_buffers();
+        *self = Reuse { spare, ..Reuse::default() };
+    }
+
+    /// The buffers of the kept data, or of data let go before.
+    fn take_buffers(&mut self) -> Option<Pairs> {
+        self.data.take().map(|(_, p, _)| p).or_else(|| self.spare.take())
     }
 
     /// Makes sure the kept data are those of `cfg` (generating them, or for a new T alone
@@ -425,9 +424,10 @@ impl Reuse {
                 return false;
             }
         }
-        self.data = None; // free the old data before making the new
+        // The old data's buffers take the new data (never two data sets at once).
+        let buf = self.take_buffers().unwrap_or_default();
         let mut rng = MatlabRng::new(cfg.seed);
-        let pairs = training_data(cfg, &mut rng);
+        let pairs = training_data_in(cfg, &mut rng, buf);
         self.data = Some((data_key, pairs, rng));
         false
     }
