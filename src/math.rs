@@ -80,11 +80,12 @@ pub fn exp_in_place(v: &mut [f64]) {
 }
 
 /// Cody–Waite reduction x = (32m + j)·ln2/32 + r with |r| ≤ ln2/64, a degree-6 Taylor
-/// polynomial for e^r − 1 (truncation error < 4e-18), then e^x = 2^m · (2^(j/32) + (2^(j/32)·q
-/// + its tail)). About 0.51 ulp: the last addition rounds once, everything before it is far
-/// below an ulp. (Eleventh to nineteenth session: no table, a degree-13 polynomial on
-/// |r| ≤ ln2/2, twice the multiplications: the lift's exponentials took a fifth of the fit.)
-/// Branch-free; valid for −708 < x < 709 (the scale 2^m stays normal).
+/// polynomial for q = e^r − 1 (truncation error < 4e-18), then e^x = 2^m·(T + (T·q + τ)) with
+/// T + τ = 2^(j/32) from the table. Within about 0.51 ulp: the last addition rounds once, and
+/// every error before it is far below an ulp. Until the nineteenth session: no table and a
+/// degree-13 polynomial on |r| ≤ ln2/2, twice the multiplications (the lift's exponentials
+/// were a fifth of the fit in wasm). Branch-free; valid for −708 < x < 709, where the scale
+/// 2^m stays normal.
 #[inline(always)]
 fn exp_kernel(x: f64) -> f64 {
     let shifted = x * N_LOG2E + SHIFT;
