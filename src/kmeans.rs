@@ -981,6 +981,34 @@ mod simd {
         Some(n)
     }
 
+    /// [`Pass::collect_due`] over a candidate list (not every point) for wasm simd128 and
+    /// k ≤ 16: per candidate one 16-byte load of its pair-table entry [D_a + D_b, D_a + D_max]
+    /// against its two thresholds in one vector; the same comparisons (`f64x2_ge`, either lane).
+    /// The portable loop compiled to about twenty instructions a candidate, three of them
+    /// bounds checks.
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    pub(super) fn collect_sparse_pairs_wasm(t: &PairDrifts, ch: &mut Chunk) -> usize {
+        use std::arch::wasm32::*;
+        let len = ch.assign.len();
+        assert!(ch.pair.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.due.len() == len && ch.cand.len() <= len);
+        debug_assert!(ch.cand.iter().all(|&j| (j as usize) < len));
+        let (pair, due_ab, due_rest, due) = (ch.pair.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.due.as_mut_ptr());
+        let mut n = 0usize;
+        for &j in &ch.cand {
+            let j = j as usize;
+            // SAFETY: the candidates are indices of the chunk's points (< len, checked in debug
+            // builds above; the rebuilds write only such indices), every array holds len
+            // values, and n ≤ the candidates seen so far < len; a table entry is two f64s.
+            unsafe {
+                let sums = v128_load(t.0[*pair.add(j) as usize].as_ptr().cast());
+                let limits = f64x2(*due_ab.add(j), *due_rest.add(j));
+                *due.add(n) = j as u32;
+                n += usize::from(v128_any_true(f64x2_ge(sums, limits)));
+            }
+        }
+        n
+    }
+
     /// Two points' entries of the pair table, as the vectors (D_a + D_b) and (D_a + D_max).
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
     #[inline(always)]
@@ -1790,6 +1818,12 @@ impl Pass<'_> {
         if self.isa == Isa::Simd128 && ch.cand.len() == len && len > 0 {
             if let Some(n) = simd::collect_dense_wasm(self, ch) {
                 return n;
+            }
+        }
+        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+        if self.isa == Isa::Simd128 {
+            if let Some(t) = self.pairs {
+                return simd::collect_sparse_pairs_wasm(t, ch);
             }
         }
         let mut n_due = 0;
