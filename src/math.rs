@@ -125,6 +125,9 @@ fn exp_edge(x: f64) -> f64 {
 mod tests {
     use super::*;
 
+    /// FNV-1a of exp's bits over `exp_keeps_its_bits`'s sweep.
+    const EXP_BITS: u64 = 0xf28a_593e_1693_39c5;
+
     fn ulps(a: f64, b: f64) -> u64 {
         (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs()
     }
@@ -158,5 +161,27 @@ mod tests {
         assert_eq!(exp(-1000.0), 0.0);
         assert_eq!(exp(1000.0), f64::INFINITY);
         assert!(exp(f64::NAN).is_nan());
+    }
+
+    /// The kernel's bits are part of the results: the §IV.B closed loops on the authors' saved
+    /// models are chaotic, and a kernel 1 ulp off in a tenth of its values (a table-driven one,
+    /// nineteenth session) moved the reproduced percentages by 2 points. So a faster kernel
+    /// must give these bits, not just stay within an ulp.
+    #[test]
+    fn exp_keeps_its_bits() {
+        let mut h = 0xcbf2_9ce4_8422_2325u64;
+        let mut fold = |v: f64| {
+            for b in v.to_bits().to_le_bytes() {
+                h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+            }
+        };
+        let xs: Vec<f64> = (0..200_000).map(|i| -60.0 + 0.000_313_7 * i as f64).collect();
+        for &x in &xs {
+            fold(exp(x));
+        }
+        let mut v = xs.clone();
+        exp_in_place(&mut v);
+        v.iter().for_each(|&e| fold(e));
+        assert_eq!(h, EXP_BITS, "exp's bits changed (hash {h:#018x}); see this test's comment");
     }
 }
