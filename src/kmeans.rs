@@ -959,24 +959,24 @@ mod simd {
         let look = |c: u32| t[(c & 63) as usize];
         let dm = f64x2_splat(pass.drift_max);
         let mut n = 0usize;
-        let mut j = 0;
-        while j + 2 <= len {
-            let da = f64x2(look(assign[j]), look(assign[j + 1]));
-            let db = f64x2(look(second[j]), look(second[j + 1]));
-            let dab = f64x2(due_ab[j], due_ab[j + 1]);
-            let drs = f64x2(due_rest[j], due_rest[j + 1]);
-            let m = v128_or(f64x2_ge(f64x2_add(da, db), dab), f64x2_ge(f64x2_add(da, dm), drs));
-            let bits = i64x2_bitmask(m) as usize;
-            due[n.min(len - 1)] = j as u32;
-            n += bits & 1;
-            due[n.min(len - 1)] = (j + 1) as u32;
-            n += bits >> 1;
-            j += 2;
-        }
-        for j in j..len {
-            let (da, db) = (look(assign[j]), look(second[j]));
-            due[n.min(len - 1)] = j as u32;
-            n += usize::from((da + db >= due_ab[j]) | (da + pass.drift_max >= due_rest[j]));
+        for base in (0..len).step_by(64) {
+            let end = (base + 64).min(len);
+            let mut mask = 0u64;
+            let mut j = base;
+            while j + 2 <= end {
+                let da = f64x2(look(assign[j]), look(assign[j + 1]));
+                let db = f64x2(look(second[j]), look(second[j + 1]));
+                let dab = f64x2(due_ab[j], due_ab[j + 1]);
+                let drs = f64x2(due_rest[j], due_rest[j + 1]);
+                let m = v128_or(f64x2_ge(f64x2_add(da, db), dab), f64x2_ge(f64x2_add(da, dm), drs));
+                mask |= (i64x2_bitmask(m) as u64) << (j - base);
+                j += 2;
+            }
+            if j < end {
+                let (da, db) = (look(assign[j]), look(second[j]));
+                mask |= u64::from((da + db >= due_ab[j]) | (da + pass.drift_max >= due_rest[j])) << (j - base);
+            }
+            n = push_set_bits(due, n, base, mask);
         }
         Some(n)
     }
@@ -992,18 +992,28 @@ mod simd {
         let len = ch.assign.len();
         assert!(ch.pair.len() == len && ch.due_ab.len() == len && ch.due_rest.len() == len && ch.due.len() == len && ch.cand.len() <= len);
         debug_assert!(ch.cand.iter().all(|&j| (j as usize) < len));
-        let (pair, due_ab, due_rest, due) = (ch.pair.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr(), ch.due.as_mut_ptr());
+        let (pair, due_ab, due_rest) = (ch.pair.as_ptr(), ch.due_ab.as_ptr(), ch.due_rest.as_ptr());
+        let (cand, due) = (&ch.cand[..], &mut ch.due[..len]);
         let mut n = 0usize;
-        for &j in &ch.cand {
-            let j = j as usize;
-            // SAFETY: the candidates are indices of the chunk's points (< len, checked in debug
-            // builds above; the rebuilds write only such indices), every array holds len
-            // values, and n ≤ the candidates seen so far < len; a table entry is two f64s.
-            unsafe {
-                let sums = v128_load(t.0[*pair.add(j) as usize].as_ptr().cast());
-                let limits = f64x2(*due_ab.add(j), *due_rest.add(j));
-                *due.add(n) = j as u32;
-                n += usize::from(v128_any_true(f64x2_ge(sums, limits)));
+        // Masks of 64 candidates, then their set bits, as in `collect_dense_pairs_wasm`.
+        for group in cand.chunks(64) {
+            let mut mask = 0u64;
+            for (k, &j) in group.iter().enumerate() {
+                let j = j as usize;
+                // SAFETY: the candidates are indices of the chunk's points (< len, checked in
+                // debug builds above; the rebuilds write only such indices), every array holds
+                // len values; a table entry is two f64s.
+                let hit = unsafe {
+                    let sums = v128_load(t.0[*pair.add(j) as usize].as_ptr().cast());
+                    let limits = f64x2(*due_ab.add(j), *due_rest.add(j));
+                    v128_any_true(f64x2_ge(sums, limits))
+                };
+                mask |= u64::from(hit) << k;
+            }
+            while mask != 0 {
+                due[n] = group[mask.trailing_zeros() as usize];
+                n += 1;
+                mask &= mask - 1;
             }
         }
         n
@@ -1029,22 +1039,38 @@ mod simd {
         let (pair, due_ab, due_rest) = (&ch.pair[..len], &ch.due_ab[..len], &ch.due_rest[..len]);
         let due = &mut ch.due[..len];
         let mut n = 0usize;
-        let mut j = 0;
-        while j + 2 <= len {
-            let (sab, srs) = pair_sums_wasm(t, pair[j], pair[j + 1]);
-            let dab = f64x2(due_ab[j], due_ab[j + 1]);
-            let drs = f64x2(due_rest[j], due_rest[j + 1]);
-            let bits = i64x2_bitmask(v128_or(f64x2_ge(sab, dab), f64x2_ge(srs, drs))) as usize;
-            due[n.min(len - 1)] = j as u32;
-            n += bits & 1;
-            due[n.min(len - 1)] = (j + 1) as u32;
-            n += bits >> 1;
-            j += 2;
+        // 64 points' tests into a mask, then the mask's set bits into the list: a store of each
+        // point's index at a position that hung on the tests before it had kept the loop
+        // waiting on its stores.
+        for base in (0..len).step_by(64) {
+            let end = (base + 64).min(len);
+            let mut mask = 0u64;
+            let mut j = base;
+            while j + 2 <= end {
+                let (sab, srs) = pair_sums_wasm(t, pair[j], pair[j + 1]);
+                let dab = f64x2(due_ab[j], due_ab[j + 1]);
+                let drs = f64x2(due_rest[j], due_rest[j + 1]);
+                mask |= (i64x2_bitmask(v128_or(f64x2_ge(sab, dab), f64x2_ge(srs, drs))) as u64) << (j - base);
+                j += 2;
+            }
+            if j < end {
+                let [sab, srs] = t.0[pair[j] as usize];
+                mask |= u64::from((sab >= due_ab[j]) | (srs >= due_rest[j])) << (j - base);
+            }
+            n = push_set_bits(due, n, base, mask);
         }
-        for j in j..len {
-            let [sab, srs] = t.0[pair[j] as usize];
-            due[n.min(len - 1)] = j as u32;
-            n += usize::from((sab >= due_ab[j]) | (srs >= due_rest[j]));
+        n
+    }
+
+    /// Appends base + b for every set bit b of `mask`, in order, to `list` from position n;
+    /// returns the new length.
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    #[inline(always)]
+    fn push_set_bits(list: &mut [u32], mut n: usize, base: usize, mut mask: u64) -> usize {
+        while mask != 0 {
+            list[n] = (base + mask.trailing_zeros() as usize) as u32;
+            n += 1;
+            mask &= mask - 1;
         }
         n
     }
@@ -1061,33 +1087,30 @@ mod simd {
         let due = &mut ch.due[..len];
         let (g, ws, hv) = (f64x2_splat(2.0 * pass.drift_max), f64x2_splat(WAKE_SLACK), f64x2_splat(h));
         let (mut n, mut nd) = (0usize, 0usize);
-        let mut j = 0;
-        while j + 2 <= len {
-            let (sab, srs) = pair_sums_wasm(t, pair[j], pair[j + 1]);
-            let (dab, drs) = (f64x2(due_ab[j], due_ab[j + 1]), f64x2(due_rest[j], due_rest[j + 1]));
-            let x = f64x2_sub(dab, sab);
-            let y = f64x2_sub(drs, srs);
-            let w = f64x2_sub(f64x2_add(g, f64x2_pmin(x, y)), ws);
-            let bits = i64x2_bitmask(f64x2_le(w, hv)) as usize;
-            cand[n.min(len - 1)] = j as u32;
-            n += bits & 1;
-            cand[n.min(len - 1)] = (j + 1) as u32;
-            n += bits >> 1;
-            let hit = i64x2_bitmask(v128_or(f64x2_ge(sab, dab), f64x2_ge(srs, drs))) as usize;
-            due[nd.min(len - 1)] = j as u32;
-            nd += hit & 1;
-            due[nd.min(len - 1)] = (j + 1) as u32;
-            nd += hit >> 1;
-            j += 2;
-        }
-        let g = 2.0 * pass.drift_max;
-        for j in j..len {
-            let [sab, srs] = t.0[pair[j] as usize];
-            let w = g + super::min2(due_ab[j] - sab, due_rest[j] - srs) - WAKE_SLACK;
-            cand[n.min(len - 1)] = j as u32;
-            n += usize::from(w <= h);
-            due[nd.min(len - 1)] = j as u32;
-            nd += usize::from((sab >= due_ab[j]) | (srs >= due_rest[j]));
+        let g1 = 2.0 * pass.drift_max;
+        // As in `collect_dense_pairs_wasm`: masks of 64 points, then their set bits.
+        for base in (0..len).step_by(64) {
+            let end = (base + 64).min(len);
+            let (mut mc, mut md) = (0u64, 0u64);
+            let mut j = base;
+            while j + 2 <= end {
+                let (sab, srs) = pair_sums_wasm(t, pair[j], pair[j + 1]);
+                let (dab, drs) = (f64x2(due_ab[j], due_ab[j + 1]), f64x2(due_rest[j], due_rest[j + 1]));
+                let x = f64x2_sub(dab, sab);
+                let y = f64x2_sub(drs, srs);
+                let w = f64x2_sub(f64x2_add(g, f64x2_pmin(x, y)), ws);
+                mc |= (i64x2_bitmask(f64x2_le(w, hv)) as u64) << (j - base);
+                md |= (i64x2_bitmask(v128_or(f64x2_ge(sab, dab), f64x2_ge(srs, drs))) as u64) << (j - base);
+                j += 2;
+            }
+            if j < end {
+                let [sab, srs] = t.0[pair[j] as usize];
+                let w = g1 + super::min2(due_ab[j] - sab, due_rest[j] - srs) - WAKE_SLACK;
+                mc |= u64::from(w <= h) << (j - base);
+                md |= u64::from((sab >= due_ab[j]) | (srs >= due_rest[j])) << (j - base);
+            }
+            n = push_set_bits(cand, n, base, mc);
+            nd = push_set_bits(due, nd, base, md);
         }
         (n, nd)
     }
@@ -1109,36 +1132,32 @@ mod simd {
         let look = |c: u32| t[(c & 63) as usize];
         let (dm, g, ws, hv) = (f64x2_splat(pass.drift_max), f64x2_splat(2.0 * pass.drift_max), f64x2_splat(WAKE_SLACK), f64x2_splat(h));
         let (mut n, mut nd) = (0usize, 0usize);
-        let mut j = 0;
-        while j + 2 <= len {
-            let da = f64x2(look(assign[j]), look(assign[j + 1]));
-            let db = f64x2(look(second[j]), look(second[j + 1]));
-            let (dab, drs) = (f64x2(due_ab[j], due_ab[j + 1]), f64x2(due_rest[j], due_rest[j + 1]));
-            let (sab, srs) = (f64x2_add(da, db), f64x2_add(da, dm));
-            let x = f64x2_sub(dab, sab);
-            let y = f64x2_sub(drs, srs);
-            let w = f64x2_sub(f64x2_add(g, f64x2_pmin(x, y)), ws);
-            let bits = i64x2_bitmask(f64x2_le(w, hv)) as usize;
-            cand[n.min(len - 1)] = j as u32;
-            n += bits & 1;
-            cand[n.min(len - 1)] = (j + 1) as u32;
-            n += bits >> 1;
-            let hit = i64x2_bitmask(v128_or(f64x2_ge(sab, dab), f64x2_ge(srs, drs))) as usize;
-            due[nd.min(len - 1)] = j as u32;
-            nd += hit & 1;
-            due[nd.min(len - 1)] = (j + 1) as u32;
-            nd += hit >> 1;
-            j += 2;
-        }
-        let (drift_max, g) = (pass.drift_max, 2.0 * pass.drift_max);
-        for j in j..len {
-            let (da, db) = (look(assign[j]), look(second[j]));
-            let slack = super::min2(due_ab[j] - (da + db), due_rest[j] - (da + drift_max));
-            let w = g + slack - WAKE_SLACK;
-            cand[n.min(len - 1)] = j as u32;
-            n += usize::from(w <= h);
-            due[nd.min(len - 1)] = j as u32;
-            nd += usize::from((da + db >= due_ab[j]) | (da + drift_max >= due_rest[j]));
+        let (drift_max, g1) = (pass.drift_max, 2.0 * pass.drift_max);
+        for base in (0..len).step_by(64) {
+            let end = (base + 64).min(len);
+            let (mut mc, mut md) = (0u64, 0u64);
+            let mut j = base;
+            while j + 2 <= end {
+                let da = f64x2(look(assign[j]), look(assign[j + 1]));
+                let db = f64x2(look(second[j]), look(second[j + 1]));
+                let (dab, drs) = (f64x2(due_ab[j], due_ab[j + 1]), f64x2(due_rest[j], due_rest[j + 1]));
+                let (sab, srs) = (f64x2_add(da, db), f64x2_add(da, dm));
+                let x = f64x2_sub(dab, sab);
+                let y = f64x2_sub(drs, srs);
+                let w = f64x2_sub(f64x2_add(g, f64x2_pmin(x, y)), ws);
+                mc |= (i64x2_bitmask(f64x2_le(w, hv)) as u64) << (j - base);
+                md |= (i64x2_bitmask(v128_or(f64x2_ge(sab, dab), f64x2_ge(srs, drs))) as u64) << (j - base);
+                j += 2;
+            }
+            if j < end {
+                let (da, db) = (look(assign[j]), look(second[j]));
+                let slack = super::min2(due_ab[j] - (da + db), due_rest[j] - (da + drift_max));
+                let w = g1 + slack - WAKE_SLACK;
+                mc |= u64::from(w <= h) << (j - base);
+                md |= u64::from((da + db >= due_ab[j]) | (da + drift_max >= due_rest[j])) << (j - base);
+            }
+            n = push_set_bits(cand, n, base, mc);
+            nd = push_set_bits(due, nd, base, md);
         }
         Some((n, nd))
     }
