@@ -34,7 +34,7 @@ MP, MC, L, G, KW, XL, XR, KT, BT = 0.1, 1.0, 0.5, 9.81, 10.0, -0.2, 0.2, 2.0, 0.
 
 
 def vector_field(z, u, tau):
-    """f(z, u) for rows of z (SPEC §2): tip contact with the walls, spring-damper, pre-filter."""
+    """f(z, u) for rows of z (docs/method.md §2): tip contact with the walls, spring-damper, pre-filter."""
     x, th, xd, thd, f = z.T
     s, c = np.sin(th), np.cos(th)
     xt = x - L * s

@@ -1,5 +1,5 @@
 //! Closed-loop simulation of the true nonlinear plant under the Koopman LQR, u = −K·ψ(z)
-//! (SPEC §10), open-loop runs, and trial batches by seed.
+//! (docs/method.md §10), open-loop runs, and trial batches by seed.
 
 use crate::metrics::{trial_metrics, TrialMetrics};
 use crate::model::Model;
@@ -74,7 +74,7 @@ fn is_finite(z: &State) -> bool {
     z.iter().all(|v| v.is_finite())
 }
 
-/// Closed loop per SPEC §10: for k = 0 … N−2, ψ_k = ψ(z_k), u_k = −K·ψ_k, one plant step;
+/// Closed loop per docs/method.md §10: for k = 0 … N−2, ψ_k = ψ(z_k), u_k = −K·ψ_k, one plant step;
 /// u_{N−1} = 0 (never computed). A non-finite state ends the run (counted as failed).
 pub fn closed_loop(cfg: &SimConfig, ctrl: &Controller, z0: State) -> Trajectory {
     #[cfg(target_arch = "x86_64")]

@@ -1,4 +1,4 @@
-//! Training data (SPEC §5): independent one-step pairs of the true plant. Passive pairs
+//! Training data (docs/method.md §5): independent one-step pairs of the true plant. Passive pairs
 //! (u = 0) for every CCK model; passive plus actuated pairs for the DMDc comparison.
 
 use crate::plant::{step, Integrator, Params, State};
@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 pub struct DataRanges(pub [(f64, f64); 5]);
 
 impl DataRanges {
-    /// The authors' ranges: x between the walls (x ≡ 0 when they are off, SPEC §14.11; the draw
+    /// The authors' ranges: x between the walls (x ≡ 0 when they are off, docs/method.md §14.11; the draw
     /// is still consumed), θ ∈ ±π/3, ẋ, θ̇ ∈ ±1, F ∈ ±10 N.
     pub fn paper(p: &Params) -> DataRanges {
         let x = if p.walls_enabled() {
@@ -92,7 +92,7 @@ impl Pairs {
 /// earlier blocks are stepped on the other cores.
 const BLOCK: usize = 2048;
 
-/// N passive pairs: z0 drawn from `ranges`, `X_tp1 = z0 + Δt·f(z0, 0)` (SPEC §5.1).
+/// N passive pairs: z0 drawn from `ranges`, `X_tp1 = z0 + Δt·f(z0, 0)` (docs/method.md §5.1).
 pub fn passive_pairs(p: &Params, integrator: Integrator, dt: f64, ranges: &DataRanges, n: usize, rng: &mut MatlabRng) -> Pairs {
     passive_pairs_in(p, integrator, dt, ranges, n, rng, Pairs::default())
 }
@@ -121,7 +121,7 @@ pub fn passive_pairs_in(p: &Params, integrator: Integrator, dt: f64, ranges: &Da
 
 /// The pairs' data for another pre-filter time constant T (`p.tau`), as if generated afresh:
 /// under forward Euler the draws and the mechanical rows of a step do not depend on T, only the
-/// filter row does (F⁺ = F + Δt·(u − F)/T, SPEC §3), so that row alone is recomputed, with
+/// filter row does (F⁺ = F + Δt·(u − F)/T, docs/method.md §3), so that row alone is recomputed, with
 /// `step`'s exact operations (the same bits as a fresh generation; tested). Under RK4 the stages
 /// couple F into every row: `None`, generate the data again.
 pub fn refilter(pairs: &mut Pairs, p: &Params, integrator: Integrator, dt: f64) -> Option<()> {
@@ -152,7 +152,7 @@ impl DataRanges {
     }
 }
 
-/// Data for DMDc (SPEC §5.2): each z0 gives a passive pair (u = 0) and an actuated one with
+/// Data for DMDc (docs/method.md §5.2): each z0 gives a passive pair (u = 0) and an actuated one with
 /// u ~ U(u_range) drawn after the five state draws; rows are stacked [all passive; all actuated].
 pub fn actuated_pairs(
     p: &Params,

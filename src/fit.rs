@@ -1,4 +1,4 @@
-//! Model identification (SPEC §8): CCK — A by least squares on passive data, B analytic
+//! Model identification (docs/method.md §8): CCK — A by least squares on passive data, B analytic
 //! (Δt/T in the filter row, paper eq. 45) — and DMDc, [A B] from actuated data.
 //!
 //! The regression `A = Y1·pinv(Y0)` (w = ψ(z_t), plus u for DMDc; y = ψ(z_{t+1})) is solved
@@ -399,7 +399,7 @@ pub struct FitOptions {
 pub const CHUNK: usize = 4096;
 
 /// Streams the regression over `pairs` (chunks in parallel natively, merged in order). With
-/// `nox` the x row and column are dropped (SPEC §8.1); with `with_u` the command is appended to
+/// `nox` the x row and column are dropped (docs/method.md §8.1); with `with_u` the command is appended to
 /// the regressor (DMDc).
 pub fn accumulate(obs: &Observables, pairs: &Pairs, with_u: bool) -> StreamQr {
     accumulate_with(obs, pairs, with_u, true)
@@ -517,7 +517,7 @@ unsafe fn chunk_avx512(obs: &Observables, pairs: &Pairs, lo: usize, hi: usize, p
     chunk(obs, pairs, lo, hi, p, q, Isa::Avx512)
 }
 
-/// CCK (SPEC §8.1–8.3): A by least squares from passive pairs; B = Δt/T in the filter row.
+/// CCK (docs/method.md §8.1–8.3): A by least squares from passive pairs; B = Δt/T in the filter row.
 /// With `nox` the x row is inserted: x⁺ = x + Δt·ẋ.
 pub fn fit_cck(
     obs: &Observables,
@@ -540,7 +540,7 @@ pub fn fit_cck_from(obs: &Observables, mut qr: StreamQr, tau: f64, dt: f64, opts
     Ok(Fit { a, b, solve })
 }
 
-/// DMDc (SPEC §8.5): [A B] = Y1·pinv([Y0; U]) from passive plus actuated pairs. With `nox`
+/// DMDc (docs/method.md §8.5): [A B] = Y1·pinv([Y0; U]) from passive plus actuated pairs. With `nox`
 /// (not in the authors' code) the x row is inserted as in CCK and B's x entry is 0.
 pub fn fit_dmdc(
     obs: &Observables,
@@ -596,7 +596,7 @@ fn check_pairs(obs: &Observables, pairs: &Pairs) -> Result<(), String> {
 }
 
 /// Places the regressed block into the full A; with `nox`, row 1 is x⁺ = x + Δt·ẋ and column 1
-/// is zero below it (SPEC §8.1).
+/// is zero below it (docs/method.md §8.1).
 fn embed(nox: bool, n: usize, x: &DMatrix<f64>, dt: f64) -> DMatrix<f64> {
     if !nox {
         return x.clone();

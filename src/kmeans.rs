@@ -1,4 +1,4 @@
-//! RBF centres by seeded k-means++ (SPEC §6.3): MATLAB `kmeans(data, M)` defaults — k-means++
+//! RBF centres by seeded k-means++ (docs/method.md §6.3): MATLAB `kmeans(data, M)` defaults — k-means++
 //! seeding, squared Euclidean distance, batch (Lloyd) iterations, at most 100, one replicate,
 //! an empty cluster re-seeded with the point farthest from its centroid.
 //!

@@ -1,7 +1,7 @@
 //! # cck-lab core
 //!
 //! Actuator pre-filtering for Control-Coherent Koopman (CCK) LQR (Terrones et al., ICRA 2026),
-//! as the authors implemented it (`shared/reference/SPEC.md`; § numbers below refer to it).
+//! as the authors implemented it (docs/method.md; its section numbers are cited as §).
 //! Platform-free: pure Rust, f64, nalgebra, serde. The same code runs natively and in wasm.
 //!
 //! One stage a module, in the order data flows:

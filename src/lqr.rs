@@ -1,4 +1,4 @@
-//! Discrete-time infinite-horizon LQR (SPEC §7, §9; MATLAB `dlqr`):
+//! Discrete-time infinite-horizon LQR (docs/method.md §7, §9; MATLAB `dlqr`):
 //!
 //! `S = AᵀSA − AᵀSB(R + BᵀSB)⁻¹BᵀSA + Q`, `K = (R + BᵀSB)⁻¹BᵀSA`, `u = −K·ψ`.
 //!
@@ -12,7 +12,7 @@
 use crate::metrics::{eigenvalues, spectral_radius};
 use nalgebra::{Complex, DMatrix};
 
-/// Weights of the paper: Q = diag(100, 100, 100, 100, 0, …, 0), R = 1 (SPEC §7).
+/// Weights of the paper: Q = diag(100, 100, 100, 100, 0, …, 0), R = 1 (docs/method.md §7).
 pub fn paper_q_diag(lifted_dim: usize) -> Vec<f64> {
     (0..lifted_dim)
         .map(|i| if i < 4 { 100.0 } else { 0.0 })

@@ -165,7 +165,7 @@ mod tests {
 
     /// The kernel's bits are part of the results: the §IV.B closed loops on the authors' saved
     /// models are chaotic, and a kernel 1 ulp off in a tenth of its values (a table-driven one,
-    /// nineteenth session) moved the reproduced percentages by 2 points. So a faster kernel
+    /// docs/performance.md, "Tried and dropped") moved the reproduced percentages by 2 points. So a faster kernel
     /// must give these bits, not just stay within an ulp.
     #[test]
     fn exp_keeps_its_bits() {

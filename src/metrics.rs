@@ -1,4 +1,4 @@
-//! The paper's metrics (SPEC §11): LQR cost sums (Figs. 5, 9), the §IV.B thresholds on the
+//! The paper's metrics (docs/method.md §11): LQR cost sums (Figs. 5, 9), the §IV.B thresholds on the
 //! final second, the mean curves of Figs. 4 and 8, and eigenvalues of A and A − BK (Fig. 7).
 
 use crate::closed_loop::{Trajectory, Trial};
@@ -13,10 +13,10 @@ pub const FINAL_WINDOW: usize = 100;
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct TrialMetrics {
     pub finite: bool,
-    /// J = Σ_{k=0}^{N−1} ψ_kᵀ Q ψ_k + R·u_k², with u_{N−1} = 0 (SPEC §11.1, §14.18).
+    /// J = Σ_{k=0}^{N−1} ψ_kᵀ Q ψ_k + R·u_k², with u_{N−1} = 0 (docs/method.md §11.1, §14.19).
     pub lqr_cost: f64,
     /// Mean over the final 100 samples of (x² + θ² + ẋ² + θ̇²)/4 (the mean over the 4 plant
-    /// states, §14.17; the plain sum does not reproduce the paper).
+    /// states, docs/method.md §14.18; the plain sum does not reproduce the paper).
     pub mse_full: f64,
     /// Mean over the final 100 samples of x².
     pub mse_pos: f64,
@@ -24,7 +24,7 @@ pub struct TrialMetrics {
     pub final_sq_norm: f64,
 }
 
-/// ‖q‖² = x² + θ² + ẋ² + θ̇², the paper's "MSE" of Figs. 4/8 (a squared norm, §14.17).
+/// ‖q‖² = x² + θ² + ẋ² + θ̇², the paper's "MSE" of Figs. 4/8 (a squared norm, docs/method.md §14.17).
 #[inline]
 pub fn sq_norm_q(z: &[f64; 5]) -> f64 {
     z[0] * z[0] + z[1] * z[1] + z[2] * z[2] + z[3] * z[3]
@@ -73,7 +73,7 @@ pub fn trial_metrics(t: &Trajectory, q_diag: &[f64], r: f64, obs: &Observables) 
     }
 }
 
-/// The batch summary printed by `cck evaluate` (SPEC §11; non-finite trials fail every threshold).
+/// The batch summary printed by `cck evaluate` (docs/method.md §11; non-finite trials fail every threshold).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct BatchSummary {
     pub trials: usize,

@@ -1,5 +1,5 @@
 //! Model files: the project's own JSON format (serde) and the authors' saved models
-//! (`../shared/reference/models/*.json`, converted from their `.mat` files), loaded as they are.
+//! (`reference/models/*.json`, converted from their `.mat` files), loaded as they are.
 
 use crate::fit::FitMethod;
 use crate::observables::{Kernel, Observables, N_STATE};
@@ -133,7 +133,7 @@ impl Model {
     }
 
     /// Converts one of the authors' models. T = Δt / B(5), so the canonical `tau_2` file (which
-    /// carries the T = 4 A, SPEC §14.5) runs with T = 2 as the paper did. A missing `nox_bool`
+    /// carries the T = 4 A, docs/method.md §14.5) runs with T = 2 as the paper did. A missing `nox_bool`
     /// (one old file) means 1.
     pub fn from_authors(v: &Value) -> Result<Model, ModelError> {
         let num = |k: &str| -> Result<f64, ModelError> {

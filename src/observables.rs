@@ -1,4 +1,4 @@
-//! Radial basis observables and the lifted state ψ(z) (SPEC §6, paper eqs. 18/24).
+//! Radial basis observables and the lifted state ψ(z) (docs/method.md §6, paper eqs. 18/24).
 //!
 //! `ψ(z) = (x, θ, ẋ, θ̇, F, g_1(v), …, g_M(v))`: the raw state first in its natural order
 //! (F is 5th, not first as in the paper), then M RBFs. With `nox` the RBFs see
@@ -18,7 +18,7 @@ pub const LIFT_BLOCK: usize = 64;
 #[serde(rename_all = "kebab-case")]
 pub enum Kernel {
     /// The authors' kernel `g(v) = exp(−‖v − c‖₂ / ε²)`: plain (not squared) distance over ε²,
-    /// an exponential kernel of length scale ε² (SPEC §6.1, §14.1). All saved models use it.
+    /// an exponential kernel of length scale ε² (docs/method.md §6.1, §14.1). All saved models use it.
     #[default]
     Authors,
     /// A true Gaussian `g(v) = exp(−‖v − c‖₂² / ε²)`. Not the paper's; an option.
@@ -42,7 +42,7 @@ pub struct Observables {
     pub kernel: Kernel,
     /// RBF dilation / shape parameter ε (the `eps_*` of the authors' file names).
     pub epsilon: f64,
-    /// `nox_bool`: the RBFs do not see x (models trained without walls, SPEC §6.2).
+    /// `nox_bool`: the RBFs do not see x (models trained without walls, docs/method.md §6.2).
     pub nox: bool,
     /// Centres, row-major, `m × dim` with dim = 4 (nox) or 5.
     centers: Vec<f64>,
@@ -124,7 +124,7 @@ impl Observables {
 
     /// The centred lift g_i(v) − g_i(0), an option beyond the paper: ψ(0) = 0, so u = −K·ψ is 0
     /// at the origin and the closed loop can settle there instead of at the small offset the
-    /// authors' lift leaves (SPEC §10, last paragraph).
+    /// authors' lift leaves (docs/method.md §10, last paragraph).
     pub fn centered(mut self) -> Self {
         self.offset.clear();
         let mut psi = vec![0.0; self.lifted_dim()];

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum CentersFrom {
-    /// The next states X_tp1, as the authors (SPEC §14.14).
+    /// The next states X_tp1, as the authors (docs/method.md §14.14).
     #[default]
     NextStates,
     /// The sampled states X_t (an option).
@@ -40,7 +40,7 @@ pub struct TrainConfig {
     pub seed: u32,
     pub method: FitMethod,
     pub ranges: DataRanges,
-    /// Command range of the DMDc actuated pairs (the committed tors code: ±5 N, SPEC §5.2).
+    /// Command range of the DMDc actuated pairs (the committed tors code: ±5 N, docs/method.md §5.2).
     pub u_range: (f64, f64),
     pub kmeans_max_iter: usize,
     /// Cluster only the first `kmeans_sample` samples (0 = all, as the authors). The pairs are

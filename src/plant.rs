@@ -1,5 +1,5 @@
 //! The true plant: cart-pole with the first-order actuator pre-filter, compliant walls with
-//! contact at the pole tip, and an optional torsional spring-damper (SPEC §1–§3).
+//! contact at the pole tip, and an optional torsional spring-damper (docs/method.md §1–§3).
 //!
 //! State order everywhere: `z = (x, θ, ẋ, θ̇, F)`; θ = 0 is upright and the pole tip sits at
 //! `(x − l·sin θ, l·cos θ)`, so θ > 0 tilts the pole toward −x. The plant input is the filtered
@@ -7,13 +7,13 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Simulation and Koopman-model step Δt (s). The authors hard-code 0.01 everywhere (SPEC §3).
+/// Simulation and Koopman-model step Δt (s). The authors hard-code 0.01 everywhere (docs/method.md §3).
 pub const DT: f64 = 0.01;
 
 /// Plant state `(x, θ, ẋ, θ̇, F)` in (m, rad, m/s, rad/s, N).
 pub type State = [f64; 5];
 
-/// The three scenarios of the paper (SPEC §1, scenario table).
+/// The three scenarios of the paper (docs/method.md §1, scenario table).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Scenario {
@@ -36,7 +36,7 @@ impl Scenario {
         }
     }
 
-    /// Whether models for this scenario leave x out of the RBF input (`nox_bool`, SPEC §6.2):
+    /// Whether models for this scenario leave x out of the RBF input (`nox_bool`, docs/method.md §6.2):
     /// the authors set it exactly when the walls are off.
     pub fn nox(self) -> bool {
         matches!(self, Scenario::Canonical)
@@ -78,7 +78,7 @@ pub struct Params {
     pub k_w: f64,
     /// Pre-filter time constant T (s), the authors' `tau`.
     pub tau: f64,
-    /// Left wall position (m). `x_left == x_right == 0` disables the walls (SPEC §14.9).
+    /// Left wall position (m). `x_left == x_right == 0` disables the walls (docs/method.md §14.9).
     pub x_left: f64,
     /// Right wall position (m).
     pub x_right: f64,
@@ -181,7 +181,7 @@ impl Contact {
     }
 }
 
-/// x-coordinate of the pole tip, where contact is measured (SPEC §2, §14.7).
+/// x-coordinate of the pole tip, where contact is measured (docs/method.md §2, §14.7).
 #[inline]
 pub fn tip_x(p: &Params, z: &State) -> f64 {
     z[0] - p.l * libm::sin(z[1])
@@ -193,7 +193,7 @@ pub fn contact(p: &Params, z: &State) -> Contact {
     contact_with_sin(p, z[0], libm::sin(z[1]))
 }
 
-/// The vector field `f(z, u) = (ẋ, θ̇, ẍ, θ̈, (u − F)/T)` (SPEC §2), with
+/// The vector field `f(z, u) = (ẋ, θ̇, ẍ, θ̈, (u − F)/T)` (docs/method.md §2), with
 /// `H(θ)·(ẍ, θ̈) = (r1, r2)` solved in closed form (H is always invertible).
 #[inline]
 pub fn vector_field(p: &Params, z: &State, u: f64) -> State {
@@ -239,7 +239,7 @@ fn contact_with_sin(p: &Params, x: f64, sin_th: f64) -> Contact {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Integrator {
-    /// Explicit forward Euler, as the authors did everywhere (SPEC §3). Default.
+    /// Explicit forward Euler, as the authors did everywhere (docs/method.md §3). Default.
     #[default]
     Euler,
     /// Classical fourth-order Runge–Kutta with u held over the step, for a more accurate plant.
@@ -257,7 +257,7 @@ impl std::str::FromStr for Integrator {
     }
 }
 
-/// One step of length `dt` with u held (zero-order hold; u_k changes F_{k+1}, SPEC §3).
+/// One step of length `dt` with u held (zero-order hold; u_k changes F_{k+1}, docs/method.md §3).
 #[inline(always)]
 pub fn step(p: &Params, z: &State, u: f64, dt: f64, integrator: Integrator) -> State {
     match integrator {

@@ -1,4 +1,4 @@
-//! MATLAB-compatible random numbers (SPEC §4) and the initial-condition generators of SPEC §10.
+//! MATLAB-compatible random numbers (docs/method.md §4) and the initial-condition generators of docs/method.md §10.
 //!
 //! MATLAB's default generator is the reference MT19937 ("mt19937ar"); `rng(s)` is
 //! `init_genrand(s)` (s = 0 means 5489) and each `rand` is a 53-bit double built from two
@@ -33,7 +33,7 @@ fn to_unit(a: u32, b: u32) -> f64 {
     (a * 67_108_864.0 + b) * (1.0 / 9_007_199_254_740_992.0)
 }
 
-/// Mersenne Twister MT19937 with MATLAB's seeding and `rand` (SPEC §4).
+/// Mersenne Twister MT19937 with MATLAB's seeding and `rand` (docs/method.md §4).
 #[derive(Clone)]
 pub struct MatlabRng {
     mt: [u32; N],
@@ -133,7 +133,7 @@ impl MatlabRng {
     }
 }
 
-/// The initial-condition generators of SPEC §10, by name; r1, r2, … are successive `rand`
+/// The initial-condition generators of docs/method.md §10, by name; r1, r2, … are successive `rand`
 /// draws after `rng(seed)`; a literal 0 component consumes no draw.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]

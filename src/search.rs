@@ -1,4 +1,4 @@
-//! Hyper-parameter search (SPEC §12): a grid over T, M, ε and the training seed, each point
+//! Hyper-parameter search (docs/method.md §12): a grid over T, M, ε and the training seed, each point
 //! trained from scratch and scored with the authors' loss and the paper's metrics.
 //!
 //! The authors' loss: three closed-loop trials (the scenario's IC generator, rng(0), rng(1),
@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 /// The loss of a candidate without a stabilizing gain (and of a NaN mean), as the authors.
 pub const FAILED_LOSS: f64 = 1000.0;
 
-/// Horizon of the scenario's trials in samples: 12 s, or 6 s for the walls scenario (SPEC §10).
+/// Horizon of the scenario's trials in samples: 12 s, or 6 s for the walls scenario (docs/method.md §10).
 pub fn horizon(s: Scenario) -> usize {
     match s {
         Scenario::Walls => 600,
@@ -51,7 +51,7 @@ pub struct Grid {
     pub options: Options,
 }
 
-/// Training options beyond the paper (SPEC-faithful defaults).
+/// Training options beyond the paper (the paper's pipeline by default).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Options {
     pub kernel: crate::observables::Kernel,
@@ -165,7 +165,7 @@ pub struct Row {
     pub scenario: Scenario,
     pub samples: usize,
     pub method: FitMethod,
-    /// The authors' loss (SPEC §12); 1000 when the LQR failed.
+    /// The authors' loss (docs/method.md §12); 1000 when the LQR failed.
     pub loss: f64,
     /// m_x, m_θ, m_ẋ, m_θ̇ of the loss (None when the LQR failed).
     pub mean_abs: Option<[f64; 4]>,

@@ -1,8 +1,9 @@
 //! `cck reproduce`: runs the binary on the authors' models and checks the outputs and the
-//! paper's headline claims (SPEC §11): Fig. 5 strictly increasing over T = 2…9, Fig. 9
-//! J(1) < J(2) < J(4), §IV.B within ±3 points of 27.4 / 69.5 / 100 / 16.5 %.
+//! paper's headline claims (docs/method.md §11): Fig. 5 strictly increasing over T = 2…9,
+//! Fig. 9 J(1) < J(2) < J(4), §IV.B within ±3 points of 27.4 / 69.5 / 100 / 16.5 %; once with
+//! the models built into the binary, run from an empty folder, and once with `--models`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 const FILES: [&str; 16] = [
@@ -29,29 +30,74 @@ fn num(v: &serde_json::Value, what: &str) -> f64 {
         .unwrap_or_else(|| panic!("{what} is not a number: {v}"))
 }
 
-#[test]
-fn reproduce_writes_every_figure_and_meets_the_paper_claims() {
-    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli_reproduce_out");
-    let _ = std::fs::remove_dir_all(&out);
-    let models = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/reference/models");
+/// A fresh, empty folder under the test's temporary directory.
+fn empty_dir(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Runs `cck reproduce --out out [extra…]` in `cwd`; returns stdout (asserting success).
+fn reproduce(cwd: &Path, extra: &[&str]) -> String {
     let run = Command::new(env!("CARGO_BIN_EXE_cck"))
-        .arg("reproduce")
-        .arg("--out")
-        .arg(&out)
-        .arg("--models")
-        .arg(&models)
+        .current_dir(cwd)
+        .args(["reproduce", "--out", "out"])
+        .args(extra)
         .output()
         .expect("run cck");
-    let stdout = String::from_utf8_lossy(&run.stdout);
+    let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
     let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(
-        run.status.success(),
-        "cck reproduce failed\nstdout:\n{stdout}\nstderr:\n{stderr}"
-    );
-    assert!(
-        stdout.contains("Fig. 5"),
-        "stdout lacks the summary:\n{stdout}"
-    );
+    assert!(run.status.success(), "cck reproduce failed\nstdout:\n{stdout}\nstderr:\n{stderr}");
+    stdout
+}
+
+/// The built-in models, from a folder with nothing in it: what an installed `cck` does.
+#[test]
+fn reproduce_from_an_empty_folder_passes_every_check() {
+    let cwd = empty_dir("reproduce_embedded");
+    let stdout = reproduce(&cwd, &[]);
+    // Every headline line, each with its verdict.
+    for line in ["Fig. 5  J(T), T = 2..9 strictly increasing: PASS", "Fig. 9  J(1) < J(2) < J(4): PASS"] {
+        assert!(stdout.contains(line), "missing '{line}' in:\n{stdout}");
+    }
+    assert!(stdout.contains("Fig. 6  matches the authors' 7 saved runs"), "{stdout}");
+    assert!(stdout.contains("): PASS; C stabilises: PASS;"), "Fig. 6 line:\n{stdout}");
+    assert!(stdout.lines().any(|l| l.trim_start().starts_with("§IV.B") && l.ends_with("PASS")), "§IV.B line:\n{stdout}");
+    assert!(!stdout.contains("FAIL"), "a check failed:\n{stdout}");
+    check_outputs(&cwd.join("out"));
+}
+
+/// `--models DIR` reads the same files from a folder: the same summary.
+#[test]
+fn reproduce_with_a_models_folder_gives_the_same_summary() {
+    let cwd = empty_dir("reproduce_models_dir");
+    let models = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("reference/models");
+    reproduce(&cwd, &["--models", models.to_str().unwrap()]);
+    check_outputs(&cwd.join("out"));
+    let embedded = empty_dir("reproduce_models_dir_embedded");
+    reproduce(&embedded, &[]);
+    let summary = |d: &Path| std::fs::read_to_string(d.join("out/summary.json")).unwrap();
+    assert_eq!(summary(&cwd), summary(&embedded));
+}
+
+/// A folder without the models: a message naming the file and the remedy, exit 1, nothing written.
+#[test]
+fn reproduce_with_a_folder_lacking_the_models_says_which() {
+    let cwd = empty_dir("reproduce_missing_models");
+    std::fs::create_dir_all(cwd.join("empty")).unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_cck"))
+        .current_dir(&cwd)
+        .args(["reproduce", "--out", "out", "--models", "empty"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("cartpole__tau_2_obs_3_eps_6.json") && stderr.contains("leave it out"), "{stderr}");
+    assert!(!cwd.join("out").exists(), "output written despite the error");
+}
+
+fn check_outputs(out: &Path) {
 
     for f in FILES {
         let path = out.join(f);

@@ -23,7 +23,7 @@ fn trained(cfg: &TrainConfig) -> Model {
 fn walls_spring_paper_settings_stabilise_the_true_plant() {
     let m = trained(&TrainConfig::paper(Scenario::WallsSpring, 2.0, 9, 1.1, 50_000, 1));
     assert!(!m.nox && m.m() == 9 && m.lifted_dim() == 14);
-    // B is analytic: Δt/T in the filter row only (SPEC §8.3).
+    // B is analytic: Δt/T in the filter row only (docs/method.md §8.3).
     assert_eq!(m.b.iter().filter(|&&b| b != 0.0).count(), 1);
     assert_eq!(m.b[4], DT / 2.0);
     // The regressed filter row is the exact Euler filter (passive data).
@@ -36,7 +36,7 @@ fn walls_spring_paper_settings_stabilise_the_true_plant() {
 fn canonical_paper_settings_stabilise_the_true_plant() {
     let m = trained(&TrainConfig::paper(Scenario::Canonical, 2.0, 3, 6.0, 50_000, 1));
     assert!(m.nox);
-    // x is not lifted: the inserted row x⁺ = x + Δt·ẋ and a zero first column (SPEC §8.1).
+    // x is not lifted: the inserted row x⁺ = x + Δt·ẋ and a zero first column (docs/method.md §8.1).
     assert_eq!(m.a[0][..3], [1.0, 0.0, DT]);
     assert!(m.a.iter().skip(1).all(|row| row[0] == 0.0));
     let s = success(&m, Scenario::Canonical);
@@ -302,7 +302,7 @@ fn a_retrain_that_reuses_data_and_centres_gives_the_fresh_model() {
     let no = Reused { data: false, centers: false };
     let data = Reused { data: true, centers: false };
     let both = Reused { data: true, centers: true };
-    // A slider session: each step and what it may take over from the step before.
+    // A run of slider moves: each step and what it may take over from the step before.
     let steps: Vec<(TrainConfig, Reused)> = vec![
         (base.clone(), no),
         (with(&|c| c.dilation = 0.9), both),

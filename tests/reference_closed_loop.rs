@@ -72,7 +72,7 @@ fn model_d_rng5() {
 
 #[test]
 fn the_first_three_x_samples_do_not_depend_on_the_controller() {
-    // The two-cycle delay (SPEC §3): u_k reaches x only at k + 3.
+    // The two-cycle delay (docs/method.md §3): u_k reaches x only at k + 3.
     let a = common::csv_plain("data/authors_fig6/klqr_nowalls_nospring_rng5.csv");
     let c = common::csv_plain("data/authors_fig6/cck_lqr_rng5.csv");
     for k in 0..3 {

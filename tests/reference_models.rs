@@ -38,7 +38,7 @@ fn every_model_loads_with_its_t_and_nox() {
             assert!(m.nox, "{f}: a missing nox_bool means 1");
         }
     }
-    // The canonical tau_2 file carries the T = 4 A but B(5) = Δt/2: it runs with T = 2 (§14.5).
+    // The canonical tau_2 file carries the T = 4 A but B(5) = Δt/2: it runs with T = 2 (docs/method.md §14.5).
     let (m, _) = load("cartpole__tau_2_obs_3_eps_6.json");
     assert!((m.tau - 2.0).abs() < 1e-12);
     assert!((m.a[4][4] - 0.9975).abs() < 1e-12);

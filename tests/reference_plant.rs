@@ -1,5 +1,5 @@
 //! The true plant against the authors' functions: open-loop trajectories, their vector-field
-//! columns, wall forces and tip position (SPEC §2–§3; tolerances of the reference README).
+//! columns, wall forces and tip position (docs/method.md §2–§3; tolerances of the reference README).
 
 mod common;
 use cck_lab::closed_loop::{open_loop, SimConfig};

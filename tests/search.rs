@@ -1,5 +1,5 @@
 //! `cck search`: the grid, its shards and their merge (a merged search equals the unsharded
-//! one, line for line), and the authors' loss (SPEC §12).
+//! one, line for line), and the authors' loss (docs/method.md §12).
 
 use cck_lab::closed_loop::{closed_loop, Controller, SimConfig};
 use cck_lab::fit::FitMethod;

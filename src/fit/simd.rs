@@ -21,9 +21,7 @@
 //! d_a − Σ_b t_b·g_ab, and row a of R and W is touched by reflection a alone. They round
 //! differently (the tests check the factors against the textbook order to 10⁻¹³ and against
 //! RᵀR = DᵀD), and they read a column twice a panel instead of eight times and write it once
-//! instead of four. Natively on one thread that made `stages/stream_qr_50k` 16.5–17.0 →
-//! 14.6–15.1 ms and `stream_qr_50k_M50` 169–179 → 137–143 ms (AVX2, fifteenth session, with
-//! eight partial sums a dot).
+//! instead of four (docs/performance.md has what that gained).
 
 use super::BLOCK;
 
@@ -195,20 +193,14 @@ unsafe fn apply_panel_n<Q: Quad, const NC: usize, const SWEEP: usize>(r: &mut [f
 /// The shape of [`flush_panel`]'s sweeps: NC columns at a time, the dots of SWEEP of a panel's
 /// reflections a sweep over them (the arithmetic is the same for every shape).
 ///
-/// Natively one column, all four dots a sweep: on one thread two columns (their eight dots in
-/// registers, each reflector quad loaded once for both) made `stages/stream_qr_50k`
-/// 15.4–15.5 → 16.4–17.6 ms and `stream_qr_50k_M50` 136 → 154–168 ms, three 16.2 and
-/// 156–160 ms. (Written for NC columns: the same code for one column with the loops in another
-/// shape ran 10–15 % slower natively.)
+/// Natively one column, all four dots a sweep: two columns at a time (their eight dots in
+/// registers, each reflector quad loaded once for both) ran slower there.
 ///
 /// In wasm two columns, two dots a sweep: with one column and four dots V8 kept two of the
 /// eight sums on the stack (the loop's hottest instruction was the reload of one), as LLVM
 /// loads a step's five quads before its products; two columns and two dots hold eight sums,
 /// four column quads and four reflector quads, and each reflector quad serves both columns.
-/// In Node (the fit alone, builds alternated, eighteenth session) the fit at the paper's
-/// settings took 14.31 against 14.58–14.59 ms, at N = 100 000, M = 50 268.4–269.3 against
-/// 297.4–297.8 ms (and 247.8–251.2 against 258.4–261.9 ms in faster minutes). One column with
-/// two dots a sweep ran as one with four; two columns with one dot or four were slower.
+/// docs/performance.md has the shapes measured against each other.
 #[cfg(not(target_arch = "wasm32"))]
 const SHAPE: (usize, usize) = (1, PANEL);
 #[cfg(target_arch = "wasm32")]

@@ -3,12 +3,9 @@
 
 use std::path::PathBuf;
 
-/// `../shared/reference` beside the repository (override with `CCK_REFERENCE`).
+/// The authors' reference files, `reference/` in the repository (see its README).
 pub fn reference_dir() -> PathBuf {
-    if let Ok(p) = std::env::var("CCK_REFERENCE") {
-        return PathBuf::from(p);
-    }
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/reference")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("reference")
 }
 
 pub fn read(rel: &str) -> String {

@@ -4,7 +4,7 @@
 // with --large also N = 500 000, M = 50 (the DARE finds no stabilizing gain there: the progress
 // callback's stage starts give the stages before it). Ends with the wasm memory size, which is
 // the peak (wasm memory never shrinks). PKG=/path/to/pkg runs another build's core (say, an
-// older commit's web/pkg, for an A/B in the same session).
+// older commit's web/pkg, for an A/B in the same minutes).
 import { readFileSync } from 'node:fs';
 
 const pkg = process.env.PKG ? new URL(`file://${process.env.PKG.replace(/\/?$/, '/')}`) : new URL('../../web/pkg/', import.meta.url);

@@ -19,7 +19,7 @@ try {
   if (process.env.PAUSED === '1') await page.getByRole('button', { name: 'pause' }).click();
   // STOP_AB=1: each drag twice in turn, with the stale job stopped in place at the end of the
   // drag (the page's default where it is cross-origin isolated) and without (it is waited for,
-  // or terminated after WAIT_FOR_JOB_MS, as before the sixteenth session).
+  // or terminated after WAIT_FOR_JOB_MS, as where the page is not cross-origin isolated).
   const STOP_AB = process.env.STOP_AB === '1';
   for (const [key, from, to, finalValue] of process.env.SPLIT_AB === '1' || process.env.FIT_SPLIT_AB === '1' ? [] : [['tau', 1.5, 2.5, 2], ['dilation', 0.9, 1.6, 1.1]]) {
     const byMode = new Map();

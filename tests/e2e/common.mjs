@@ -1,4 +1,4 @@
-// What the browser tests share: Chromium's flags (TOOLCHAIN.md: root, headless, no network
+// What the browser tests share: Chromium's flags (as root, headless, no background network
 // extras; SwiftShader WebGPU for BACKEND=webgpu) and a PNG decoder for pixel checks.
 import { inflateSync } from 'node:zlib';
 

@@ -24,20 +24,15 @@ const PRED_STEPS = 200;
 // spell (no change for DEBOUNCE_MS, no job running or waiting) starts at once instead: a click
 // on a slider's track or an arrow key costs the retrain alone, not the debounce as well.
 const DEBOUNCE_MS = 60;
-// As short as the debounce: a drag then retrains as often as the worker keeps up (at the paper's
-// settings about 16 models a second on two cores; bench-slider.mjs, eighteenth session: 46–49
-// models in a 3 s drag against 13–14 at 250 ms, 26 at 120 ms and 33 at 100 ms, the final
-// value's model no later). The page, drawn in software on the same two cores, drew 36–42
-// canvas frames during the drag against 39–43 at 250 ms (once the address bar was no longer
-// written event by event, URL_SYNC_MS). Before stale jobs stopped in place (sixteenth session)
-// a shorter wait cost a fresh worker whenever a T job ran long.
+// As short as the debounce: a drag then retrains as often as the worker keeps up, with the final
+// value's model no later and the page's own frames no fewer (bench-slider.mjs;
+// docs/performance.md).
 const MAX_WAIT_MS = 60;
 const WAIT_FOR_JOB_MS = 150;
 // The settings reach the address bar this long after a change (a drag writes them a few times a
 // second; the last change's are always written, and a page left meanwhile writes them at once).
 // Event by event, a 3 s drag would call history.replaceState 180 times, near Chromium's limit
-// of 200 in 10 s, and each call is work in the browser process beside the retrain: a T change
-// by slider (paused page, no GPU) took the worker 47–65 ms against 41–57 ms without the write.
+// of 200 in 10 s, and each call is work in the browser process beside the retrain.
 const URL_SYNC_MS = 250;
 // The progress line tells of a wait (queued, the stage running) only once it has lasted this
 // long: a retrain at the paper's settings takes about 40 ms, its four stage lines would only
@@ -210,7 +205,7 @@ export class LabApp {
         this.inputs[key] = { input };
         return el('label', { class: 'cck-field' }, el('span', { text: label }), input);
       };
-      // Faster centres at large N (the issue's documented subsample); 0 = all, as the authors.
+      // Faster centres at large N (a subsample of the data); 0 = all, as the authors.
       const kmeansIn = numIn('kmeans', 'k-means on the first … samples (0 = all)');
       kmeansIn.title = 'cluster the centres on only the first samples: much faster at large N, but not the authors\' pipeline (they cluster all); 0 = all samples';
       this.speedIn = el('input', { type: 'range', min: LIMITS.speed.min, max: LIMITS.speed.max, step: LIMITS.speed.step, value: this.cfg.speed, 'aria-label': 'simulation speed' });

@@ -1,5 +1,5 @@
 // The search panel (full mode only): a grid over (M, ε) at the lab's current T, scenario and fit,
-// every cell trained and scored as one `cck search` grid point (the authors' loss, SPEC §12, and
+// every cell trained and scored as one `cck search` grid point (the authors' loss, docs/method.md §12, and
 // the paper's metrics) in a pool of Web Workers, drawn as two heatmaps (loss, success rate) as
 // the cells arrive. Clicking a cell loads its model into the live simulation.
 //
@@ -142,7 +142,7 @@ export class SearchPanel {
       field('success means', this.successSel));
     const maps = el('div', { class: 'cck-search-maps' }, this.canvasLoss, this.canvasSuccess);
     this.body = el('div', { class: 'cck-search-body' },
-      el('p', { class: 'cck-search-intro', text: `Every cell trains the whole pipeline at (M, ε) for the lab's current T, scenario and fit, then scores it as the command-line search (cck search) does: the authors' loss (three closed-loop trials, SPEC §12; lower is better) and the success rate over the evaluation trials. The paper's protocol evaluates 1000 trials; the page defaults to ${SEARCH_DEFAULTS.trials} for speed (a rate is then good to about ±5 %). The cells run in ${poolSize()} Web Workers.` }),
+      el('p', { class: 'cck-search-intro', text: `Every cell trains the whole pipeline at (M, ε) for the lab's current T, scenario and fit, then scores it as the command-line search (cck search) does: the authors' loss (three closed-loop trials, weighted mean |x|, |θ|, |ẋ|, |θ̇|; lower is better) and the success rate over the evaluation trials. The paper's protocol evaluates 1000 trials; the page defaults to ${SEARCH_DEFAULTS.trials} for speed (a rate is then good to about ±5 %). The cells run in ${poolSize()} Web Workers.` }),
       form,
       el('div', { class: 'cck-row' }, this.startBtn, this.stopBtn, this.forLine),
       this.errors, this.statusEl, maps, this.detail);
@@ -457,7 +457,7 @@ export class SearchPanel {
     if (hi - lo < 1e-6) { lo -= 0.5; hi += 0.5; }
     const key = this.successSel.value;
     // Loss: lower is better, so the bright end of the map is the smallest loss.
-    this.heatmap(this.canvasLoss, `loss (SPEC §12, log scale; lower is better)${g ? '' : ' — start a search'}`,
+    this.heatmap(this.canvasLoss, `the authors' loss (log scale; lower is better)${g ? '' : ' — start a search'}`,
       (c) => (Number.isFinite(c.row.loss) ? 1 - (Math.log10(c.row.loss) - lo) / (hi - lo) : 0),
       (c) => fmt(c.row.loss, c.row.loss >= 100 ? 3 : 2),
       { top: 10 ** lo, bottom: 10 ** hi, log: true, clipped });

@@ -147,12 +147,9 @@ function helperWanted(req) {
   return req.split === true || cores >= 3 || (cores >= 2 && largeFit(req.config));
 }
 
-// Samples × (lifted dimension)² from which a fit splits on two cores as well. Measured on two
-// cores, the page playing (two bench-stages runs, eighth session): N = 500 000 with M = 50 took
-// 5.05–5.09 s split against 5.63–6.50 s (1.61–1.88 against 2.40–2.64 s with the k-means
-// subsample; in the eleventh, with the fit parts sent as numbers, 1.08 against 2.08 s),
-// N = 300 000 with M = 40 fitted in 0.58 against 0.98 s,
-// while N ≤ 200 000 with M ≤ 25 (at most 1.8·10⁸) gained nothing.
+// Samples × (lifted dimension)² from which a fit splits on two cores as well: the fits this large
+// gained from the split in bench-stages.mjs, while N ≤ 200 000 with M ≤ 25 (at most 1.8·10⁸)
+// gained nothing (docs/performance.md).
 const LARGE_FIT = 4e8;
 function largeFit(config) {
   const n = Number(config?.samples), m = Number(config?.observables);
@@ -164,11 +161,10 @@ function largeFit(config) {
 // COOP/COEP headers; an embedding page without them gets the one-worker k-means).
 // "kmeans_split": true or false in a train request forces it either way.
 // Unasked, it splits on four or more cores only: the two workers meet over a hundred times a
-// k-means, so a third busy thread on their cores delays every meeting. On this project's
-// two-core machine (no GPU) a worker beside an idle page gained (bench-split.mjs: 34–38 ms
-// against 53 ms), but the page's own T change did not (bench-slider.mjs SPLIT_AB=1: 79–92 ms
-// split against 77–81 ms): the browser's software rasteriser repaints the page's text on the
-// same two cores meanwhile (docs/performance-history.md, tenth session).
+// k-means, so a third busy thread on their cores delays every meeting. On two cores without a
+// GPU a worker beside an idle page gains (bench-split.mjs), but the page's own T change does
+// not (bench-slider.mjs SPLIT_AB=1): the browser's software rasteriser repaints the page's
+// text on the same two cores meanwhile (docs/performance.md).
 const KMEANS_SPLIT_CORES = 4;
 function kmeansSplitWanted(req) {
   if (req.split === false || req.kmeans_split === false || helperFails >= 3 || typeof Worker === 'undefined') return false;

@@ -4,7 +4,7 @@
 //! the same baseline.
 
 use crate::web::target_dir;
-use crate::{root, run, run_env};
+use crate::{root, run};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -35,13 +35,17 @@ fn python() -> Result<PathBuf, String> {
         return Ok(py);
     }
     let dir = venv.to_str().ok_or("the target directory's path is not UTF-8")?;
+    crate::setup::version_of("python3").ok_or("the baseline needs Python 3 (python3) with its venv module: install it, then run the task again")?;
     if run("python3", &["-m", "venv", dir]).is_err() {
         // Debian splits venv off python3.
-        run("apt-get", &["update"])?;
-        run_env("apt-get", &["install", "-y", "python3-venv"], &[("DEBIAN_FRONTEND", "noninteractive")])?;
+        crate::setup::apt_install("Python's venv module", &["python3-venv"], "Python 3 with its venv module")?;
         run("python3", &["-m", "venv", dir])?;
     }
     let pip = venv.join("bin").join("pip");
+    crate::setup::announce(
+        "the baseline's Python packages",
+        &format!("pip install {} into {}", PACKAGES.join(" "), venv.display()),
+    );
     let mut args = vec!["install", "--quiet"];
     args.extend(PACKAGES);
     run(pip.to_str().unwrap(), &args)?;
@@ -89,7 +93,7 @@ fn median(v: &[f64]) -> f64 {
     if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
 }
 
-/// The whole retrain, cck-lab and the baseline in turn, ROUNDS times: this machine's speed
+/// The whole retrain, cck-lab and the baseline in turn, ROUNDS times: the host's speed
 /// drifts by up to 1.6× within minutes, so a ratio of two figures measured minutes apart (the
 /// stage table) moves with it. Each round's ratio compares figures taken within seconds of
 /// each other; the median of the rounds' ratios is the figure to report.

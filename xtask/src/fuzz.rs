@@ -12,10 +12,7 @@ pub const TARGETS: [&str; 2] = ["model_json", "pairs_csv"];
 
 fn cargo_fuzz() -> Result<(), String> {
     let ok = crate::setup::version_of("cargo-fuzz").is_some_and(|v| v.contains(CARGO_FUZZ));
-    if ok {
-        return Ok(());
-    }
-    run("cargo", &["install", "cargo-fuzz", "--version", CARGO_FUZZ])
+    crate::setup::cargo_install("cargo-fuzz", CARGO_FUZZ, ok)
 }
 
 /// Runs every fuzz target for `seconds` each; Err (with the crashing input's path in the
@@ -23,7 +20,7 @@ fn cargo_fuzz() -> Result<(), String> {
 pub fn fuzz(seconds: u32) -> Result<(), String> {
     cargo_fuzz()?;
     // libFuzzer's instrumentation flags are unstable rustc options: RUSTC_BOOTSTRAP lets the
-    // stable toolchain accept them (no nightly on these machines). No sanitizer: the core is
+    // stable toolchain accept them (no nightly toolchain needed). No sanitizer: the core is
     // safe Rust, and ASan would double the build time of a CI step that starts from nothing.
     let env = [("RUSTC_BOOTSTRAP", "1")];
     let fuzz_dir = root().join("fuzz");

@@ -1,26 +1,15 @@
-//! The browser layer's build and tests: tools a fresh machine lacks (Chromium + chromedriver from
-//! apt, wasm-bindgen-cli pinned to the crate's wasm-bindgen, npm packages for wasm-opt and
-//! playwright-core), the wasm build into web/pkg, the wasm-bindgen tests in headless Chromium
-//! and the end-to-end test.
+//! The browser layer's build and tests: the tools they need (Chromium and ChromeDriver,
+//! wasm-bindgen-cli pinned to the crate's wasm-bindgen, npm packages for wasm-opt and
+//! playwright-core; see `setup`), the wasm build into web/pkg, the wasm-bindgen tests in
+//! headless Chromium and the end-to-end tests.
 
+use crate::setup::Browser;
 use crate::{root, run, run_env};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// Must equal the `wasm-bindgen = "=…"` pin in Cargo.toml.
 pub const WASM_BINDGEN: &str = "0.2.130";
-const CHROMIUM: &str = "/usr/bin/chromium";
-const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
-
-/// The authors' models the page offers as presets (copied from ../shared/reference/models).
-pub const PRESETS: [&str; 6] = [
-    "cartpole_tors_walls__tau_2_obs_3_eps_6_NOWALLS_NOSPRING.json",
-    "cartpole_tors_walls__tau_2_obs_9_eps_1.1_0_wall_0_2_0.05.json",
-    "cartpole_tors_walls__tau_2.0_obs_9_eps_1.1_-0.2_wall_0.2_2_0.05.json",
-    "cartpole_tors_walls__DMDc_tau_2_obs_9_eps_1.1_-0.2_wall_0.2_2_0.05.json",
-    "cartpole_walls__0theta_best_tau_2_obs_25_eps_2.1_-0.2_wall_0.2.json",
-    "cartpole_walls__tau_2_obs_3_eps_6.json",
-];
 
 fn e2e_dir() -> PathBuf {
     root().join("tests").join("e2e")
@@ -30,27 +19,12 @@ fn node_bin(name: &str) -> PathBuf {
     e2e_dir().join("node_modules").join(".bin").join(name)
 }
 
-pub fn chromium() -> Result<(), String> {
-    if Path::new(CHROMIUM).exists() && Path::new(CHROMEDRIVER).exists() {
-        return Ok(());
-    }
-    run("apt-get", &["update"])?;
-    run_env(
-        "apt-get",
-        &["install", "-y", "chromium", "chromium-driver"],
-        &[("DEBIAN_FRONTEND", "noninteractive")],
-    )
-}
-
+/// wasm-bindgen-cli at the version Cargo.toml pins (its test runner comes with it).
 pub fn wasm_bindgen_cli() -> Result<(), String> {
-    let ok = crate::setup::version_of("wasm-bindgen")
-        .is_some_and(|v| v.trim().ends_with(WASM_BINDGEN))
+    let ok = crate::setup::version_of("wasm-bindgen").is_some_and(|v| v.trim().ends_with(WASM_BINDGEN))
         && crate::setup::version_of("wasm-bindgen-test-runner").is_some();
-    if ok {
-        return Ok(());
-    }
-    // Not --locked: the registry here lacks the locked webpki-roots (TOOLCHAIN.md §1).
-    run("cargo", &["install", "wasm-bindgen-cli", "--version", WASM_BINDGEN])
+    // Not --locked: its lock file names a webpki-roots release that crates.io mirrors may lack.
+    crate::setup::cargo_install("wasm-bindgen-cli", WASM_BINDGEN, ok)
 }
 
 /// `npm ci` in tests/e2e (playwright-core, binaryen for wasm-opt) unless already installed.
@@ -58,6 +32,11 @@ pub fn npm() -> Result<(), String> {
     if node_bin("wasm-opt").exists() && e2e_dir().join("node_modules/playwright-core").exists() {
         return Ok(());
     }
+    crate::setup::node()?;
+    crate::setup::announce(
+        "the browser tests' npm packages (playwright-core, binaryen for wasm-opt)",
+        "npm ci --prefix tests/e2e (versions from tests/e2e/package-lock.json)",
+    );
     let dir = e2e_dir();
     let dir = dir.to_str().ok_or("path is not UTF-8")?;
     run("npm", &["ci", "--prefix", dir, "--no-audit", "--no-fund"])
@@ -133,107 +112,113 @@ pub fn build() -> Result<(), String> {
     Ok(())
 }
 
+/// Copies the authors' models (`reference/models/*.json`) into web/models, where the page
+/// loads its presets from.
 fn copy_presets() -> Result<(), String> {
-    let src = root().join("../shared/reference/models");
+    let src = root().join("reference/models");
     let dst = root().join("web/models");
     std::fs::create_dir_all(&dst).map_err(|e| format!("mkdir web/models: {e}"))?;
-    for f in PRESETS {
-        let s = src.join(f);
-        if s.exists() {
-            // The reference files are read-only; a copy keeps that, so replace rather than overwrite.
-            let _ = std::fs::remove_file(dst.join(f));
-            std::fs::copy(&s, dst.join(f)).map_err(|e| format!("copy {f}: {e}"))?;
-        } else if !dst.join(f).exists() {
-            eprintln!("xtask: warning: preset {} is missing; the page will say so", s.display());
+    let entries = std::fs::read_dir(&src).map_err(|e| format!("cannot read {}: {e}", src.display()))?;
+    let mut copied = 0;
+    for entry in entries {
+        let path = entry.map_err(|e| e.to_string())?.path();
+        if path.extension().is_some_and(|e| e == "json") {
+            let name = path.file_name().unwrap();
+            // Replace rather than overwrite: a read-only copy stays replaceable.
+            let _ = std::fs::remove_file(dst.join(name));
+            std::fs::copy(&path, dst.join(name)).map_err(|e| format!("copy {}: {e}", path.display()))?;
+            copied += 1;
         }
+    }
+    if copied == 0 {
+        return Err(format!("no model files in {}: the page's presets need them", src.display()));
     }
     Ok(())
 }
 
+/// webdriver.json (the repository's, for `wasm-pack test`) with the browser's binary, in the
+/// target directory.
+fn webdriver_json(b: &Browser) -> Result<PathBuf, String> {
+    let text = std::fs::read_to_string(root().join("webdriver.json")).map_err(|e| format!("webdriver.json: {e}"))?;
+    let chromium = b.chromium.to_str().ok_or("the Chromium path is not UTF-8")?;
+    let text = text.replace("\"/usr/bin/chromium\"", &format!("{chromium:?}"));
+    let path = target_dir().join("xtask-webdriver.json");
+    std::fs::create_dir_all(target_dir()).map_err(|e| e.to_string())?;
+    std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(path)
+}
+
 /// The wasm-bindgen tests (src/web/tests.rs, lib tests) in headless Chromium with the WebGPU flags.
-pub fn wasm_tests() -> Result<(), String> {
-    let webdriver = root().join("webdriver.json");
+pub fn wasm_tests(b: &Browser) -> Result<(), String> {
+    let webdriver = webdriver_json(b)?;
     run_env(
         "cargo",
         &["test", "--profile", "wasm-test", "--target", "wasm32-unknown-unknown", "--lib"],
         &[
             ("CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER", "wasm-bindgen-test-runner"),
-            ("CHROMEDRIVER", CHROMEDRIVER),
+            ("CHROMEDRIVER", b.chromedriver.to_str().ok_or("the ChromeDriver path is not UTF-8")?),
             ("WASM_BINDGEN_TEST_WEBDRIVER_JSON", webdriver.to_str().unwrap()),
             ("WASM_BINDGEN_TEST_TIMEOUT", "600"),
         ],
     )
 }
 
-/// The end-to-end test: serves web/ on a free port and drives real headless Chromium with
-/// playwright-core, once with WebGPU and once with WebGL2.
-pub fn e2e() -> Result<(), String> {
+/// Serves web/ on a free port; returns its URL and the artifacts folder for screenshots.
+fn serve_web() -> Result<(String, PathBuf), String> {
     let port = crate::serve::spawn_background(root().join("web"))?;
-    let url = format!("http://127.0.0.1:{port}/");
     let artifacts = root().join("tests/artifacts");
     std::fs::create_dir_all(&artifacts).map_err(|e| e.to_string())?;
+    Ok((format!("http://127.0.0.1:{port}/"), artifacts))
+}
+
+/// The end-to-end test: serves web/ on a free port and drives real headless Chromium with
+/// playwright-core, once with WebGPU and once with WebGL2; then the focused browser tests, once
+/// each (WebGPU): the page under stress and the search panel.
+pub fn e2e(b: &Browser) -> Result<(), String> {
+    let (url, artifacts) = serve_web()?;
     for backend in ["webgpu", "webgl2"] {
-        let status = Command::new("node")
-            .arg(e2e_dir().join("e2e.mjs"))
-            .env("BASE_URL", &url)
-            .env("BACKEND", backend)
-            .env("CHROMIUM", CHROMIUM)
-            .env("ARTIFACTS", &artifacts)
-            .current_dir(root())
-            .status()
-            .map_err(|e| format!("cannot start node: {e}"))?;
-        if !status.success() {
-            return Err(format!("the end-to-end test ({backend}) failed ({status})"));
-        }
+        node_script(b, "e2e.mjs", &url, &artifacts, backend)?;
     }
-    // The focused browser tests, once each (WebGPU): the page under stress and the search panel.
     for script in ["reliability.mjs", "search.mjs"] {
-        node_script(script, &url, &artifacts, "webgpu")?;
+        node_script(b, script, &url, &artifacts, "webgpu")?;
     }
     Ok(())
 }
 
 /// The long browser checks (`cargo xtask test --long`): the soak test.
 pub fn soak() -> Result<(), String> {
+    let b = crate::setup::browser()?;
     build()?;
-    let port = crate::serve::spawn_background(root().join("web"))?;
-    let url = format!("http://127.0.0.1:{port}/");
-    let artifacts = root().join("tests/artifacts");
-    std::fs::create_dir_all(&artifacts).map_err(|e| e.to_string())?;
-    node_script("soak.mjs", &url, &artifacts, "webgpu")
+    let (url, artifacts) = serve_web()?;
+    node_script(&b, "soak.mjs", &url, &artifacts, "webgpu")
 }
 
 /// The browser benchmarks (`cargo xtask bench-web`, not part of the tests): the worker's stage
-/// times (`bench-stages.mjs`), what the idle page costs the machine (`bench-idle.mjs`) and how
-/// the model follows a dragged slider (`bench-slider.mjs`), the k-means split with the
-/// helper worker against one worker (`bench-split.mjs`) and how soon a first visit has its
-/// first model (`bench-load.mjs`), against the page served on a free port. `node tests/e2e/bench-node.mjs` times the wasm core alone.
+/// times (`bench-stages.mjs`), what the idle page costs (`bench-idle.mjs`), how the model follows
+/// a dragged slider (`bench-slider.mjs`), the k-means split with the helper worker against one
+/// worker (`bench-split.mjs`) and how soon a first visit has its first model (`bench-load.mjs`),
+/// against the page served on a free port. `node tests/e2e/bench-node.mjs` times the wasm core
+/// alone.
 pub fn bench() -> Result<(), String> {
-    chromium()?;
+    let b = crate::setup::browser()?;
     build()?;
-    let port = crate::serve::spawn_background(root().join("web"))?;
-    let url = format!("http://127.0.0.1:{port}/");
-    let artifacts = root().join("tests/artifacts");
-    std::fs::create_dir_all(&artifacts).map_err(|e| e.to_string())?;
+    let (url, artifacts) = serve_web()?;
     for script in ["bench-stages.mjs", "bench-idle.mjs", "bench-slider.mjs", "bench-split.mjs", "bench-load.mjs"] {
-        node_script(script, &url, &artifacts, "webgpu")?;
+        node_script(&b, script, &url, &artifacts, "webgpu")?;
     }
     Ok(())
 }
 
-/// Runs tests/e2e/SCRIPT with node against the served page, if the script exists.
-fn node_script(script: &str, url: &str, artifacts: &Path, backend: &str) -> Result<(), String> {
+/// Runs tests/e2e/SCRIPT with node against the served page.
+fn node_script(b: &Browser, script: &str, url: &str, artifacts: &Path, backend: &str) -> Result<(), String> {
     let path = e2e_dir().join(script);
-    if !path.exists() {
-        return Ok(());
-    }
     let run = || {
         eprintln!("xtask: $ node tests/e2e/{script} ({backend})");
         Command::new("node")
             .arg(&path)
             .env("BASE_URL", url)
             .env("BACKEND", backend)
-            .env("CHROMIUM", CHROMIUM)
+            .env("CHROMIUM", &b.chromium)
             .env("ARTIFACTS", artifacts)
             .current_dir(root())
             .status()
@@ -249,7 +234,7 @@ fn node_script(script: &str, url: &str, artifacts: &Path, backend: &str) -> Resu
     if status.success() {
         Ok(())
     } else {
-        Err(format!("tests/e2e/{script} failed ({status})"))
+        Err(format!("tests/e2e/{script} ({backend}) failed ({status})"))
     }
 }
 
@@ -258,8 +243,8 @@ const STALL_EXIT: i32 = 75;
 
 /// Every browser-side step of `cargo xtask test`.
 pub fn test() -> Result<(), String> {
-    chromium()?;
+    let b = crate::setup::browser()?;
     build()?;
-    wasm_tests()?;
-    e2e()
+    wasm_tests(&b)?;
+    e2e(&b)
 }

@@ -3,6 +3,7 @@
 //! a bad flag exits with status 2 and a message that names it and what is allowed.
 
 mod plot;
+mod reference;
 mod reproduce;
 
 use cck_lab::closed_loop::{closed_loop, open_loop, run_batch_with_progress, Controller, SimConfig, Trajectory};
@@ -311,9 +312,9 @@ struct ReproduceArgs {
     /// Output folder (created): figures as SVG + CSV, the §IV.B table, summary.md.
     #[arg(long)]
     out: PathBuf,
-    /// Folder of the authors' models.
-    #[arg(long, default_value = "../shared/reference/models")]
-    models: PathBuf,
+    /// Folder of the authors' model files (JSON) to use instead of the copies built into cck.
+    #[arg(long, value_name = "DIR")]
+    models: Option<PathBuf>,
 }
 
 fn parse_scenario(s: &str) -> Result<Scenario, String> {
@@ -754,7 +755,7 @@ fn main() -> ExitCode {
         Command::Evaluate(a) => evaluate(a),
         Command::Fit(a) => fit(a),
         Command::Train(a) => train_cmd(a),
-        Command::Reproduce(a) => reproduce::run(&a.out, &a.models),
+        Command::Reproduce(a) => reproduce::run(&a.out, a.models.map_or(reference::Models::Embedded, reference::Models::Dir)),
         Command::Search(a) => search(a),
     };
     match r {

@@ -1,5 +1,5 @@
 //! `cck reproduce --out DIR [--models DIR]`: regenerates the paper's Figs. 4–9 and the §IV.B
-//! table from the authors' saved models (SPEC §10, §11, §13), as SVG + CSV, and writes
+//! table from the authors' saved models (docs/method.md §10, §11, §13), as SVG + CSV, and writes
 //! `summary.md` / `summary.json` with each claim of the paper next to what was computed.
 
 use crate::plot::{color, Figure, Kind, Legend, Marker, Panel, Series};
@@ -12,16 +12,17 @@ use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Complex;
 use serde_json::{json, Value};
 use std::fmt::Write as _;
+use crate::reference::Models;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Figs. 4–5: the canonical models, T = 2…9 (SPEC §11.1).
+/// Figs. 4–5: the canonical models, T = 2…9 (docs/method.md §11.1).
 const FIG4_TAUS: [u32; 8] = [2, 3, 4, 5, 6, 7, 8, 9];
 fn fig4_model(t: u32) -> String {
     format!("cartpole__tau_{t}_obs_3_eps_6.json")
 }
 
-/// Figs. 7–9: the tors models with M = 9, ε = 1.1 that stabilise, T = 1, 2, 4 (SPEC §11.3).
+/// Figs. 7–9: the tors models with M = 9, ε = 1.1 that stabilise, T = 1, 2, 4 (docs/method.md §11.3).
 const TORS: [(f64, &str); 3] = [
     (
         1.0,
@@ -37,7 +38,7 @@ const TORS: [(f64, &str); 3] = [
     ),
 ];
 
-/// Fig. 6: Models A–D (SPEC §11.3), each with the authors' saved trajectories (seed, file).
+/// Fig. 6: Models A–D (docs/method.md §11.3), each with the authors' saved trajectories (seed, file).
 struct Fig6Model {
     name: &'static str,
     what: &'static str,
@@ -75,22 +76,22 @@ const FIG6: [Fig6Model; 4] = [
 ];
 const FIG6_SEEDS: [u32; 2] = [0, 5];
 
-/// §IV.B controllers (SPEC §11.2).
+/// §IV.B controllers (docs/method.md §11.2).
 const IVB_AWARE: &str = "cartpole_walls__0theta_best_tau_2_obs_25_eps_2.1_-0.2_wall_0.2.json";
 const IVB_UNAWARE: &str = "cartpole_walls__tau_2_obs_3_eps_6.json";
 /// The paper's §IV.B percentages: aware < 1, < 10, position < 0.1; unaware all three.
 const IVB_PAPER: [f64; 4] = [27.4, 69.5, 100.0, 16.5];
-/// Tolerance in percentage points (the wall-aware loop is chaotic, SPEC §11.2).
+/// Tolerance in percentage points (the wall-aware loop is chaotic, docs/method.md §11.2).
 const IVB_TOL: f64 = 3.0;
 
-/// Batch sizes and horizons (SPEC §10–§11).
+/// Batch sizes and horizons (docs/method.md §10–§11).
 const TRIALS: u32 = 100;
 const IVB_TRIALS: u32 = 1000;
 const STEPS_12S: usize = 1200;
 const STEPS_6S: usize = 600;
 
 /// A Fig.-6 run counts as stabilised when it stays finite and ends with ‖q‖² below this (the
-/// loops settle at a small offset, SPEC §10, not exactly at 0).
+/// loops settle at a small offset, docs/method.md §10, not exactly at 0).
 const SETTLED_SQ_NORM: f64 = 1e-2;
 /// Agreement with the authors' saved Fig.-6 trajectories (README: an exact re-implementation
 /// reproduces them to 1e-11; the CSVs carry 15 significant digits).
@@ -135,7 +136,7 @@ fn jnum(v: f64) -> Value {
 }
 
 struct Ctx {
-    models: PathBuf,
+    models: Models,
     out: PathBuf,
     pb: ProgressBar,
     written: Vec<String>,
@@ -143,14 +144,8 @@ struct Ctx {
 
 impl Ctx {
     fn load(&self, file: &str) -> Result<Model, String> {
-        let path = self.models.join(file);
-        let text = std::fs::read_to_string(&path).map_err(|e| {
-            format!(
-                "cannot read model '{}': {e} (use --models DIR for the folder of the authors' models)",
-                path.display()
-            )
-        })?;
-        Model::from_json(&text).map_err(|e| format!("model '{}': {e}", path.display()))
+        let text = self.models.read(file)?;
+        Model::from_json(&text).map_err(|e| format!("model '{file}' ({}): {e}", self.models.describe()))
     }
 
     #[allow(clippy::too_many_arguments)] // one experiment's full description
@@ -370,9 +365,9 @@ struct Fig6Run {
     vs_authors: Option<f64>,
 }
 
-/// Reads one of the authors' Fig.-6 CSVs (5 rows × N columns, no header).
-fn read_authors_fig6(path: &Path) -> Option<Vec<Vec<f64>>> {
-    let text = std::fs::read_to_string(path).ok()?;
+/// Parses one of the authors' Fig.-6 CSVs (5 rows × N columns, no header).
+fn read_authors_fig6(name: &str) -> Option<Vec<Vec<f64>>> {
+    let text = crate::reference::fig6_run(name)?;
     let rows: Option<Vec<Vec<f64>>> = text
         .lines()
         .filter(|l| !l.trim().is_empty())
@@ -446,7 +441,7 @@ fn cpoints(v: &[Complex<f64>]) -> Vec<(f64, f64)> {
     v.iter().map(|c| (c.re, c.im)).collect()
 }
 
-pub fn run(out: &Path, models: &Path) -> Result<(), String> {
+pub fn run(out: &Path, models: Models) -> Result<(), String> {
     let start = Instant::now();
     let total = (FIG4_TAUS.len() as u32 * TRIALS
         + TORS.len() as u32 * TRIALS
@@ -459,7 +454,7 @@ pub fn run(out: &Path, models: &Path) -> Result<(), String> {
             .progress_chars("=> "),
     );
     let mut ctx = Ctx {
-        models: models.to_path_buf(),
+        models,
         out: out.to_path_buf(),
         pb,
         written: Vec::new(),
@@ -534,7 +529,6 @@ pub fn run(out: &Path, models: &Path) -> Result<(), String> {
     // ---- Fig. 6: walls + spring, Models A–D, seeds 0 and 5 ----
     ctx.pb.set_message("Fig. 6 (walls + spring)");
     let s3 = Params::scenario(Scenario::WallsSpring, 2.0);
-    let authors_dir = models.join("../data/authors_fig6");
     let mut fig6: Vec<Fig6Run> = Vec::new();
     for (mi, m) in fig6_models.iter().enumerate() {
         let seeds = FIG6_SEEDS;
@@ -562,7 +556,7 @@ pub fn run(out: &Path, models: &Path) -> Result<(), String> {
                 .authors
                 .iter()
                 .find(|(s, _)| *s == t.seed)
-                .and_then(|(_, f)| read_authors_fig6(&authors_dir.join(f)))
+                .and_then(|(_, f)| read_authors_fig6(f))
                 .map(|rows| max_dev(&traj, &rows));
             fig6.push(Fig6Run {
                 model: mi,
@@ -810,10 +804,10 @@ pub fn run(out: &Path, models: &Path) -> Result<(), String> {
         costs(&fig5_costs)
     );
     println!(
-        "  Fig. 6  matches the authors' {fig6_compared} saved runs (max |Δ| {fig6_max_dev:.1e}): {}; C stabilises: {}; D (DMDc) stabilises: {} (informational)",
+        "  Fig. 6  matches the authors' {fig6_compared} saved runs (max |Δ| {fig6_max_dev:.1e}): {}; C stabilises: {}; D (DMDc) {} (informational)",
         check(fig6_match),
         check(fig6_c_ok),
-        check(fig6_cd_ok)
+        if fig6_cd_ok { "stabilises too" } else { "keeps bouncing between the walls, as in the authors' saved run" }
     );
     println!(
         "  Fig. 9  J(1) < J(2) < J(4): {}  [{}]",
@@ -1093,7 +1087,7 @@ fn ivb_outputs(
     ];
     ivb_comparison(&mut md, &got, ok);
     md.push_str(
-        "\nThe wall-aware closed loop is chaotic (SPEC §11.2): 1e-15 perturbations of the ICs move its \
+        "\nThe wall-aware closed loop is chaotic (docs/method.md §11.2): 1e-15 perturbations of the ICs move its \
          percentages by a few points, so 27.4 % and 69.5 % count as reproduced within ±3 points; the 100 % \
          and the unaware 16.5 % are robust.\n",
     );
@@ -1128,7 +1122,7 @@ fn summary_md(s: SummaryInput<'_>) -> String {
     md.push_str(
         "All runs use the authors' saved models and gains (`K_stored`), the true nonlinear plant with forward \
          Euler at Δt = 0.01 s, the plant's T equal to the model's T (T = Δt/B₅; the canonical `tau_2` file runs \
-         with T = 2 as in the paper) and MATLAB-compatible initial conditions by seed (SPEC §10–§11).\n\n",
+         with T = 2 as in the paper) and MATLAB-compatible initial conditions by seed (docs/method.md §10–§11).\n\n",
     );
     let all = [
         s.fig5_ok,
@@ -1270,7 +1264,7 @@ fn summary_md(s: SummaryInput<'_>) -> String {
         )
         .unwrap();
     }
-    md.push_str("\n## Fig. 5 — total LQR cost vs T (canonical)\n\n![Fig. 5](fig5.svg)\n\n[fig5.svg](fig5.svg) · [fig5.csv](fig5.csv). J = Σ over the trials of Σₖ (100‖qₖ‖² + uₖ²), the last u = 0 (SPEC §11.1).\n\n");
+    md.push_str("\n## Fig. 5 — total LQR cost vs T (canonical)\n\n![Fig. 5](fig5.svg)\n\n[fig5.svg](fig5.svg) · [fig5.csv](fig5.csv). J = Σ over the trials of Σₖ (100‖qₖ‖² + uₖ²), the last u = 0 (docs/method.md §11.1).\n\n");
     md.push_str("| T (s) | J | finite |\n|---:|---:|---:|\n");
     for c in s.fig4 {
         writeln!(
