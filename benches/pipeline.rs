@@ -1,7 +1,8 @@
 //! Stage and whole-retrain benchmarks at the paper's settings (walls-spring, T = 2, M = 9,
 //! ε = 1.1, N = 50 000), and 100 closed-loop trials of 12 s. `cargo bench --bench pipeline`.
 
-use cck_lab::closed_loop::{run_batch, SimConfig};
+use cck_lab::closed_loop::SimConfig;
+use cck_lab::evaluate::run_batch;
 use cck_lab::fit::{accumulate, fit_cck, FitOptions};
 use cck_lab::kmeans::Assignment;
 use cck_lab::lqr::{dlqr, paper_q_diag};

@@ -1,11 +1,11 @@
 //! Closed-loop simulation of the true nonlinear plant under the Koopman LQR, u = −K·ψ(z)
-//! (docs/method.md §10), open-loop runs, and trial batches by seed.
+//! (docs/method.md §10), and open-loop runs. A run is visited sample by sample
+//! ([`closed_loop_each`], [`open_loop_each`]), so a caller that needs only its metrics or
+//! prints it as it goes holds no trajectory; [`closed_loop`] and [`open_loop`] keep one.
 
-use crate::metrics::{trial_metrics, TrialMetrics};
 use crate::model::Model;
 use crate::observables::Observables;
 use crate::plant::{step, Integrator, Params, State};
-use crate::rng::IcGenerator;
 
 /// The controller u = −K·ψ(z): no saturation, no observer, no offset correction.
 #[derive(Clone, Debug)]
@@ -77,12 +77,26 @@ fn is_finite(z: &State) -> bool {
 /// Closed loop per docs/method.md §10: for k = 0 … N−2, ψ_k = ψ(z_k), u_k = −K·ψ_k, one plant step;
 /// u_{N−1} = 0 (never computed). A non-finite state ends the run (counted as failed).
 pub fn closed_loop(cfg: &SimConfig, ctrl: &Controller, z0: State) -> Trajectory {
+    let n = cfg.steps;
+    let mut t = Trajectory { z: Vec::with_capacity(n), u: Vec::with_capacity(n), diverged_at: None };
+    if let Some(k) = closed_loop_each(cfg, ctrl, z0, |_, z, u| {
+        t.z.push(*z);
+        t.u.push(u);
+    }) {
+        t.diverge(k, n);
+    }
+    t
+}
+
+/// [`closed_loop`] without the trajectory: `visit(k, z_k, u_k)` for every sample until the state
+/// is no longer finite; returns the first sample that is not (None for a finite run).
+pub fn closed_loop_each(cfg: &SimConfig, ctrl: &Controller, z0: State, mut visit: impl FnMut(usize, &State, f64)) -> Option<usize> {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
         // SAFETY: the CPU has AVX2 and FMA (checked just above).
-        return unsafe { closed_loop_avx2(cfg, ctrl, z0) };
+        return unsafe { closed_loop_avx2(cfg, ctrl, z0, &mut visit) };
     }
-    closed_loop_impl(cfg, ctrl, z0)
+    closed_loop_impl(cfg, ctrl, z0, &mut visit)
 }
 
 /// The same loop compiled for AVX2 + FMA: the lift's exp/sqrt passes run four wide and
@@ -90,97 +104,53 @@ pub fn closed_loop(cfg: &SimConfig, ctrl: &Controller, z0: State) -> Trajectory 
 /// path, and nothing else is contracted.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn closed_loop_avx2(cfg: &SimConfig, ctrl: &Controller, z0: State) -> Trajectory {
-    closed_loop_impl(cfg, ctrl, z0)
+unsafe fn closed_loop_avx2(cfg: &SimConfig, ctrl: &Controller, z0: State, visit: &mut impl FnMut(usize, &State, f64)) -> Option<usize> {
+    closed_loop_impl(cfg, ctrl, z0, visit)
 }
 
 #[inline(always)]
-fn closed_loop_impl(cfg: &SimConfig, ctrl: &Controller, z0: State) -> Trajectory {
+fn closed_loop_impl(cfg: &SimConfig, ctrl: &Controller, z0: State, visit: &mut impl FnMut(usize, &State, f64)) -> Option<usize> {
     let n = cfg.steps;
-    let mut t = Trajectory {
-        z: Vec::with_capacity(n),
-        u: Vec::with_capacity(n),
-        diverged_at: None,
-    };
-    if n == 0 {
-        return t;
-    }
     let mut psi = vec![0.0; ctrl.observables.lifted_dim()];
     let mut z = z0;
     for k in 0..n {
         if !is_finite(&z) {
-            t.diverge(k, n);
-            return t;
+            return Some(k);
         }
-        t.z.push(z);
         if k + 1 == n {
-            t.u.push(0.0);
+            visit(k, &z, 0.0);
             break;
         }
         let u = ctrl.command(&z, &mut psi);
-        t.u.push(u);
+        visit(k, &z, u);
         z = step(&cfg.params, &z, u, cfg.dt, cfg.integrator);
     }
-    t
+    None
 }
 
 /// Open loop with a given command sequence u_k = input(k, t_k), applied at every sample.
-pub fn open_loop(
-    cfg: &SimConfig,
-    z0: State,
-    mut input: impl FnMut(usize, f64) -> f64,
-) -> Trajectory {
+pub fn open_loop(cfg: &SimConfig, z0: State, input: impl FnMut(usize, f64) -> f64) -> Trajectory {
     let n = cfg.steps;
-    let mut t = Trajectory {
-        z: Vec::with_capacity(n),
-        u: Vec::with_capacity(n),
-        diverged_at: None,
-    };
-    let mut z = z0;
-    for k in 0..n {
-        if !is_finite(&z) {
-            t.diverge(k, n);
-            return t;
-        }
-        let u = input(k, crate::plant::time(k, cfg.dt));
-        t.z.push(z);
+    let mut t = Trajectory { z: Vec::with_capacity(n), u: Vec::with_capacity(n), diverged_at: None };
+    if let Some(k) = open_loop_each(cfg, z0, input, |_, z, u| {
+        t.z.push(*z);
         t.u.push(u);
-        z = step(&cfg.params, &z, u, cfg.dt, cfg.integrator);
+    }) {
+        t.diverge(k, n);
     }
     t
 }
 
-/// One trial of a batch: its seed, metrics and (optionally) its trajectory.
-#[derive(Clone, Debug)]
-pub struct Trial {
-    pub seed: u32,
-    pub z0: State,
-    pub metrics: TrialMetrics,
-    pub trajectory: Option<Trajectory>,
-}
-
-/// Runs trials for seeds `seeds` with ICs from `ics`, on all cores natively. `keep` keeps the
-/// trajectories (for mean curves and figures).
-pub fn run_batch(cfg: &SimConfig, model: &Model, ics: IcGenerator, seeds: &[u32], keep: bool) -> Vec<Trial> {
-    run_batch_with_progress(cfg, model, ics, seeds, keep, &|| {})
-}
-
-/// As [`run_batch`], calling `on_trial` after each finished trial (from any thread).
-pub fn run_batch_with_progress(
-    cfg: &SimConfig,
-    model: &Model,
-    ics: IcGenerator,
-    seeds: &[u32],
-    keep: bool,
-    on_trial: &(dyn Fn() + Sync),
-) -> Vec<Trial> {
-    let ctrl = Controller::from_model(model);
-    let one = |&seed: &u32| {
-        let z0 = ics.generate(seed);
-        let traj = closed_loop(cfg, &ctrl, z0);
-        let metrics = trial_metrics(&traj, &model.q_diag, model.r, &ctrl.observables);
-        on_trial();
-        Trial { seed, z0, metrics, trajectory: keep.then_some(traj) }
-    };
-    crate::par::map(seeds, one)
+/// [`open_loop`] without the trajectory, as [`closed_loop_each`].
+pub fn open_loop_each(cfg: &SimConfig, z0: State, mut input: impl FnMut(usize, f64) -> f64, mut visit: impl FnMut(usize, &State, f64)) -> Option<usize> {
+    let mut z = z0;
+    for k in 0..cfg.steps {
+        if !is_finite(&z) {
+            return Some(k);
+        }
+        let u = input(k, crate::plant::time(k, cfg.dt));
+        visit(k, &z, u);
+        z = step(&cfg.params, &z, u, cfg.dt, cfg.integrator);
+    }
+    None
 }

@@ -69,23 +69,44 @@ impl Pairs {
     }
 
     /// These buffers with n rows each (values left as they are, new rows zero); buffers far
-    /// larger than needed are let go rather than kept.
-    fn fit_to(self, n: usize) -> Pairs {
-        if self.x_t.capacity() > 2 * n.max(1024) {
-            return Pairs { x_t: vec![[0.0; 5]; n], x_tp1: vec![[0.0; 5]; n], u: vec![0.0; n] };
+    /// larger than needed are let go first. Fails with a message, not an abort, where the memory
+    /// is not there.
+    fn fit_to(self, n: usize) -> Result<Pairs, String> {
+        let Pairs { mut x_t, mut x_tp1, mut u } = if self.x_t.capacity() > 2 * n.max(1024) { Pairs::default() } else { self };
+        for v in [&mut x_t, &mut x_tp1] {
+            v.try_reserve_exact(n.saturating_sub(v.len())).map_err(|_| crate::memory::alloc_failed("the training pairs", bytes(n as u64)))?;
+            v.resize(n, [0.0; 5]);
         }
-        let Pairs { mut x_t, mut x_tp1, mut u } = self;
-        x_t.resize(n, [0.0; 5]);
-        x_tp1.resize(n, [0.0; 5]);
+        u.try_reserve_exact(n.saturating_sub(u.len())).map_err(|_| crate::memory::alloc_failed("the training pairs", bytes(n as u64)))?;
         u.resize(n, 0.0);
-        Pairs { x_t, x_tp1, u }
+        Ok(Pairs { x_t, x_tp1, u })
     }
 
-    fn push(&mut self, z: State, z1: State, u: f64) {
+    /// Appends a row; an error where the memory for more rows is not there.
+    fn try_push(&mut self, z: State, z1: State, u: f64) -> Result<(), String> {
+        if self.x_t.len() == self.x_t.capacity() {
+            let more = self.x_t.len().max(1024);
+            let want = bytes((self.x_t.len() + more) as u64);
+            let fail = |_| crate::memory::alloc_failed("the pairs read from the file", want);
+            self.x_t.try_reserve(more).map_err(fail)?;
+            self.x_tp1.try_reserve(more).map_err(fail)?;
+            self.u.try_reserve(more).map_err(fail)?;
+        }
         self.x_t.push(z);
         self.x_tp1.push(z1);
         self.u.push(u);
+        Ok(())
     }
+}
+
+/// Rows of training data for N samples: N passive pairs, or 2N with the actuated pairs of DMDc.
+pub fn rows(samples: usize, actuated: bool) -> usize {
+    if actuated { samples.saturating_mul(2) } else { samples }
+}
+
+/// Bytes that `rows` rows of pairs hold: z_t and z_t+1 (5 numbers each) and u.
+pub fn bytes(rows: u64) -> u64 {
+    rows.saturating_mul(((2 * 5 + 1) * std::mem::size_of::<f64>()) as u64)
 }
 
 /// Samples per block of the data stage: the draws of a block are made (in stream order) while
@@ -94,14 +115,15 @@ const BLOCK: usize = 2048;
 
 /// N passive pairs: z0 drawn from `ranges`, `X_tp1 = z0 + Δt·f(z0, 0)` (docs/method.md §5.1).
 pub fn passive_pairs(p: &Params, integrator: Integrator, dt: f64, ranges: &DataRanges, n: usize, rng: &mut MatlabRng) -> Pairs {
-    passive_pairs_in(p, integrator, dt, ranges, n, rng, Pairs::default())
+    passive_pairs_in(p, integrator, dt, ranges, n, rng, Pairs::default()).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// [`passive_pairs`], written into the buffers of `buf` (earlier pairs, whose values do not
 /// matter): every value is overwritten, so buffers of the right size need no clearing (zeroing
 /// 4 MB of fresh buffers took 0.4 ms of a 3 ms data stage in wasm).
-pub fn passive_pairs_in(p: &Params, integrator: Integrator, dt: f64, ranges: &DataRanges, n: usize, rng: &mut MatlabRng, buf: Pairs) -> Pairs {
-    let Pairs { mut x_t, mut x_tp1, mut u } = buf.fit_to(n);
+/// Fails where the memory for the pairs is not there.
+pub fn passive_pairs_in(p: &Params, integrator: Integrator, dt: f64, ranges: &DataRanges, n: usize, rng: &mut MatlabRng, buf: Pairs) -> Result<Pairs, String> {
+    let Pairs { mut x_t, mut x_tp1, mut u } = buf.fit_to(n)?;
     // The draws are sequential (one RNG stream, as MATLAB's), straight into the rows; the
     // plant steps are independent.
     let mut rows = x_t.chunks_mut(BLOCK).zip(x_tp1.chunks_mut(BLOCK));
@@ -116,7 +138,7 @@ pub fn passive_pairs_in(p: &Params, integrator: Integrator, dt: f64, ranges: &Da
         |_, (z, out)| step_rows(p, integrator, dt, z, None, out),
     );
     u.fill(0.0);
-    Pairs { x_t, x_tp1, u }
+    Ok(Pairs { x_t, x_tp1, u })
 }
 
 /// The pairs' data for another pre-filter time constant T (`p.tau`), as if generated afresh:
@@ -163,7 +185,7 @@ pub fn actuated_pairs(
     n: usize,
     rng: &mut MatlabRng,
 ) -> Pairs {
-    actuated_pairs_in(p, integrator, dt, ranges, u_range, n, rng, Pairs::default())
+    actuated_pairs_in(p, integrator, dt, ranges, u_range, n, rng, Pairs::default()).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// [`actuated_pairs`] in the buffers of `buf`, as [`passive_pairs_in`].
@@ -177,8 +199,8 @@ pub fn actuated_pairs_in(
     n: usize,
     rng: &mut MatlabRng,
     buf: Pairs,
-) -> Pairs {
-    let Pairs { mut x_t, mut x_tp1, mut u } = buf.fit_to(2 * n);
+) -> Result<Pairs, String> {
+    let Pairs { mut x_t, mut x_tp1, mut u } = buf.fit_to(2 * n)?;
     u[..n].fill(0.0);
     let (z0, z1) = x_t.split_at_mut(n);
     let (x0, x1) = x_tp1.split_at_mut(n);
@@ -208,7 +230,7 @@ pub fn actuated_pairs_in(
             step_rows(p, integrator, dt, z, Some(u), actuated);
         },
     );
-    Pairs { x_t, x_tp1, u }
+    Ok(Pairs { x_t, x_tp1, u })
 }
 
 /// Column names of a pairs CSV (as `regression_canonical_data.csv`).
@@ -226,14 +248,40 @@ pub const PAIRS_HEADER: [&str; 11] = [
     "F_next",
 ];
 
+/// Longest line a pairs CSV may have (a row is about 250 bytes).
+pub const MAX_LINE: usize = 64 * 1024;
+
 /// Reads a pairs CSV with header `x,theta,xdot,thetadot,F,u,x_next,…,F_next` (columns by name,
 /// any order; `u` may be absent for passive data). Errors name the line and the column.
 pub fn read_pairs_csv(text: &str) -> Result<Pairs, String> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let Some((_, header)) = lines.next() else {
+    read_pairs(text.as_bytes())
+}
+
+/// [`read_pairs_csv`] from a reader, a line at a time: only the pairs are held, not the text.
+/// A line longer than [`MAX_LINE`] bytes is refused (a binary or corrupt file, not a CSV).
+pub fn read_pairs(mut reader: impl std::io::BufRead) -> Result<Pairs, String> {
+    use std::io::BufRead as _;
+    let mut ln = 0usize;
+    let mut buf = String::new();
+    let mut next_line = move || -> Result<Option<(usize, String)>, String> {
+        loop {
+            buf.clear();
+            let n = std::io::Read::take(&mut reader, MAX_LINE as u64 + 1)
+                .read_line(&mut buf)
+                .map_err(|e| format!("line {}: {e}", ln + 1))?;
+            if n == 0 {
+                return Ok(None);
+            }
+            ln += 1;
+            if n > MAX_LINE && !buf.ends_with('\n') {
+                return Err(format!("line {ln} is longer than {MAX_LINE} bytes: this is not a pairs CSV"));
+            }
+            if !buf.trim().is_empty() {
+                return Ok(Some((ln - 1, buf.trim_end_matches(['\n', '\r']).to_string())));
+            }
+        }
+    };
+    let Some((_, header)) = next_line()? else {
         return Err("the data file is empty: expected a header line and one pair per row".into());
     };
     let cols: Vec<&str> = header.split(',').map(str::trim).collect();
@@ -252,7 +300,7 @@ pub fn read_pairs_csv(text: &str) -> Result<Pairs, String> {
         }
     }
     let mut out = Pairs::default();
-    for (ln, line) in lines {
+    while let Some((ln, line)) = next_line()? {
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         if fields.len() != cols.len() {
             return Err(format!(
@@ -298,7 +346,7 @@ pub fn read_pairs_csv(text: &str) -> Result<Pairs, String> {
             get(idx[9])?,
             get(idx[10])?,
         ];
-        out.push(z, z1, u);
+        out.try_push(z, z1, u)?;
     }
     if out.is_empty() {
         return Err("the data file has a header but no rows".into());
@@ -334,9 +382,9 @@ mod tests {
         // Buffers of the same size, larger, smaller, and far larger (let go).
         for (had, n) in [(3000, 3000), (5000, 3000), (1000, 3000), (100_000, 3000)] {
             let fresh = passive_pairs(&p, Integrator::Euler, DT, &r, n, &mut MatlabRng::new(5));
-            assert_eq!(passive_pairs_in(&p, Integrator::Euler, DT, &r, n, &mut MatlabRng::new(5), dirty(had)), fresh, "passive, {had} rows held");
+            assert_eq!(passive_pairs_in(&p, Integrator::Euler, DT, &r, n, &mut MatlabRng::new(5), dirty(had)).unwrap(), fresh, "passive, {had} rows held");
             let fresh = actuated_pairs(&p, Integrator::Euler, DT, &r, (-5.0, 5.0), n, &mut MatlabRng::new(5));
-            let used = actuated_pairs_in(&p, Integrator::Euler, DT, &r, (-5.0, 5.0), n, &mut MatlabRng::new(5), dirty(had));
+            let used = actuated_pairs_in(&p, Integrator::Euler, DT, &r, (-5.0, 5.0), n, &mut MatlabRng::new(5), dirty(had)).unwrap();
             assert_eq!(used, fresh, "actuated, {had} rows held");
         }
     }

@@ -412,10 +412,42 @@ pub fn accumulate_with(obs: &Observables, pairs: &Pairs, with_u: bool, wide: boo
     accumulate_isa(obs, pairs, with_u, if wide { Isa::best() } else { Isa::Portable })
 }
 
-/// As [`accumulate`] with a chosen build (one this CPU lacks runs the portable one).
+/// As [`accumulate`] with a chosen build (one this CPU lacks runs the portable one). The
+/// chunks are lifted a window at a time and merged in chunk order as each window ends, so that
+/// only a window's streams are held, whatever N.
 pub fn accumulate_isa(obs: &Observables, pairs: &Pairs, with_u: bool, isa: Isa) -> StreamQr {
-    let parts = accumulate_part_isa(obs, pairs, with_u, 0..chunk_count(pairs), isa);
-    merge_parts(obs, with_u, parts)
+    let (p, q) = widths(obs, with_u);
+    let mut total = StreamQr::new(p, q);
+    let chunks = chunk_count(pairs);
+    let window = window(crate::par::threads());
+    let mut first = true;
+    for lo in (0..chunks).step_by(window) {
+        for st in accumulate_part_isa(obs, pairs, with_u, lo..(lo + window).min(chunks), isa) {
+            // Merge with the parts' build, so a portable accumulation stays portable throughout.
+            if std::mem::take(&mut first) {
+                total.isa = st.isa;
+            }
+            total.merge(st);
+        }
+    }
+    total
+}
+
+/// Chunks lifted between two merges: enough for every thread to have work several times.
+fn window(threads: usize) -> usize {
+    8 * threads.max(1)
+}
+
+/// The memory of a fit with regressor and target widths p and q, at its peak: the streams of
+/// a window of chunks (each with its block while it is lifted), the merged stream, and the
+/// solve's SVD and the fitted matrices.
+pub fn bytes(p: u64, q: u64, threads: u64) -> u64 {
+    let stream = (p * p + p * q) * 8;
+    let block = BLOCK as u64 * (p + q) * 8;
+    let window = window(threads as usize) as u64;
+    let lifting = window * (stream + block) + stream + block;
+    let solve = (10 * p * p + 6 * p * q + 4 * q * q) * 8;
+    lifting.max(solve + stream)
 }
 
 /// The number of fixed chunks the accumulation is split into ([`accumulate_part`]).
@@ -458,6 +490,8 @@ fn accumulate_part_isa(obs: &Observables, pairs: &Pairs, with_u: bool, chunks: s
             _ => chunk(obs, pairs, lo, hi, p, q, isa),
         };
         st.flush();
+        // A flushed stream's block is empty scratch: not kept until the merge.
+        st.block = Vec::new();
         st
     })
 }

@@ -1415,7 +1415,7 @@ fn seed_pp<const D: usize>(
     let mut centers = Vec::with_capacity(k * d);
     let first = rng.index(n);
     centers.extend_from_slice(&data[first * d..(first + 1) * d]);
-    let mut d2 = vec![f64::INFINITY; n];
+    let mut d2 = crate::memory::try_filled(n, f64::INFINITY, "the k-means++ seeding")?;
     let mut mine = seed_update::<D>(&data[lo * d..hi * d], d, &centers[..d], &mut d2[lo..hi], isa);
     for _ in 1..k {
         // Every block's sum, in block order.
@@ -1553,21 +1553,30 @@ struct Chunk {
 }
 
 impl Chunk {
+    #[cfg(test)]
     fn new(len: usize, k: usize, d: usize) -> Chunk {
-        Chunk {
-            sums: vec![0.0; k * d],
-            counts: vec![0; k],
-            assign: vec![UNASSIGNED; len],
-            second: vec![0; len],
-            pair: vec![0; len],
-            due_ab: vec![0.0; len],
-            due_rest: vec![0.0; len],
-            l3_ref: vec![0.0; len],
-            cand: Vec::new(),
-            due: Vec::new(),
-            pending: Vec::new(),
-            moves: Vec::new(),
-        }
+        Self::try_new(len, k, d).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// A chunk of `len` points with every list at its largest size already (so that the memory
+    /// is claimed, and checked, once: [`bytes`]); an error where it is not there.
+    fn try_new(len: usize, k: usize, d: usize) -> Result<Chunk, String> {
+        use crate::memory::{try_filled, try_vec};
+        let what = "the k-means";
+        Ok(Chunk {
+            sums: try_filled(k * d, 0.0, what)?,
+            counts: try_filled(k, 0, what)?,
+            assign: try_filled(len, UNASSIGNED, what)?,
+            second: try_filled(len, 0, what)?,
+            pair: try_filled(len, 0, what)?,
+            due_ab: try_filled(len, 0.0, what)?,
+            due_rest: try_filled(len, 0.0, what)?,
+            l3_ref: try_filled(len, 0.0, what)?,
+            cand: try_vec(len, what)?,
+            due: try_vec(len, what)?,
+            pending: try_vec(len, what)?,
+            moves: try_vec(len, what)?,
+        })
     }
 
     fn add(&mut self, c: usize, x: &[f64], sign: f64) {
@@ -2026,9 +2035,8 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
         return Err("k-means: the data contain NaN or infinite values".into());
     }
     let hamerly = cfg.assignment == Assignment::Hamerly;
-    let mut chunks = (0..n.div_ceil(CHUNK)).map(|c| Chunk::new(CHUNK.min(n - c * CHUNK), k, d)).collect::<Vec<_>>();
     // The chunks this side passes over: all of them, or its half of a split.
-    let n_chunks = chunks.len();
+    let n_chunks = n.div_ceil(CHUNK);
     if n_chunks < 2 {
         split = None; // both sides cluster everything, identically
     }
@@ -2041,6 +2049,11 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
     };
     let own_rows = own.start * CHUNK..(own.end * CHUNK).min(n);
     let mut centers = seed_pp::<D>(data, d, k, rng, isa, own_rows.clone(), split.as_mut().map(|s| (&mut **s, half * CHUNK)))?;
+    // After the seeding, whose weights are gone by then: the two never take memory together.
+    let mut chunks = crate::memory::try_vec(n_chunks, "the k-means")?;
+    for c in 0..n_chunks {
+        chunks.push(Chunk::try_new(CHUNK.min(n - c * CHUNK), k, d)?);
+    }
     // The coarse search: wasm simd128 and AVX2 (the AVX-512 build keeps the f64 search), for
     // the batched search of d = 4, 5 and data within its range.
     let coarse_search = hamerly && matches!(isa, Isa::Simd128 | Isa::Avx2) && (D == 4 || D == 5) && d == D && coarse::in_range(data);
@@ -2192,6 +2205,25 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
         drift_max += largest;
     }
     Ok(KMeansResult { centers, d, iterations, converged, reseeds })
+}
+
+/// Bytes per clustered point that the k-means holds: per point its centre, second centre and
+/// pair byte, its two thresholds and third-nearest bound, and room in the candidate, due,
+/// pending and move lists ([`Chunk`]).
+pub fn bytes_per_point() -> u64 {
+    (2 * 4 + 1 + 3 * 8 + 3 * 4 + 12) as u64
+}
+
+/// The memory of [`kmeans`] on n points of d coordinates with k centres, at its peak: the
+/// seeding's weights, or (after them) the chunks with their per-point state and cluster sums.
+pub fn bytes(n: u64, k: u64, d: u64) -> u64 {
+    let chunks = n.div_ceil(CHUNK as u64);
+    let centres = 4 * k * d * 8 + 3 * k * 8;
+    let blocks = n.div_ceil(SEED_BLOCK as u64) * 8 * 3 + n.div_ceil(SEED_CHUNK as u64) * 64;
+    let seeding = n * 8 + blocks;
+    let per_chunk = std::mem::size_of::<Chunk>() as u64 + k * d * 8 + k * 8;
+    let lloyd = n.saturating_mul(bytes_per_point()) + chunks.saturating_mul(per_chunk) + std::mem::size_of::<PairDrifts>() as u64 + k * d * 4;
+    seeding.max(lloyd).saturating_add(centres)
 }
 
 /// The other side of a k-means split over two workers ([`kmeans_split`]).

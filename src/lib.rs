@@ -14,11 +14,13 @@
 pub mod cancel;
 pub mod closed_loop;
 pub mod data;
+pub mod evaluate;
 pub mod fit;
 pub mod isa;
 pub mod kmeans;
 pub mod lqr;
 pub mod math;
+pub mod memory;
 pub mod metrics;
 pub mod model;
 pub mod observables;

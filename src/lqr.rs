@@ -216,6 +216,13 @@ pub fn dlqr(
     })
 }
 
+/// The memory of [`dlqr`] for a lifted dimension n, at its peak: the doubling iteration's
+/// matrices and their products, or the PBH diagnosis's complex matrices and SVDs (n × 2n).
+pub fn bytes(n: u64) -> u64 {
+    let m = n.saturating_mul(n).saturating_mul(8);
+    m.saturating_mul(40).saturating_add(n.saturating_mul(1024))
+}
+
 /// A·B with each entry summed over k in order from 0.0, one product and one sum at a time.
 /// nalgebra hands products of matrices larger than 5 × 5 to `matrixmultiply`, whose native
 /// kernels fuse multiply and add (FMA) where the CPU has it and block the sums by its

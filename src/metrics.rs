@@ -1,8 +1,9 @@
 //! The paper's metrics (docs/method.md §11): LQR cost sums (Figs. 5, 9), the §IV.B thresholds on the
 //! final second, the mean curves of Figs. 4 and 8, and eigenvalues of A and A − BK (Fig. 7).
 
-use crate::closed_loop::{Trajectory, Trial};
+use crate::closed_loop::Trajectory;
 use crate::observables::{Observables, N_STATE};
+use crate::plant::State;
 use nalgebra::{Complex, DMatrix};
 use serde::Serialize;
 
@@ -30,46 +31,87 @@ pub fn sq_norm_q(z: &[f64; 5]) -> f64 {
     z[0] * z[0] + z[1] * z[1] + z[2] * z[2] + z[3] * z[3]
 }
 
+/// The metrics of a run ([`Running`] fed with its samples).
 pub fn trial_metrics(t: &Trajectory, q_diag: &[f64], r: f64, obs: &Observables) -> TrialMetrics {
-    let n = t.z.len();
-    if !t.finite() || n == 0 {
-        return TrialMetrics {
-            finite: false,
-            lqr_cost: f64::NAN,
-            mse_full: f64::NAN,
-            mse_pos: f64::NAN,
-            final_sq_norm: f64::NAN,
-        };
+    if !t.finite() {
+        return TrialMetrics::failed();
     }
-    // Q weights only the plant states in every model of the paper; lift only when it must.
-    let lifted_weights = q_diag.iter().skip(N_STATE).any(|&q| q != 0.0);
-    let mut psi = vec![0.0; obs.lifted_dim()];
-    let mut cost = 0.0;
+    let mut m = Running::new(q_diag, r, obs);
     for (z, &u) in t.z.iter().zip(&t.u) {
+        m.push(z, u);
+    }
+    m.finish()
+}
+
+impl TrialMetrics {
+    /// A run that diverged: it fails every threshold.
+    pub fn failed() -> TrialMetrics {
+        TrialMetrics { finite: false, lqr_cost: f64::NAN, mse_full: f64::NAN, mse_pos: f64::NAN, final_sq_norm: f64::NAN }
+    }
+}
+
+/// A run's metrics, sample by sample: the cost summed in sample order and the last
+/// [`FINAL_WINDOW`] states kept, so a run of any length needs no trajectory.
+pub struct Running<'a> {
+    q_diag: &'a [f64],
+    r: f64,
+    obs: &'a Observables,
+    /// Q weights lifted components too: lift each sample (no model of the paper does).
+    lifted_weights: bool,
+    psi: Vec<f64>,
+    cost: f64,
+    tail: [State; FINAL_WINDOW],
+    n: usize,
+}
+
+impl<'a> Running<'a> {
+    pub fn new(q_diag: &'a [f64], r: f64, obs: &'a Observables) -> Running<'a> {
+        let lifted_weights = q_diag.iter().skip(N_STATE).any(|&q| q != 0.0);
+        let psi = if lifted_weights { vec![0.0; obs.lifted_dim()] } else { Vec::new() };
+        Running { q_diag, r, obs, lifted_weights, psi, cost: 0.0, tail: [[0.0; 5]; FINAL_WINDOW], n: 0 }
+    }
+
+    /// Adds sample z_k with its command u_k.
+    #[inline]
+    pub fn push(&mut self, z: &State, u: f64) {
         let mut s = 0.0;
-        if lifted_weights {
-            obs.lift_into(z, &mut psi);
-            for (q, p) in q_diag.iter().zip(&psi) {
+        if self.lifted_weights {
+            self.obs.lift_into(z, &mut self.psi);
+            for (q, p) in self.q_diag.iter().zip(&self.psi) {
                 s += q * p * p;
             }
         } else {
             for i in 0..N_STATE {
-                s += q_diag[i] * z[i] * z[i];
+                s += self.q_diag[i] * z[i] * z[i];
             }
         }
-        cost += s + r * u * u;
+        self.cost += s + self.r * u * u;
+        self.tail[self.n % FINAL_WINDOW] = *z;
+        self.n += 1;
     }
-    let w = FINAL_WINDOW.min(n);
-    let tail = &t.z[n - w..];
-    let mse_full = tail.iter().map(|z| sq_norm_q(z) / 4.0).sum::<f64>() / w as f64;
-    let mse_pos = tail.iter().map(|z| z[0] * z[0]).sum::<f64>() / w as f64;
-    let finite = cost.is_finite() && mse_full.is_finite();
-    TrialMetrics {
-        finite,
-        lqr_cost: cost,
-        mse_full,
-        mse_pos,
-        final_sq_norm: sq_norm_q(&t.z[n - 1]),
+
+    /// The metrics of the samples pushed (the final window oldest first, as in the trajectory).
+    pub fn finish(&self) -> TrialMetrics {
+        let n = self.n;
+        if n == 0 {
+            return TrialMetrics::failed();
+        }
+        let w = FINAL_WINDOW.min(n);
+        let tail = (n - w..n).map(|k| &self.tail[k % FINAL_WINDOW]);
+        let (mut full, mut pos) = (0.0, 0.0);
+        for z in tail {
+            full += sq_norm_q(z) / 4.0;
+            pos += z[0] * z[0];
+        }
+        let mse_full = full / w as f64;
+        let mse_pos = pos / w as f64;
+        TrialMetrics {
+            finite: self.cost.is_finite() && mse_full.is_finite(),
+            lqr_cost: self.cost,
+            mse_full,
+            mse_pos,
+            final_sq_norm: sq_norm_q(&self.tail[(n - 1) % FINAL_WINDOW]),
+        }
     }
 }
 
@@ -89,59 +131,64 @@ pub struct BatchSummary {
     pub frac_settled: f64,
 }
 
-pub fn summarize(trials: &[Trial]) -> BatchSummary {
-    let n = trials.len();
-    let frac = |f: &dyn Fn(&TrialMetrics) -> bool| {
-        if n == 0 {
-            0.0
-        } else {
-            trials
-                .iter()
-                .filter(|t| t.metrics.finite && f(&t.metrics))
-                .count() as f64
-                / n as f64
-        }
-    };
-    BatchSummary {
-        trials: n,
-        finite: trials.iter().filter(|t| t.metrics.finite).count(),
-        lqr_cost_sum: trials
-            .iter()
-            .filter(|t| t.metrics.finite)
-            .map(|t| t.metrics.lqr_cost)
-            .sum(),
-        frac_mse_below_1: frac(&|m| m.mse_full < 1.0),
-        frac_mse_below_10: frac(&|m| m.mse_full < 10.0),
-        frac_pos_mse_below_0_1: frac(&|m| m.mse_pos < 0.1),
-        // All three of §IV.B: MSE < 1 (hence < 10) and position MSE < 0.1.
-        frac_all_three: frac(&|m| m.mse_full < 1.0 && m.mse_pos < 0.1),
-        frac_settled: frac(&|m| m.final_sq_norm < 1e-3),
+/// Counts for a [`BatchSummary`], trial by trial in seed order (so a batch summarised in blocks
+/// gives the bits of one summarised at once).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tally {
+    pub trials: usize,
+    pub finite: usize,
+    lqr_cost_sum: f64,
+    below_1: usize,
+    below_10: usize,
+    pos_below_0_1: usize,
+    all_three: usize,
+    settled: usize,
+}
+
+impl Default for Tally {
+    fn default() -> Tally {
+        // The cost sum starts where `Iterator::sum` starts, -0.0: a batch without a finite
+        // trial reports -0.0, as it always has.
+        Tally { trials: 0, finite: 0, lqr_cost_sum: -0.0, below_1: 0, below_10: 0, pos_below_0_1: 0, all_three: 0, settled: 0 }
     }
 }
 
-/// Mean curves of Figs. 4/8 over the finite trials: mean ‖q_k‖² and mean |u_k| per sample.
-pub fn mean_curves(trials: &[Trial]) -> (Vec<f64>, Vec<f64>, usize) {
-    let trajs: Vec<&Trajectory> = trials
-        .iter()
-        .filter(|t| t.metrics.finite)
-        .filter_map(|t| t.trajectory.as_ref())
-        .collect();
-    let Some(first) = trajs.first() else {
-        return (vec![], vec![], 0);
-    };
-    let n = first.z.len();
-    let mut q = vec![0.0; n];
-    let mut u = vec![0.0; n];
-    for t in &trajs {
-        for k in 0..n {
-            q[k] += sq_norm_q(&t.z[k]);
-            u[k] += t.u[k].abs();
+impl Tally {
+    pub fn add(&mut self, m: &TrialMetrics) {
+        self.trials += 1;
+        if !m.finite {
+            return;
+        }
+        self.finite += 1;
+        self.lqr_cost_sum += m.lqr_cost;
+        self.below_1 += usize::from(m.mse_full < 1.0);
+        self.below_10 += usize::from(m.mse_full < 10.0);
+        self.pos_below_0_1 += usize::from(m.mse_pos < 0.1);
+        // All three of §IV.B: MSE < 1 (hence < 10) and position MSE < 0.1.
+        self.all_three += usize::from(m.mse_full < 1.0 && m.mse_pos < 0.1);
+        self.settled += usize::from(m.final_sq_norm < 1e-3);
+    }
+
+    pub fn summary(&self) -> BatchSummary {
+        let frac = |c: usize| if self.trials == 0 { 0.0 } else { c as f64 / self.trials as f64 };
+        BatchSummary {
+            trials: self.trials,
+            finite: self.finite,
+            lqr_cost_sum: self.lqr_cost_sum,
+            frac_mse_below_1: frac(self.below_1),
+            frac_mse_below_10: frac(self.below_10),
+            frac_pos_mse_below_0_1: frac(self.pos_below_0_1),
+            frac_all_three: frac(self.all_three),
+            frac_settled: frac(self.settled),
         }
     }
-    let c = trajs.len() as f64;
-    q.iter_mut().for_each(|v| *v /= c);
-    u.iter_mut().for_each(|v| *v /= c);
-    (q, u, trajs.len())
+}
+
+/// The summary of trials' metrics, in the order given.
+pub fn summarize<'a>(metrics: impl IntoIterator<Item = &'a TrialMetrics>) -> BatchSummary {
+    let mut t = Tally::default();
+    metrics.into_iter().for_each(|m| t.add(m));
+    t.summary()
 }
 
 /// Eigenvalues of a square matrix, sorted by decreasing modulus (then by decreasing imaginary

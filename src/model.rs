@@ -331,6 +331,14 @@ impl Model {
     }
 }
 
+/// The memory a trained model takes with lifted dimension n, k centres of d coordinates: its
+/// matrices and gain, and its JSON text and value tree when written out.
+pub fn bytes(n: u64, k: u64, d: u64) -> u64 {
+    let numbers = n.saturating_mul(n).saturating_add(k.saturating_mul(d)).saturating_add(4 * n);
+    // Each number: 8 bytes in the matrices, ~25 characters of text, a 32-byte JSON value.
+    numbers.saturating_mul(8 * 3 + 25 + 32).saturating_add(n.saturating_mul(128))
+}
+
 /// JSON with indented objects and arrays of numbers kept on one line (a 14×14 A stays
 /// readable). Numbers print in serde_json's shortest round-trip form.
 pub fn pretty_json(v: &Value) -> String {

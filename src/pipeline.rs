@@ -183,6 +183,8 @@ pub enum TrainError {
     Fit(String),
     /// The model was identified but has no stabilizing LQR gain.
     Lqr(LqrError),
+    /// The setting needs more memory than there is ([`crate::memory`]).
+    Memory(String),
     /// A newer request made this retrain stale and it stopped ([`crate::cancel`]).
     Cancelled,
 }
@@ -201,6 +203,7 @@ impl std::fmt::Display for TrainError {
             TrainError::Centers(s) => write!(f, "centres: {s}"),
             TrainError::Fit(s) => write!(f, "fit: {s}"),
             TrainError::Lqr(e) => write!(f, "{e}"),
+            TrainError::Memory(s) => f.write_str(s),
             TrainError::Cancelled => f.write_str(crate::cancel::CANCELLED),
         }
     }
@@ -209,11 +212,12 @@ impl std::error::Error for TrainError {}
 
 /// Training data of a configuration (stage 1).
 pub fn training_data(cfg: &TrainConfig, rng: &mut MatlabRng) -> Pairs {
-    training_data_in(cfg, rng, Pairs::default())
+    training_data_in(cfg, rng, Pairs::default()).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// [`training_data`] written into the buffers of earlier pairs (see [`passive_pairs_in`]).
-pub fn training_data_in(cfg: &TrainConfig, rng: &mut MatlabRng, buf: Pairs) -> Pairs {
+/// [`training_data`] written into the buffers of earlier pairs (see [`passive_pairs_in`]); an
+/// error where the memory is not there.
+pub fn training_data_in(cfg: &TrainConfig, rng: &mut MatlabRng, buf: Pairs) -> Result<Pairs, String> {
     match cfg.method {
         FitMethod::Cck => passive_pairs_in(&cfg.params, cfg.integrator, DT, &cfg.ranges, cfg.samples, rng, buf),
         FitMethod::Dmdc => actuated_pairs_in(&cfg.params, cfg.integrator, DT, &cfg.ranges, cfg.u_range, cfg.samples, rng, buf),
@@ -253,7 +257,7 @@ pub fn centers_with(
     let flat: std::borrow::Cow<[f64]> = if skip == 0 && scale.is_empty() {
         src.as_flattened().into()
     } else {
-        let mut flat = Vec::with_capacity(src.len() * d);
+        let mut flat = crate::memory::try_vec(src.len() * d, "the samples to cluster")?;
         for z in src {
             flat.extend_from_slice(&z[skip..]);
         }
@@ -408,10 +412,11 @@ impl Reuse {
     /// Makes sure the kept data are those of `cfg` (generating them, or for a new T alone
     /// recomputing their filter row, and forgetting the centres, when they are not); true when
     /// they were kept as they were.
-    pub fn ensure_data(&mut self, cfg: &TrainConfig) -> bool {
+    /// An error where the memory for the data is not there (the old data are gone then).
+    pub fn ensure_data(&mut self, cfg: &TrainConfig) -> Result<bool, String> {
         let data_key = Reuse::data_key(cfg);
         if self.data.as_ref().is_some_and(|(k, _, _)| *k == data_key) {
-            return true;
+            return Ok(true);
         }
         self.centers = None;
         // A new T alone (the slider the paper is about): the kept draws and plant steps stand,
@@ -421,15 +426,15 @@ impl Reuse {
             same_but_tau.params.tau = cfg.params.tau;
             if same_but_tau == data_key && crate::data::refilter(pairs, &cfg.params, cfg.integrator, DT).is_some() {
                 *k = data_key;
-                return false;
+                return Ok(false);
             }
         }
         // The old data's buffers take the new data (never two data sets at once).
         let buf = self.take_buffers().unwrap_or_default();
         let mut rng = MatlabRng::new(cfg.seed);
-        let pairs = training_data_in(cfg, &mut rng, buf);
+        let pairs = training_data_in(cfg, &mut rng, buf)?;
         self.data = Some((data_key, pairs, rng));
-        false
+        Ok(false)
     }
 
     /// Whether a retrain of `cfg` would take over the kept centres (no k-means to run).
@@ -444,7 +449,7 @@ impl Reuse {
     /// not kept (side 0's retrain owns them).
     pub fn cluster_side(&mut self, cfg: &TrainConfig, split: &mut Split) -> Result<KMeansResult, String> {
         cfg.validate()?;
-        self.ensure_data(cfg);
+        self.ensure_data(cfg)?;
         let Some((_, pairs, rng_after_data)) = self.data.as_ref() else { unreachable!() };
         centers_with(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly, Some(split))
     }
@@ -526,9 +531,10 @@ pub fn prepare_split(
     mut split: Option<&mut Split>,
 ) -> Result<Prepared, TrainError> {
     cfg.validate().map_err(TrainError::Config)?;
+    check_memory(cfg).map_err(TrainError::Memory)?;
     let t0 = clock();
     progress(Stage::Data);
-    let mut reused = Reused { data: reuse.ensure_data(cfg), centers: false };
+    let mut reused = Reused { data: reuse.ensure_data(cfg).map_err(TrainError::Memory)?, centers: false };
     let Some((_, pairs, rng_after_data)) = reuse.data.as_ref() else { unreachable!() };
     let t1 = clock();
     progress(Stage::Centers);
@@ -583,6 +589,38 @@ pub fn prepare_split(
     progress(Stage::Fit);
     crate::cancel::check().map_err(|_| TrainError::Cancelled)?;
     Ok(Prepared { obs, kmeans: km, reused, kmeans_split, warnings, scale, t: [t0, t1, t2] })
+}
+
+/// Whether a retrain of `cfg` fits in the memory budget ([`crate::memory::budget`]); the
+/// message names the need, the budget and the largest N (or M) that fits.
+pub fn check_memory(cfg: &TrainConfig) -> Result<(), String> {
+    use crate::memory::{grouped, largest_fitting, retrain};
+    let threads = crate::par::threads();
+    let budget = crate::memory::budget();
+    let need = retrain(cfg, threads);
+    if need.bytes <= budget.bytes {
+        return Ok(());
+    }
+    let what = format!("N = {} samples with M = {}", grouped(cfg.samples as u64), cfg.observables);
+    let fewer_n = largest_fitting(&budget, cfg.observables + 5, cfg.samples, |n| retrain(&TrainConfig { samples: n, ..cfg.clone() }, threads).bytes);
+    let fewer_m = largest_fitting(&budget, 1, cfg.observables, |m| retrain(&TrainConfig { observables: m, ..cfg.clone() }, threads).bytes);
+    // Name the knob that helps: N where the samples dominate, M where the lifted dimension does.
+    let by_n = fewer_n.filter(|&n| n * 2 >= cfg.samples / 1000 || fewer_m.is_none());
+    let remedies = [
+        by_n.map_or(String::new(), |n| format!("use at most N = {}", grouped(n as u64))),
+        match (by_n, fewer_m) {
+            (None, None) => "use fewer samples N and fewer observables M".into(),
+            (_, Some(m)) if by_n.is_none() || need.per_sample == 0 => format!("use at most M = {m} observables"),
+            _ => String::new(),
+        },
+        if cfg.kmeans_sample == 0 {
+            if budget.cli { "cluster a subsample (--kmeans-sample)".into() } else { "cluster a subsample (k-means on the first … samples)".into() }
+        } else {
+            String::new()
+        },
+        if budget.cli { "--max-memory where more memory is free".into() } else { String::new() },
+    ];
+    crate::memory::check(&what, &need, &budget, &remedies)
 }
 
 /// The observables of a retrain from its centres (and, with `scale_states`, the data's

@@ -6,9 +6,9 @@
 //! all samples (NaN → 1000), loss = ‖(w₁m_x, w₂m_θ, w₃m_ẋ, w₄m_θ̇)‖ with w = (20, 50, 0, 0)
 //! for the canonical scenario and (50, 30, 1, 1) with walls; 1000 when the LQR fails.
 
-use crate::closed_loop::{closed_loop, run_batch, Controller, SimConfig};
+use crate::closed_loop::{closed_loop, Controller, SimConfig};
 use crate::fit::FitMethod;
-use crate::metrics::{summarize, BatchSummary};
+use crate::metrics::BatchSummary;
 use crate::model::Model;
 use crate::pipeline::{train_reusing, Reuse, TrainConfig};
 use crate::plant::{Integrator, Params, Scenario, DT};
@@ -236,8 +236,7 @@ pub fn score_reusing(grid: &Grid, p: &Point, reuse: &mut Reuse) -> (Row, Option<
     });
     let loss = (0..4).map(|j| (w[j] * mean_abs[j]).powi(2)).sum::<f64>().sqrt();
     let loss = if loss.is_finite() { loss } else { FAILED_LOSS };
-    let seeds: Vec<u32> = (0..grid.trials as u32).collect();
-    let metrics = (grid.trials > 0).then(|| summarize(&run_batch(&sim, &trained.model, ics, &seeds, false)));
+    let metrics = (grid.trials > 0).then(|| crate::evaluate::stream(&sim, &trained.model, ics, 0, grid.trials as u64, |_| true).summary());
     let row = Row { loss, mean_abs: Some(mean_abs), lqr_ok: true, error: None, metrics, ..base(0.0, None) };
     (row, Some(trained.model))
 }

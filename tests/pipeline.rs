@@ -1,9 +1,9 @@
 //! The fresh pipeline end to end, without any stored model: data → k-means++ → fit → DARE →
 //! closed loop on the true plant; model files round-trip; bad settings are named.
 
-use cck_lab::closed_loop::{run_batch, SimConfig};
+use cck_lab::closed_loop::SimConfig;
+use cck_lab::evaluate::{run_batch, summarize};
 use cck_lab::fit::FitMethod;
-use cck_lab::metrics::summarize;
 use cck_lab::model::Model;
 use cck_lab::pipeline::{train, TrainConfig, TrainError};
 use cck_lab::plant::{Integrator, Params, Scenario, DT};

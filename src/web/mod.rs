@@ -327,8 +327,10 @@ pub fn handle_request_split_with(
         .to_string();
     }
     if req.kind == "prepare" {
-        REUSE.with(|r| r.borrow_mut().ensure_data(&cfg));
-        return json!({"type": "prepared", "id": req.id}).to_string();
+        return match REUSE.with(|r| r.borrow_mut().ensure_data(&cfg)) {
+            Ok(_) => json!({"type": "prepared", "id": req.id}).to_string(),
+            Err(e) => fail(req.id, "memory", e),
+        };
     }
     if req.kind == "kmeans-part" {
         let Some(partner) = partner else {
@@ -358,7 +360,9 @@ pub fn handle_request_split_with(
         };
         return REUSE.with(|r| {
             let mut r = r.borrow_mut();
-            r.ensure_data(&cfg);
+            if let Err(e) = r.ensure_data(&cfg) {
+                return fail(req.id, "memory", e);
+            }
             let pairs = r.pairs().expect("ensure_data keeps the data");
             let d = rows.first().map_or(0, Vec::len);
             let km = crate::kmeans::KMeansResult { centers: rows.concat(), d, iterations: 0, converged: true, reseeds: 0 };
@@ -480,6 +484,7 @@ fn trained_reply(id: u64, result: Result<Trained, crate::pipeline::TrainError>, 
                 crate::pipeline::TrainError::Centers(_) => "centres",
                 crate::pipeline::TrainError::Fit(_) => "fit",
                 crate::pipeline::TrainError::Lqr(_) => "lqr",
+                crate::pipeline::TrainError::Memory(_) => "memory",
                 crate::pipeline::TrainError::Cancelled => unreachable!("answered above"),
             };
             fail(id, stage, e.to_string())

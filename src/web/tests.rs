@@ -459,3 +459,19 @@ fn the_kmeans_subsample_setting_reaches_the_pipeline() {
     assert_eq!((bad["type"].as_str(), bad["stage"].as_str()), (Some("failed"), Some("config")), "{bad}");
     assert!(bad["message"].as_str().unwrap().contains("cannot hold M = 5 centres"), "{bad}");
 }
+
+/// A setting larger than a worker can hold is refused before anything is allocated, in words
+/// the page shows as they are: the need, the 4 GB a worker has, the N that fits.
+#[wasm_bindgen_test]
+fn a_setting_beyond_the_workers_memory_is_refused_with_its_need() {
+    use crate::pipeline::{train, TrainConfig, TrainError};
+    let cfg = TrainConfig::paper(Scenario::WallsSpring, 2.0, 9, 1.1, 100_000_000, 1);
+    match train(&cfg, &|| 0.0, &mut |_| {}) {
+        Err(TrainError::Memory(m)) => {
+            assert!(m.contains("N = 100 000 000 samples with M = 9 would need 14.5 GB (training pairs 8.8 GB, k-means 5.7 GB)"), "{m}");
+            assert!(m.contains("a page's worker can hold 4 GB at most") && m.contains("use at most N = "), "{m}");
+            assert!(!m.contains("--max-memory"), "a command-line remedy in the page: {m}");
+        }
+        other => panic!("expected a memory refusal, got {:?}", other.map(|t| t.model.m())),
+    }
+}

@@ -63,6 +63,7 @@ function explain(stage, message) {
     fit: 'The Koopman model could not be fitted',
     lqr: 'The LQR has no stabilizing solution for this model',
     worker: 'The retrain stopped',
+    memory: 'This setting needs more memory than the page\'s worker has',
   }[stage] ?? 'The retrain failed';
   return `${why}: ${message}`;
 }

@@ -2,15 +2,15 @@
 //! Output contract: see README.md ("The `cck` CLI"). Data go to stdout, messages to stderr;
 //! a bad flag exits with status 2 and a message that names it and what is allowed.
 
+mod budget;
 mod plot;
 mod reference;
 mod reproduce;
 
-use cck_lab::closed_loop::{closed_loop, open_loop, run_batch_with_progress, Controller, SimConfig, Trajectory};
-use cck_lab::data::{read_pairs_csv, DataRanges};
+use cck_lab::closed_loop::{closed_loop_each, open_loop_each, Controller, SimConfig};
+use cck_lab::data::{read_pairs, DataRanges};
 use cck_lab::fit::{fit_cck, fit_dmdc, FitMethod, FitOptions};
 use cck_lab::lqr::{dlqr, paper_q_diag, PAPER_R};
-use cck_lab::metrics::summarize;
 use cck_lab::model::{pretty_json, rows_of, Diagnostics, Model, FORMAT};
 use cck_lab::observables::Kernel;
 use cck_lab::pipeline::{native_clock, train, CentersFrom, Stage, TrainConfig};
@@ -28,6 +28,11 @@ simulate the cart-pole with compliant walls, train and evaluate Koopman LQR cont
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Memory the command may use (e.g. 4G, 500M, 2GiB); by default the smaller of physical
+    /// memory and the address-space limit (ulimit -v). A setting that needs more is refused
+    /// before anything is allocated.
+    #[arg(long, global = true, value_name = "SIZE", value_parser = budget::parse_size)]
+    max_memory: Option<u64>,
 }
 
 #[derive(Subcommand)]
@@ -421,6 +426,28 @@ fn parse_input(s: &str) -> Result<Input, String> {
     Err(format!("'{s}' is not allowed; use zero or sine:AMP:FREQ_HZ (e.g. sine:5:0.5)"))
 }
 
+/// The size of a pairs CSV, refused over [`DATA_LIMIT`] before anything is read.
+fn data_size(path: &Path) -> Result<u64, String> {
+    let len = std::fs::metadata(path).map_err(|e| format!("cannot read --data '{}': {e}", path.display()))?.len();
+    if len > DATA_LIMIT {
+        return Err(format!("--data '{}' is {:.1} MB; at most {} MB is allowed", path.display(), len as f64 / 1e6, DATA_LIMIT / 1_000_000));
+    }
+    Ok(len)
+}
+
+/// Rows of a CSV of `len` bytes, from the length of its first lines (an estimate: the reader
+/// allocates fallibly, so a file of unusually short rows still ends in a message).
+fn estimate_rows(path: &Path, len: u64) -> u64 {
+    use std::io::Read;
+    let mut head = vec![0u8; 64 * 1024];
+    let got = std::fs::File::open(path).and_then(|mut f| f.read(&mut head)).unwrap_or(0);
+    let lines = head[..got].iter().filter(|&&b| b == b'\n').count() as u64;
+    if lines < 2 {
+        return len / 20 + 1;
+    }
+    len * lines / got as u64 + 1
+}
+
 /// Reads a text file no larger than `limit` bytes: a huge or binary file gets a message, not an
 /// out-of-memory abort.
 fn read_text(path: &Path, what: &str, limit: u64) -> Result<String, String> {
@@ -437,7 +464,7 @@ fn read_text(path: &Path, what: &str, limit: u64) -> Result<String, String> {
 }
 
 /// A model is a few kB (M = 60: about 100 kB).
-const MODEL_LIMIT: u64 = 64_000_000;
+pub const MODEL_LIMIT: u64 = 64_000_000;
 /// A pairs CSV row is about 250 bytes: 4 GB is over 10 million pairs.
 const DATA_LIMIT: u64 = 4_000_000_000;
 
@@ -455,38 +482,53 @@ fn check_model_tau(model: &Model, tau: f64) {
     }
 }
 
-fn print_trajectory(t: &Trajectory, dt: f64) -> std::io::Result<()> {
-    let stdout = std::io::stdout();
-    let mut w = std::io::BufWriter::new(stdout.lock());
-    writeln!(w, "k,t,x,theta,xdot,thetadot,F,u")?;
-    for (k, (z, u)) in t.z.iter().zip(&t.u).enumerate() {
-        // Rust's f64 Display is the shortest string that parses back to the same double.
-        writeln!(w, "{k},{},{},{},{},{},{},{}", time(k, dt), z[0], z[1], z[2], z[3], z[4], u)?;
+/// Writes a row to stdout; a closed pipe (`cck simulate … | head`) ends the process quietly.
+fn write_row(w: &mut impl Write, row: std::fmt::Arguments) {
+    if let Err(e) = w.write_fmt(row) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: writing output: {e}");
+        std::process::exit(1);
     }
-    w.flush()
 }
 
+/// Prints the run as it is simulated (CSV, one row a sample), never holding it: a run of 10⁸
+/// samples needs no more memory than one of 10.
 fn simulate(a: SimulateArgs) -> Result<(), String> {
     let params = a.plant.params()?;
     let cfg = SimConfig { params, integrator: a.plant.integrator, dt: DT, steps: a.steps };
-    let traj = match &a.model {
+    let stdout = std::io::stdout();
+    let mut w = std::io::BufWriter::new(stdout.lock());
+    write_row(&mut w, format_args!("k,t,x,theta,xdot,thetadot,F,u\n"));
+    // Rust's f64 Display is the shortest string that parses back to the same double.
+    let mut row = |k: usize, z: &State, u: f64| {
+        write_row(&mut w, format_args!("{k},{},{},{},{},{},{},{}\n", time(k, DT), z[0], z[1], z[2], z[3], z[4], u));
+    };
+    let diverged = match &a.model {
         Some(path) => {
             let model = read_model(path)?;
             check_model_tau(&model, a.plant.tau);
-            closed_loop(&cfg, &Controller::from_model(&model), a.x0)
+            closed_loop_each(&cfg, &Controller::from_model(&model), a.x0, &mut row)
         }
         None => match a.input {
-            Input::Zero => open_loop(&cfg, a.x0, |_, _| 0.0),
-            Input::Sine { amp, freq } => {
-                open_loop(&cfg, a.x0, |_, t| amp * (2.0 * std::f64::consts::PI * freq * t).sin())
-            }
+            Input::Zero => open_loop_each(&cfg, a.x0, |_, _| 0.0, &mut row),
+            Input::Sine { amp, freq } => open_loop_each(&cfg, a.x0, |_, t| amp * (2.0 * std::f64::consts::PI * freq * t).sin(), &mut row),
         },
     };
-    match print_trajectory(&traj, DT) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => return Err(format!("writing output: {e}")),
-        _ => {}
+    // A diverged run's later rows are NaN, so that every run has N rows.
+    if let Some(k) = diverged {
+        for j in k..a.steps {
+            row(j, &[f64::NAN; 5], f64::NAN);
+        }
     }
-    if let Some(k) = traj.diverged_at {
+    write_row(&mut w, format_args!(""));
+    if let Err(e) = w.flush() {
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            return Err(format!("writing output: {e}"));
+        }
+    }
+    if let Some(k) = diverged {
         eprintln!("warning: the state became non-finite at sample {k} (t = {} s); later rows are NaN", time(k, DT));
     }
     Ok(())
@@ -501,28 +543,47 @@ fn bar(len: u64, what: &str) -> ProgressBar {
     pb
 }
 
-fn evaluate(a: EvaluateArgs) -> Result<(), String> {
+/// A trial batch in constant memory: the trials run in blocks, each block's rows go to
+/// `--per-trial` as soon as it ends, and Ctrl-C stops after the block in hand, with the summary
+/// of the trials run and their rows kept (exit status 130).
+fn evaluate(a: EvaluateArgs) -> Result<(), Failure> {
     let model = read_model(&a.model)?;
     let params = a.plant.params()?;
     check_model_tau(&model, a.plant.tau);
     let last = a.seed_from as u64 + a.trials as u64 - 1;
     if last > u32::MAX as u64 {
-        return Err(format!("--seed-from {} with --trials {} exceeds the largest seed {}", a.seed_from, a.trials, u32::MAX));
+        return Err(format!("--seed-from {} with --trials {} exceeds the largest seed {}", a.seed_from, a.trials, u32::MAX).into());
     }
-    let seeds: Vec<u32> = (0..a.trials as u32).map(|i| a.seed_from + i).collect();
     let cfg = SimConfig { params, integrator: a.plant.integrator, dt: DT, steps: a.steps };
-    let pb = bar(a.trials as u64, "trials");
-    let trials = run_batch_with_progress(&cfg, &model, a.ics, &seeds, false, &|| pb.inc(1));
-    pb.finish_and_clear();
-    let s = summarize(&trials);
-    if let Some(path) = &a.per_trial {
-        let mut out = String::from("seed,finite,lqr_cost,mse_full,mse_pos\n");
-        for t in &trials {
-            let m = &t.metrics;
-            out.push_str(&format!("{},{},{},{},{}\n", t.seed, u8::from(m.finite), m.lqr_cost, m.mse_full, m.mse_pos));
+    let mut rows = match &a.per_trial {
+        Some(path) => {
+            let f = std::fs::File::create(path).map_err(|e| format!("cannot write --per-trial '{}': {e}", path.display()))?;
+            let mut w = std::io::BufWriter::new(f);
+            writeln!(w, "seed,finite,lqr_cost,mse_full,mse_pos").and_then(|()| w.flush()).map_err(|e| format!("writing --per-trial: {e}"))?;
+            Some((w, path))
         }
-        std::fs::write(path, out).map_err(|e| format!("cannot write --per-trial '{}': {e}", path.display()))?;
+        None => None,
+    };
+    let stop = interrupt_flag();
+    let pb = bar(a.trials as u64, "trials");
+    let mut failed = None;
+    let tally = cck_lab::evaluate::stream(&cfg, &model, a.ics, a.seed_from, a.trials as u64, |block| {
+        if let Some((w, path)) = rows.as_mut() {
+            let wrote = block.iter().try_for_each(|(seed, m)| writeln!(w, "{seed},{},{},{},{}", u8::from(m.finite), m.lqr_cost, m.mse_full, m.mse_pos)).and_then(|()| w.flush());
+            if let Err(e) = wrote {
+                failed = Some(format!("cannot write --per-trial '{}': {e}", path.display()));
+                return false;
+            }
+        }
+        pb.inc(block.len() as u64);
+        !stop.load(std::sync::atomic::Ordering::Relaxed)
+    });
+    pb.finish_and_clear();
+    if let Some(e) = failed {
+        return Err(e.into());
     }
+    let interrupted = tally.trials < a.trials;
+    let s = tally.summary();
     let mut v = serde_json::to_value(&s).unwrap();
     let o = v.as_object_mut().unwrap();
     o.insert("scenario".into(), a.plant.scenario.name().into());
@@ -531,7 +592,51 @@ fn evaluate(a: EvaluateArgs) -> Result<(), String> {
     o.insert("seed_from".into(), a.seed_from.into());
     o.insert("steps".into(), a.steps.into());
     o.insert("model".into(), a.model.display().to_string().into());
-    emit(&pretty_json(&v))
+    if interrupted {
+        o.insert("interrupted".into(), true.into());
+        o.insert("trials_asked".into(), a.trials.into());
+    }
+    emit(&pretty_json(&v))?;
+    if interrupted {
+        let kept = a.per_trial.as_ref().map_or(String::new(), |p| format!("; their rows are in '{}'", p.display()));
+        return Err(Failure { message: format!("interrupted after {} of {} trials: the summary above is theirs{kept}", tally.trials, a.trials), code: 130 });
+    }
+    Ok(())
+}
+
+/// Set when the user presses Ctrl-C (SIGINT), for a command that stops cleanly after the work
+/// in hand instead of dying mid-write; a second Ctrl-C ends the process at once (exit 130,
+/// with what was written so far). Without a handler (an error installing it), Ctrl-C ends the
+/// process as usual.
+fn interrupt_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    use std::sync::atomic::Ordering;
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let f = flag.clone();
+    let _ = ctrlc::set_handler(move || {
+        if f.swap(true, Ordering::Relaxed) {
+            std::process::exit(130);
+        }
+        eprintln!("\nstopping after the trials in hand (Ctrl-C again to stop at once)…");
+    });
+    flag
+}
+
+/// Why a command failed, and the exit status to give: 1 (an error), 130 (interrupted).
+struct Failure {
+    message: String,
+    code: u8,
+}
+
+impl From<String> for Failure {
+    fn from(message: String) -> Failure {
+        Failure { message, code: 1 }
+    }
+}
+
+impl From<&str> for Failure {
+    fn from(message: &str) -> Failure {
+        Failure { message: message.into(), code: 1 }
+    }
 }
 
 /// Writes to stdout; a closed pipe (`cck … | head`) is not an error.
@@ -544,10 +649,27 @@ fn emit(text: &str) -> Result<(), String> {
 }
 
 fn fit(a: FitArgs) -> Result<(), String> {
-    let text = read_text(&a.data, "--data", DATA_LIMIT)?;
-    let pairs = read_pairs_csv(&text).map_err(|e| format!("--data '{}': {e}", a.data.display()))?;
     let base = read_model(&a.centers_from)?;
     let obs = base.observables();
+    let len = data_size(&a.data)?;
+    // The pairs read from the file, estimated from the length of its first lines, and the fit.
+    let rows = estimate_rows(&a.data, len);
+    let n = obs.lifted_dim() as u64;
+    let with_u = u64::from(a.method == FitMethod::Dmdc);
+    let (p, q) = (n - u64::from(obs.nox) + with_u, n - u64::from(obs.nox));
+    let pairs_bytes = cck_lab::data::bytes(rows);
+    let fit_bytes = cck_lab::fit::bytes(p, q, cck_lab::par::threads() as u64)
+        + cck_lab::lqr::bytes(n)
+        + cck_lab::model::bytes(n, obs.m() as u64, obs.dim() as u64);
+    let need = cck_lab::memory::Need { bytes: pairs_bytes + fit_bytes, parts: vec![("pairs", pairs_bytes), ("fit", fit_bytes)], per_sample: 0 };
+    cck_lab::memory::check(
+        &format!("the {} of --data '{}' (about {} rows)", cck_lab::memory::human(len), a.data.display(), cck_lab::memory::grouped(rows)),
+        &need,
+        &cck_lab::memory::budget(),
+        &["use a smaller file".into(), "--max-memory where more memory is free".into()],
+    )?;
+    let file = std::fs::File::open(&a.data).map_err(|e| format!("cannot read --data '{}': {e}", a.data.display()))?;
+    let pairs = read_pairs(std::io::BufReader::new(file)).map_err(|e| format!("--data '{}': {e}", a.data.display()))?;
     let opts = FitOptions { ridge: a.ridge };
     let fit = match a.method {
         FitMethod::Cck => fit_cck(&obs, &pairs, a.tau, DT, &opts),
@@ -683,6 +805,7 @@ fn search(a: SearchArgs) -> Result<(), String> {
     };
     let (i, n) = g.shard.unwrap_or((0, 1));
     let indices = grid.shard(i, n);
+    check_search_memory(&grid, &indices)?;
     let pb = bar(indices.len() as u64, "grid points");
     let rows = cck_lab::search::run(&grid, &indices, &|| pb.inc(1));
     pb.finish_and_clear();
@@ -706,6 +829,36 @@ fn search(a: SearchArgs) -> Result<(), String> {
         );
     }
     Ok(())
+}
+
+/// A search holds one retrain a thread at a time, each with its data and centres: the largest
+/// point's need, times the threads.
+fn check_search_memory(grid: &cck_lab::search::Grid, indices: &[usize]) -> Result<(), String> {
+    let threads = cck_lab::par::threads().min(indices.len().max(1));
+    let worst = indices
+        .iter()
+        .map(|&i| grid.config(&grid.point(i)))
+        .max_by_key(|c| cck_lab::memory::retrain(c, 1).bytes)
+        .ok_or("the grid is empty")?;
+    let one = cck_lab::memory::retrain(&worst, 1);
+    let need = cck_lab::memory::Need {
+        bytes: one.bytes.saturating_mul(threads as u64),
+        parts: vec![("a retrain on each thread", one.bytes)],
+        per_sample: 0,
+    };
+    let plural = if threads == 1 { "" } else { "s" };
+    let what = format!("a search at N = {} samples with M up to {} on {threads} thread{plural}", cck_lab::memory::grouped(grid.samples as u64), worst.observables);
+    let budget = cck_lab::memory::budget();
+    let fewer_n = cck_lab::memory::largest_fitting(&budget, worst.observables + 5, grid.samples, |n| {
+        cck_lab::memory::retrain(&cck_lab::pipeline::TrainConfig { samples: n, ..worst.clone() }, 1).bytes.saturating_mul(threads as u64)
+    });
+    let remedies = [
+        fewer_n.map_or(String::new(), |n| format!("use at most N = {}", cck_lab::memory::grouped(n as u64))),
+        "cluster a subsample (--kmeans-sample)".into(),
+        if threads > 1 { "use fewer threads (RAYON_NUM_THREADS)".into() } else { String::new() },
+        "--max-memory where more memory is free".into(),
+    ];
+    cck_lab::memory::check(&what, &need, &budget, &remedies)
 }
 
 /// Merges shard files: lines ordered by their grid `index`, a repeated index kept once.
@@ -750,19 +903,20 @@ fn main() -> ExitCode {
     cck_lab::par::join_pool();
     let matches = allow_negative(Cli::command()).get_matches();
     let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
-    let r = match cli.command {
-        Command::Simulate(a) => simulate(a),
+    cck_lab::memory::set_budget(budget::of_process(cli.max_memory));
+    let r: Result<(), Failure> = match cli.command {
+        Command::Simulate(a) => simulate(a).map_err(Failure::from),
         Command::Evaluate(a) => evaluate(a),
-        Command::Fit(a) => fit(a),
-        Command::Train(a) => train_cmd(a),
-        Command::Reproduce(a) => reproduce::run(&a.out, a.models.map_or(reference::Models::Embedded, reference::Models::Dir)),
-        Command::Search(a) => search(a),
+        Command::Fit(a) => fit(a).map_err(Failure::from),
+        Command::Train(a) => train_cmd(a).map_err(Failure::from),
+        Command::Reproduce(a) => reproduce::run(&a.out, a.models.map_or(reference::Models::Embedded, reference::Models::Dir)).map_err(Failure::from),
+        Command::Search(a) => search(a).map_err(Failure::from),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::FAILURE
+            eprintln!("error: {}", e.message);
+            ExitCode::from(e.code)
         }
     }
 }

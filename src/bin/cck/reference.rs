@@ -61,6 +61,10 @@ impl Models {
                 .ok_or_else(|| format!("model '{name}' is not among the models built into cck")),
             Models::Dir(dir) => {
                 let path = dir.join(name);
+                let len = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+                if len > crate::MODEL_LIMIT {
+                    return Err(format!("model '{}' is {:.1} MB; at most {} MB is allowed", path.display(), len as f64 / 1e6, crate::MODEL_LIMIT / 1_000_000));
+                }
                 std::fs::read_to_string(&path).map_err(|e| {
                     format!(
                         "cannot read model '{}': {e} (--models names the folder of the authors' models; \

@@ -3,8 +3,9 @@
 //! `summary.md` / `summary.json` with each claim of the paper next to what was computed.
 
 use crate::plot::{color, Figure, Kind, Legend, Marker, Panel, Series};
-use cck_lab::closed_loop::{run_batch_with_progress, SimConfig, Trajectory, Trial};
-use cck_lab::metrics::{eigenvalues, mean_curves, sq_norm_q, summarize, BatchSummary};
+use cck_lab::closed_loop::{SimConfig, Trajectory};
+use cck_lab::evaluate::{mean_curves, run_batch_with_progress, summarize, Trial};
+use cck_lab::metrics::{eigenvalues, sq_norm_q, BatchSummary};
 use cck_lab::model::Model;
 use cck_lab::plant::{time, tip_x, Integrator, Params, Scenario, DT};
 use cck_lab::rng::IcGenerator;
@@ -441,6 +442,17 @@ fn cpoints(v: &[Complex<f64>]) -> Vec<(f64, f64)> {
     v.iter().map(|c| (c.re, c.im)).collect()
 }
 
+/// What the experiments hold at most: the models, one batch of kept trajectories (the mean
+/// curves of Figs. 4 and 8), the Fig. 6 runs and the figures' text.
+fn check_memory(models: &[&Model]) -> Result<(), String> {
+    let model_bytes: u64 = models.iter().map(|m| cck_lab::model::bytes(m.lifted_dim() as u64, m.m() as u64, m.centers.first().map_or(5, Vec::len) as u64)).sum();
+    let sample = (5 * 8 + 8) as u64;
+    let trajectories = TRIALS as u64 * STEPS_12S as u64 * sample + (FIG6.len() * FIG6_SEEDS.len()) as u64 * STEPS_12S as u64 * sample;
+    let figures = 32_000_000;
+    let need = cck_lab::memory::Need { bytes: model_bytes + trajectories + figures, parts: vec![("models", model_bytes), ("trajectories", trajectories), ("figures", figures)], per_sample: 0 };
+    cck_lab::memory::check("cck reproduce", &need, &cck_lab::memory::budget(), &["--max-memory where more memory is free".into()])
+}
+
 pub fn run(out: &Path, models: Models) -> Result<(), String> {
     let start = Instant::now();
     let total = (FIG4_TAUS.len() as u32 * TRIALS
@@ -489,6 +501,7 @@ pub fn run(out: &Path, models: Models) -> Result<(), String> {
             ));
         }
     }
+    check_memory(&fig4_models.iter().map(|(_, m)| m).chain(tors_models.iter().map(|(_, m)| m)).chain(&fig6_models).chain([&aware, &unaware]).collect::<Vec<_>>())?;
     std::fs::create_dir_all(out)
         .map_err(|e| format!("cannot create --out '{}': {e}", out.display()))?;
 
