@@ -27,6 +27,7 @@ pub mod observables;
 pub mod par;
 pub mod pipeline;
 pub mod plant;
+pub mod presets;
 pub mod rng;
 pub mod search;
 
