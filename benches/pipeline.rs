@@ -4,7 +4,7 @@
 use cck_lab::closed_loop::SimConfig;
 use cck_lab::evaluate::run_batch;
 use cck_lab::fit::{accumulate, fit_cck, FitOptions};
-use cck_lab::kmeans::Assignment;
+use cck_lab::kmeans::{reference, KMeansConfig};
 use cck_lab::lqr::{dlqr, paper_q_diag};
 use cck_lab::observables::Observables;
 use cck_lab::pipeline::{centers, train, training_data, TrainConfig};
@@ -26,10 +26,13 @@ fn stages(c: &mut Criterion) {
     let mut rng = MatlabRng::new(1);
     let pairs = training_data(&cfg, &mut rng);
     let rng_after = rng.clone();
-    for (name, a) in [("kmeans_hamerly_M9", Assignment::Hamerly), ("kmeans_naive_M9", Assignment::Naive)] {
-        g.bench_function(name, |b| b.iter(|| centers(&cfg, &pairs, &mut rng_after.clone(), a).unwrap()));
-    }
-    let km = centers(&cfg, &pairs, &mut rng_after.clone(), Assignment::Hamerly).unwrap();
+    g.bench_function("kmeans_hamerly_M9", |b| b.iter(|| centers(&cfg, &pairs, &mut rng_after.clone()).unwrap()));
+    // The plain k-means (the tests' oracle) on the same samples, for scale.
+    let skip = usize::from(cfg.nox);
+    let flat: Vec<f64> = pairs.x_tp1.iter().flat_map(|z| z[skip..].to_vec()).collect();
+    let kcfg = KMeansConfig { k: cfg.observables, max_iter: cfg.kmeans_max_iter };
+    g.bench_function("kmeans_reference_M9", |b| b.iter(|| reference::kmeans(&flat, 5 - skip, &kcfg, &mut rng_after.clone()).unwrap()));
+    let km = centers(&cfg, &pairs, &mut rng_after.clone()).unwrap();
     let obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows()).unwrap();
     g.bench_function("lift_50k_pairs", |b| {
         let mut psi = vec![0.0; obs.lifted_dim()];
@@ -47,7 +50,7 @@ fn stages(c: &mut Criterion) {
     g.bench_function("stream_qr_50k", |b| b.iter(|| accumulate(&obs, &pairs, false)));
     // The same lift and streamed QR with M = 50 (110 block columns: the block leaves L1).
     let cfg50 = TrainConfig { observables: 50, ..cfg.clone() };
-    let km50 = centers(&cfg50, &pairs, &mut rng_after.clone(), Assignment::Hamerly).unwrap();
+    let km50 = centers(&cfg50, &pairs, &mut rng_after.clone()).unwrap();
     let obs50 = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km50.rows()).unwrap();
     g.bench_function("stream_qr_50k_M50", |b| b.iter(|| accumulate(&obs50, &pairs, false)));
     g.bench_function("fit_cck_50k", |b| b.iter(|| fit_cck(&obs, &pairs, 2.0, DT, &FitOptions::default()).unwrap()));

@@ -3,7 +3,7 @@
 
 use crate::data::{actuated_pairs_in, passive_pairs_in, DataRanges, Pairs};
 use crate::fit::{fit_cck, fit_dmdc, Fit, FitMethod, FitOptions};
-use crate::kmeans::{kmeans, kmeans_split, Assignment, KMeansConfig, KMeansResult, Split};
+use crate::kmeans::{kmeans, kmeans_split, KMeansConfig, KMeansResult, Split};
 use crate::lqr::{dlqr, paper_q_diag, LqrError, LqrSolution, PAPER_R};
 use crate::model::{rows_of, Diagnostics, Model, TrainingSettings, FORMAT};
 use crate::observables::{Kernel, Observables};
@@ -229,9 +229,8 @@ pub fn centers(
     cfg: &TrainConfig,
     pairs: &Pairs,
     rng: &mut MatlabRng,
-    assignment: Assignment,
 ) -> Result<KMeansResult, String> {
-    centers_with(cfg, pairs, rng, assignment, None)
+    centers_with(cfg, pairs, rng, None)
 }
 
 /// [`centers`], with the Lloyd passes split over two workers when `split` is given
@@ -241,7 +240,6 @@ pub fn centers_with(
     cfg: &TrainConfig,
     pairs: &Pairs,
     rng: &mut MatlabRng,
-    assignment: Assignment,
     split: Option<&mut Split>,
 ) -> Result<KMeansResult, String> {
     let src = match cfg.centers_from {
@@ -268,7 +266,7 @@ pub fn centers_with(
         }
         flat.into()
     };
-    let kcfg = KMeansConfig { k: cfg.observables, max_iter: cfg.kmeans_max_iter, assignment };
+    let kcfg = KMeansConfig { k: cfg.observables, max_iter: cfg.kmeans_max_iter };
     match split {
         Some(split) => kmeans_split(&flat, d, &kcfg, rng, split),
         None => kmeans(&flat, d, &kcfg, rng),
@@ -451,7 +449,7 @@ impl Reuse {
         cfg.validate()?;
         self.ensure_data(cfg)?;
         let Some((_, pairs, rng_after_data)) = self.data.as_ref() else { unreachable!() };
-        centers_with(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly, Some(split))
+        centers_with(cfg, pairs, &mut rng_after_data.clone(), Some(split))
     }
 
     /// The kept training data.
@@ -548,7 +546,7 @@ pub fn prepare_split(
         }
         _ => {
             let km = match split.as_mut() {
-                Some(split) => match centers_with(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly, Some(split)) {
+                Some(split) => match centers_with(cfg, pairs, &mut rng_after_data.clone(), Some(split)) {
                     Ok(km) => {
                         kmeans_split = Some(Ok(()));
                         km
@@ -558,10 +556,10 @@ pub fn prepare_split(
                         // Alone: a real error of the data comes back the same; a failed
                         // split leaves the one-worker centres.
                         kmeans_split = Some(Err(e));
-                        centers(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly).map_err(|e| TrainError::of_stage(TrainError::Centers, e))?
+                        centers(cfg, pairs, &mut rng_after_data.clone()).map_err(|e| TrainError::of_stage(TrainError::Centers, e))?
                     }
                 },
-                None => centers(cfg, pairs, &mut rng_after_data.clone(), Assignment::Hamerly).map_err(|e| TrainError::of_stage(TrainError::Centers, e))?,
+                None => centers(cfg, pairs, &mut rng_after_data.clone()).map_err(|e| TrainError::of_stage(TrainError::Centers, e))?,
             };
             reuse.centers = Some((centers_key, km.clone()));
             km

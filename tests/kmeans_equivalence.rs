@@ -1,7 +1,8 @@
-//! The accelerated k-means (Hamerly's bounds) gives exactly the clustering of the
-//! straightforward assignment: same centres bit for bit, same iteration count.
+//! Every build of the fast k-means (bounds, vectors, threads, the two-worker split) gives
+//! exactly the clustering of the plain one (`kmeans::reference`): the same centres bit for
+//! bit, the same iteration and re-seed counts.
 
-use cck_lab::kmeans::{kmeans, kmeans_isa, kmeans_split, kmeans_with, Assignment, Isa, KMeansConfig, KMeansResult, Partner, Split};
+use cck_lab::kmeans::{kmeans, kmeans_isa, kmeans_split, reference, Isa, KMeansConfig, KMeansResult, Partner, Split};
 use std::sync::mpsc::{channel, Receiver, Sender};
 use cck_lab::rng::MatlabRng;
 
@@ -19,17 +20,16 @@ fn data(n: usize, d: usize, seed: u32, clustered: bool) -> Vec<f64> {
 }
 
 fn both(data: &[f64], d: usize, k: usize, seed: u32) {
-    let run = |assignment| {
-        kmeans(data, d, &KMeansConfig { k, max_iter: 100, assignment }, &mut MatlabRng::new(seed)).unwrap()
-    };
-    let (a, b) = (run(Assignment::Naive), run(Assignment::Hamerly));
+    let cfg = KMeansConfig { k, max_iter: 100 };
+    let a = reference::kmeans(data, d, &cfg, &mut MatlabRng::new(seed)).unwrap();
+    let b = kmeans(data, d, &cfg, &mut MatlabRng::new(seed)).unwrap();
     assert_eq!(a.iterations, b.iterations, "k = {k}, seed {seed}");
     assert_eq!(a.centers, b.centers, "k = {k}, seed {seed}");
     assert_eq!(a.reseeds, b.reseeds);
 }
 
 #[test]
-fn hamerly_equals_naive_on_uniform_data() {
+fn the_fast_kmeans_equals_the_reference_on_uniform_data() {
     for (k, seed) in [(3, 1), (9, 2), (25, 3)] {
         both(&data(20_000, 5, seed, false), 5, k, seed);
         both(&data(20_000, 4, seed + 10, false), 4, k, seed);
@@ -37,10 +37,10 @@ fn hamerly_equals_naive_on_uniform_data() {
 }
 
 #[test]
-fn hamerly_equals_naive_on_clustered_data_and_converges() {
+fn the_fast_kmeans_equals_the_reference_on_clustered_data_and_converges() {
     let d = data(8_000, 5, 7, true);
     both(&d, 5, 4, 11);
-    let r = kmeans(&d, 5, &KMeansConfig { k: 4, max_iter: 100, assignment: Assignment::Hamerly }, &mut MatlabRng::new(11)).unwrap();
+    let r = kmeans(&d, 5, &KMeansConfig { k: 4, max_iter: 100 }, &mut MatlabRng::new(11)).unwrap();
     assert!(r.converged);
     // The four blobs are found: every centre is near a blob mean 5·b·(j+1).
     for c in r.rows() {
@@ -58,21 +58,21 @@ fn duplicate_points_force_empty_cluster_reseeding() {
         v.extend_from_slice(&[p, 2.0 * p, 0.0, 0.0, 1.0]);
     }
     both(&v, 5, 5, 4);
-    let r = kmeans(&v, 5, &KMeansConfig { k: 5, max_iter: 20, assignment: Assignment::Hamerly }, &mut MatlabRng::new(4)).unwrap();
+    let r = kmeans(&v, 5, &KMeansConfig { k: 5, max_iter: 20 }, &mut MatlabRng::new(4)).unwrap();
     assert!(r.reseeds > 0);
     assert!(r.centers.iter().all(|c| c.is_finite()));
 }
 
 #[test]
 fn bad_inputs_are_named() {
-    let cfg = |k| KMeansConfig { k, max_iter: 10, assignment: Assignment::Hamerly };
+    let cfg = |k| KMeansConfig { k, max_iter: 10 };
     assert!(kmeans(&[0.0; 10], 5, &cfg(3), &mut MatlabRng::new(1)).unwrap_err().contains("at least 3 samples"));
     assert!(kmeans(&[0.0; 10], 5, &cfg(0), &mut MatlabRng::new(1)).is_err());
     assert!(kmeans(&[f64::NAN; 10], 5, &cfg(1), &mut MatlabRng::new(1)).unwrap_err().contains("NaN"));
 }
 
 #[test]
-fn bounds_equal_naive_on_the_papers_data_with_many_centres() {
+fn every_build_equals_the_reference_on_the_papers_data_with_many_centres() {
     // The pipeline's clustering input (next states of walls-spring, 5-D; canonical, 4-D) at
     // the page's largest M: many points near several centres exercise the third-nearest bound
     // and the candidate horizon.
@@ -85,18 +85,11 @@ fn bounds_equal_naive_on_the_papers_data_with_many_centres() {
         let skip = usize::from(cfg.nox);
         let d = 5 - skip;
         let flat: Vec<f64> = pairs.x_tp1.iter().flat_map(|z| z[skip..].to_vec()).collect();
-        let run = |assignment, wide| {
-            kmeans_with(&flat, d, &KMeansConfig { k: m, max_iter: 100, assignment }, &mut rng.clone(), wide).unwrap()
-        };
-        let naive = run(Assignment::Naive, false);
-        for wide in [false, true] {
-            let fast = run(Assignment::Hamerly, wide);
-            assert_eq!(naive.iterations, fast.iterations, "{scenario:?} M = {m}, wide {wide}");
-            assert_eq!(naive.centers, fast.centers, "{scenario:?} M = {m}, wide {wide}");
-        }
+        let kcfg = KMeansConfig { k: m, max_iter: 100 };
+        let plain = reference::kmeans(&flat, d, &kcfg, &mut rng.clone()).unwrap();
         for isa in Isa::available() {
-            let fast = kmeans_isa(&flat, d, &KMeansConfig { k: m, max_iter: 100, assignment: Assignment::Hamerly }, &mut rng.clone(), isa).unwrap();
-            assert_eq!(naive.centers, fast.centers, "{scenario:?} M = {m}, {isa:?}");
+            let fast = kmeans_isa(&flat, d, &kcfg, &mut rng.clone(), isa).unwrap();
+            assert_eq!(plain, fast, "{scenario:?} M = {m}, {isa:?}");
         }
     }
 }
@@ -109,10 +102,10 @@ fn every_build_equals_the_portable_build() {
     for (k, seed) in [(1, 8), (2, 9), (3, 5), (9, 6), (40, 7)] {
         for d in [4, 5, 3] {
             let v = data(15_000, d, seed, false);
-            let run = |isa| kmeans_isa(&v, d, &KMeansConfig { k, max_iter: 100, assignment: Assignment::Hamerly }, &mut MatlabRng::new(seed), isa).unwrap();
+            let run = |isa| kmeans_isa(&v, d, &KMeansConfig { k, max_iter: 100 }, &mut MatlabRng::new(seed), isa).unwrap();
             let portable = run(Isa::Portable);
-            let naive = kmeans(&v, d, &KMeansConfig { k, max_iter: 100, assignment: Assignment::Naive }, &mut MatlabRng::new(seed)).unwrap();
-            assert_eq!(portable, naive, "k = {k}, d = {d}");
+            let plain = reference::kmeans(&v, d, &KMeansConfig { k, max_iter: 100 }, &mut MatlabRng::new(seed)).unwrap();
+            assert_eq!(portable, plain, "k = {k}, d = {d}");
             for isa in Isa::available() {
                 assert_eq!(run(isa), portable, "k = {k}, d = {d}, {isa:?}");
             }
@@ -124,7 +117,7 @@ fn every_build_equals_the_portable_build() {
 fn a_build_the_cpu_lacks_is_refused() {
     let v = data(100, 4, 1, false);
     for isa in [Isa::Avx2, Isa::Avx512, Isa::Simd128] {
-        let r = kmeans_isa(&v, 4, &KMeansConfig { k: 2, max_iter: 10, assignment: Assignment::Hamerly }, &mut MatlabRng::new(1), isa);
+        let r = kmeans_isa(&v, 4, &KMeansConfig { k: 2, max_iter: 10 }, &mut MatlabRng::new(1), isa);
         assert_eq!(r.is_ok(), Isa::available().contains(&isa), "{isa:?}");
     }
 }
@@ -152,7 +145,7 @@ impl Partner for Channel {
 /// Both sides of a split clustering, each on its own thread; side 1 stops after `fail_after`
 /// swaps. Returns both results and how many swaps side 0 made.
 fn split_run(data: &[f64], d: usize, k: usize, seed: u32, fail_after: usize) -> [(Result<KMeansResult, String>, usize); 2] {
-    let cfg = KMeansConfig { k, max_iter: 100, assignment: Assignment::Hamerly };
+    let cfg = KMeansConfig { k, max_iter: 100 };
     let (tx0, rx1) = channel();
     let (tx1, rx0) = channel();
     let mut ends = [Some(Channel { tx: tx0, rx: rx0, swaps: 0, fail_after: usize::MAX }), Some(Channel { tx: tx1, rx: rx1, swaps: 0, fail_after })];
@@ -175,7 +168,7 @@ fn a_split_over_two_workers_gives_the_one_worker_centres() {
     let cases = [(20_000, 5, 9, 2, false), (20_000, 4, 25, 3, false), (8_000, 5, 4, 11, true), (6_145, 5, 50, 5, false), (2_000, 5, 9, 1, false)];
     for (n, d, k, seed, clustered) in cases {
         let v = data(n, d, seed, clustered);
-        let one = kmeans(&v, d, &KMeansConfig { k, max_iter: 100, assignment: Assignment::Hamerly }, &mut MatlabRng::new(seed)).unwrap();
+        let one = kmeans(&v, d, &KMeansConfig { k, max_iter: 100 }, &mut MatlabRng::new(seed)).unwrap();
         let [(a, swaps), (b, _)] = split_run(&v, d, k, seed, usize::MAX);
         assert_eq!(a.unwrap(), one, "side 0, n = {n}, d = {d}, k = {k}");
         assert_eq!(b.unwrap(), one, "side 1, n = {n}, d = {d}, k = {k}");
@@ -195,7 +188,7 @@ fn a_split_over_two_workers_gives_the_one_worker_centres() {
     let mut rng = MatlabRng::new(1);
     let pairs = training_data(&cfg, &mut rng);
     let flat: Vec<f64> = pairs.x_tp1.as_flattened().to_vec();
-    let run = |r: &mut MatlabRng| kmeans(&flat, 5, &KMeansConfig { k: 9, max_iter: 100, assignment: Assignment::Hamerly }, r).unwrap();
+    let run = |r: &mut MatlabRng| kmeans(&flat, 5, &KMeansConfig { k: 9, max_iter: 100 }, r).unwrap();
     let one = run(&mut rng.clone());
     let (tx0, rx1) = channel();
     let (tx1, rx0) = channel();
@@ -206,7 +199,7 @@ fn a_split_over_two_workers_gives_the_one_worker_centres() {
             .enumerate()
             .map(|(side, end)| {
                 let (flat, mut r) = (&flat, rng.clone());
-                s.spawn(move || kmeans_split(flat, 5, &KMeansConfig { k: 9, max_iter: 100, assignment: Assignment::Hamerly }, &mut r, &mut Split { side, partner: end }).unwrap())
+                s.spawn(move || kmeans_split(flat, 5, &KMeansConfig { k: 9, max_iter: 100 }, &mut r, &mut Split { side, partner: end }).unwrap())
             })
             .collect();
         hs.into_iter().map(|h| h.join().unwrap()).collect()
@@ -225,7 +218,7 @@ fn a_split_reseeds_empty_clusters_as_one_worker_does() {
             let p = ((i * 7) % 3) as f64;
             v.extend_from_slice(&[p, 2.0 * p, 0.0, 0.0, 1.0]);
         }
-        let one = kmeans(&v, 5, &KMeansConfig { k, max_iter: 100, assignment: Assignment::Hamerly }, &mut MatlabRng::new(seed)).unwrap();
+        let one = kmeans(&v, 5, &KMeansConfig { k, max_iter: 100 }, &mut MatlabRng::new(seed)).unwrap();
         assert!(one.reseeds > 0, "n = {n}, k = {k}: the case must re-seed");
         let [(a, _), (b, _)] = split_run(&v, 5, k, seed, usize::MAX);
         assert_eq!(a.unwrap(), one);
@@ -239,9 +232,8 @@ fn a_side_that_stops_ends_the_split_with_an_error_not_a_hang() {
     let [(a, _), (b, _)] = split_run(&v, 5, 9, 3, 2);
     assert!(a.unwrap_err().contains("gone"));
     assert!(b.unwrap_err().contains("stopped"));
-    let cfg = KMeansConfig { k: 3, max_iter: 10, assignment: Assignment::Naive };
+    let cfg = KMeansConfig { k: 3, max_iter: 10 };
     let (tx, rx) = channel();
     let mut end = Channel { tx, rx, swaps: 0, fail_after: usize::MAX };
-    assert!(kmeans_split(&v, 5, &cfg, &mut MatlabRng::new(1), &mut Split { side: 0, partner: &mut end }).unwrap_err().contains("bounds"));
-    assert!(kmeans_split(&v, 5, &KMeansConfig { assignment: Assignment::Hamerly, ..cfg }, &mut MatlabRng::new(1), &mut Split { side: 2, partner: &mut end }).unwrap_err().contains("side 2"));
+    assert!(kmeans_split(&v, 5, &cfg, &mut MatlabRng::new(1), &mut Split { side: 2, partner: &mut end }).unwrap_err().contains("side 2"));
 }

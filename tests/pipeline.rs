@@ -151,7 +151,7 @@ fn the_wide_simd_build_of_the_fit_gives_the_same_bits() {
         let cfg = TrainConfig::paper(scenario, 2.0, m, 1.1, 9_000, 5);
         let mut rng = MatlabRng::new(5);
         let pairs = training_data(&cfg, &mut rng);
-        let km = centers(&cfg, &pairs, &mut rng, cck_lab::kmeans::Assignment::Hamerly).unwrap();
+        let km = centers(&cfg, &pairs, &mut rng).unwrap();
         let obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows()).unwrap();
         let (mut a, mut b) = (accumulate_with(&obs, &pairs, false, true), accumulate_with(&obs, &pairs, false, false));
         assert_eq!(a.factors(), b.factors());
@@ -228,7 +228,7 @@ fn a_singular_gram_matrix_is_reported_with_its_remedy() {
 
 #[test]
 fn empty_clusters_are_reseeded_counted_and_never_nan() {
-    use cck_lab::kmeans::{kmeans, Assignment, KMeansConfig};
+    use cck_lab::kmeans::{kmeans, reference, KMeansConfig};
     // Three distinct points, each 10 times, and four centres: some cluster must come up empty.
     let mut flat = Vec::new();
     for p in [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]] {
@@ -236,9 +236,9 @@ fn empty_clusters_are_reseeded_counted_and_never_nan() {
             flat.extend_from_slice(&p);
         }
     }
-    for a in [Assignment::Naive, Assignment::Hamerly] {
+    for run in [reference::kmeans, kmeans] {
         let mut rng = cck_lab::rng::MatlabRng::new(3);
-        let r = kmeans(&flat, 2, &KMeansConfig { k: 4, max_iter: 100, assignment: a }, &mut rng).unwrap();
+        let r = run(&flat, 2, &KMeansConfig { k: 4, max_iter: 100 }, &mut rng).unwrap();
         assert!(r.rows().iter().flatten().all(|v| v.is_finite()), "{:?}", r.rows());
         assert!(r.reseeds > 0, "an empty cluster must be re-seeded and counted");
     }
@@ -365,7 +365,7 @@ fn the_fit_split_into_parts_anywhere_and_merged_in_order_gives_the_same_bits() {
         cfg.method = method;
         let mut rng = MatlabRng::new(6);
         let pairs = training_data(&cfg, &mut rng);
-        let km = centers(&cfg, &pairs, &mut rng, cck_lab::kmeans::Assignment::Hamerly).unwrap();
+        let km = centers(&cfg, &pairs, &mut rng).unwrap();
         let obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows()).unwrap();
         let with_u = method == FitMethod::Dmdc;
         let mut whole = accumulate(&obs, &pairs, with_u);

@@ -22,7 +22,7 @@
 //! at most [`COARSE_MAX`] in magnitude, so nothing overflows (a centre is a mean of points, so
 //! within their range too, and each pass checks the centres again).
 
-use super::{Chunk, Pass, SLACK, SLACK_ABS};
+use super::bounds::{index_bits, pack_pair, Chunk, Pass, SLACK, SLACK_ABS};
 
 /// |s̃ − s| ≤ COARSE_K·(‖x‖² + ‖c‖²) + COARSE_ABS (see the module's note).
 const COARSE_K: f64 = 20.0 / 16_777_216.0;
@@ -61,7 +61,7 @@ impl Coarse {
             centers: centers.iter().map(|&v| v as f32).collect(),
             // Rounded up: a factor 1 + 2⁻²⁰ beats the f64 sum's rounding.
             nc_max: nc_max * (1.0 + 1.0 / 1_048_576.0),
-            bits: super::index_bits(k),
+            bits: index_bits(k),
         })
     }
 }
@@ -88,7 +88,7 @@ fn settle_group<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk, idx: &
     for (l, &j) in idx.iter().enumerate() {
         if g.doubt & (1 << l) != 0 {
             #[cfg(all(test, any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128"))))]
-            super::PACKED_TIES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            super::bounds::PACKED_TIES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             #[cfg(test)]
             DOUBTS.with(|c| c.set(c.get() + 1));
             pass.search::<D>(base, j, ch);
@@ -98,7 +98,7 @@ fn settle_group<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk, idx: &
         ch.due_rest[j] = g.out[1][l];
         ch.second[j] = g.b[l] as u32;
         let a = g.a[l] as u32;
-        ch.pair[j] = super::pack_pair(a, g.b[l] as u32);
+        ch.pair[j] = pack_pair(a, g.b[l] as u32);
         let old = ch.assign[j];
         if old != a {
             ch.moves.push((j as u32, old, a));
@@ -280,7 +280,7 @@ pub(super) unsafe fn search_avx2<const D: usize>(pass: &Pass, co: &Coarse, base:
         // A short last group repeats its last point.
         let idx: [usize; 8] = std::array::from_fn(|l| group[l.min(n - 1)] as usize);
         debug_assert!(idx.iter().all(|&j| j < len));
-        super::simd::prefetch_next(&pending, gi, data, D, ch);
+        super::simd::avx2::prefetch_next(&pending, gi, data, D, ch);
         let p: [*const f64; 8] = std::array::from_fn(|l| data.add(idx[l] * D));
         // Row l rounded to f32 (x₀..x₃), rows l and l + 4 in one register, then a 4×4
         // transpose in each 128-bit half: x[j] holds coordinate j of the eight lanes in order.
@@ -345,7 +345,7 @@ pub(super) unsafe fn search_avx2<const D: usize>(pass: &Pass, co: &Coarse, base:
         if g.doubt == 0 {
             // SAFETY: every idx[l] is a point of the chunk: `pending` holds chunk indices
             // (checked in debug builds above).
-            super::simd::store_group(ch, &idx, n, &g.out[0], &g.out[1], &ia, &ib);
+            super::simd::avx2::store_group(ch, &idx, n, &g.out[0], &g.out[1], &ia, &ib);
         } else {
             settle_group::<D>(pass, base, ch, &idx[..n], &g);
         }

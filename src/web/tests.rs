@@ -223,11 +223,11 @@ fn a_diverged_run_names_the_quantity_and_the_bound() {
 }
 
 #[wasm_bindgen_test]
-fn every_kmeans_build_equals_the_naive_assignment_in_wasm() {
-    // The simd128 search (the page's build) against the portable and the naive paths, on the
+fn every_kmeans_build_equals_the_reference_in_wasm() {
+    // The simd128 search (the page's build) and the portable one against the plain k-means, on the
     // pipeline's clustering input in 5-D (walls-spring) and 4-D (canonical, nox), and on
     // uniform data with fewer than three centres.
-    use crate::kmeans::{kmeans, kmeans_isa, Assignment, Isa, KMeansConfig};
+    use crate::kmeans::{kmeans_isa, reference, Isa, KMeansConfig};
     use crate::pipeline::{training_data, TrainConfig};
     use crate::rng::MatlabRng;
     assert!(Isa::available().contains(&Isa::Simd128), "the page's build has simd128");
@@ -249,11 +249,11 @@ fn every_kmeans_build_equals_the_naive_assignment_in_wasm() {
     cases.push((lattice.clone(), 4, 2));
     cases.push((lattice, 4, 5));
     for (data, d, k) in cases {
-        let cfg = |assignment| KMeansConfig { k, max_iter: 100, assignment };
-        let naive = kmeans(&data, d, &cfg(Assignment::Naive), &mut MatlabRng::new(7)).unwrap();
+        let cfg = KMeansConfig { k, max_iter: 100 };
+        let plain = reference::kmeans(&data, d, &cfg, &mut MatlabRng::new(7)).unwrap();
         for isa in Isa::available() {
-            let fast = kmeans_isa(&data, d, &cfg(Assignment::Hamerly), &mut MatlabRng::new(7), isa).unwrap();
-            assert_eq!(fast, naive, "d = {d}, k = {k}, {isa:?}");
+            let fast = kmeans_isa(&data, d, &cfg, &mut MatlabRng::new(7), isa).unwrap();
+            assert_eq!(fast, plain, "d = {d}, k = {k}, {isa:?}");
         }
     }
     assert!(crate::kmeans::PACKED_TIES.load(std::sync::atomic::Ordering::Relaxed) > ties_before, "the lattice has ties");
@@ -264,7 +264,7 @@ fn every_fit_build_equals_the_portable_one_in_wasm() {
     // The simd128 lift and block update (the page's build) against the portable build, bit for
     // bit: CCK and DMDc, walls (M = 9, 50: long panels) and nox (M = 3).
     use crate::fit::accumulate_isa;
-    use crate::kmeans::{Assignment, Isa};
+    use crate::kmeans::Isa;
     use crate::observables::Observables;
     use crate::pipeline::{centers, training_data, TrainConfig};
     use crate::rng::MatlabRng;
@@ -273,7 +273,7 @@ fn every_fit_build_equals_the_portable_one_in_wasm() {
         let cfg = TrainConfig::paper(scenario, 2.0, m, 1.1, 9_000, 5);
         let mut rng = MatlabRng::new(5);
         let pairs = training_data(&cfg, &mut rng);
-        let km = centers(&cfg, &pairs, &mut rng, Assignment::Hamerly).unwrap();
+        let km = centers(&cfg, &pairs, &mut rng).unwrap();
         let obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows()).unwrap();
         for with_u in [false, true] {
             let (r0, w0) = accumulate_isa(&obs, &pairs, with_u, Isa::Portable).factors();
