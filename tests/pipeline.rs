@@ -140,8 +140,8 @@ fn seed_sweep_of_the_fresh_pipeline() {
 }
 
 #[test]
-fn the_wide_simd_build_of_the_fit_gives_the_same_bits() {
-    use cck_lab::fit::{accumulate_isa, accumulate_with};
+fn every_build_of_the_fit_gives_the_portable_bits() {
+    use cck_lab::fit::{accumulate, accumulate_isa};
     use cck_lab::isa::Isa;
     use cck_lab::observables::Observables;
     use cck_lab::pipeline::{centers, training_data};
@@ -153,7 +153,7 @@ fn the_wide_simd_build_of_the_fit_gives_the_same_bits() {
         let pairs = training_data(&cfg, &mut rng);
         let km = centers(&cfg, &pairs, &mut rng).unwrap();
         let obs = Observables::new(cfg.kernel, cfg.dilation, cfg.nox, &km.rows()).unwrap();
-        let (mut a, mut b) = (accumulate_with(&obs, &pairs, false, true), accumulate_with(&obs, &pairs, false, false));
+        let (mut a, mut b) = (accumulate(&obs, &pairs, false), accumulate_isa(&obs, &pairs, false, Isa::Portable));
         assert_eq!(a.factors(), b.factors());
         assert_eq!(a.solve(0.0).unwrap().x, b.solve(0.0).unwrap().x);
         // Every build this CPU has (AVX2, AVX-512), with and without the DMDc input column.
