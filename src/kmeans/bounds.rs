@@ -102,17 +102,16 @@ pub(super) fn upper(b1: f64) -> f64 {
 /// or wasm simd128 where available (LLVM does not vectorise the select chains by itself),
 /// otherwise lane by lane.
 #[inline(always)]
-pub(super) fn nearest_three_x<const D: usize>(xs: &[[f64; LANES]; 5], centers: &[f64], d: usize, wide: bool) -> Found {
-    #[cfg(target_arch = "x86_64")]
-    if wide && std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2 (checked just above).
-        return unsafe { simd::avx2::nearest_three_avx2::<D>(xs, centers, d) };
+pub(super) fn nearest_three_x<const D: usize>(xs: &[[f64; LANES]; 5], centers: &[f64], d: usize, isa: Isa) -> Found {
+    match isa {
+        // SAFETY: `kmeans_isa` admits `Isa::Avx512` / `Isa::Avx2` only where the CPU has them
+        // (AVX-512 implies AVX2).
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 | Isa::Avx512 => return unsafe { simd::avx2::nearest_three_avx2::<D>(xs, centers, d) },
+        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+        Isa::Simd128 => return simd::wasm::nearest_three_wasm::<D>(xs, centers, d),
+        _ => {}
     }
-    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-    if wide {
-        return simd::wasm::nearest_three_wasm::<D>(xs, centers, d);
-    }
-    let _ = wide;
     let mut f = Found { a: [0.0; LANES], b: [0.0; LANES], u: [0.0; LANES], l2: [0.0; LANES], l3: [0.0; LANES] };
     for l in 0..LANES {
         let (a, b, b1, b2, b3) = nearest_three::<D>(&[xs[0][l], xs[1][l], xs[2][l], xs[3][l], xs[4][l]][..d], centers, d);
@@ -120,9 +119,6 @@ pub(super) fn nearest_three_x<const D: usize>(xs: &[[f64; LANES]; 5], centers: &
     }
     f
 }
-
-/// The vector builds of [`nearest_three_x`]. Indices are carried as f64 (exact for any
-/// realistic M) so that one blend moves a distance and its index alike.
 
 /// How often the packed wasm search left the nearest centre in doubt (tests only).
 #[cfg(all(test, any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128"))))]
@@ -354,7 +350,7 @@ impl Pass<'_> {
                     xs[j][l] = x[j];
                 }
             }
-            let f = nearest_three_x::<D>(&xs, self.centers, d, self.isa != Isa::Portable);
+            let f = nearest_three_x::<D>(&xs, self.centers, d, self.isa);
             for (l, &j) in group.iter().enumerate() {
                 self.settle(j as usize, f.a[l] as usize, f.b[l] as usize, f.u[l], f.l2[l], f.l3[l], ch);
             }

@@ -38,7 +38,7 @@ mod tests;
 use bounds::{sqdist, Chunk, PairDrifts, Pass, CHUNK, HORIZON, LIGHT_PASS};
 #[cfg(test)]
 pub(crate) use bounds::{check_coarse, check_near_ties, check_scans};
-#[cfg(all(test, any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128"))))]
+#[cfg(all(test, target_arch = "wasm32", target_feature = "simd128"))]
 pub(crate) use bounds::PACKED_TIES;
 pub use split::{kmeans_split, Partner, Split};
 

@@ -3,7 +3,6 @@
 //! portable pass (`bounds.rs`, `seeding.rs`).
 
 use crate::kmeans::bounds::*;
-use crate::kmeans::Isa;
 
 /// [`keep_three_x86`] for wasm simd128: the distances by a min/max network (b1 ≤ b2 ≤ b3
 /// throughout; pmin and pmax are one instruction each, a bitselect three), the same values
