@@ -120,7 +120,7 @@ pub fn passive_pairs(p: &Params, integrator: Integrator, dt: f64, ranges: &DataR
 
 /// [`passive_pairs`], written into the buffers of `buf` (earlier pairs, whose values do not
 /// matter): every value is overwritten, so buffers of the right size need no clearing (zeroing
-/// 4 MB of fresh buffers took 0.4 ms of a 3 ms data stage in wasm).
+/// fresh buffers is a visible part of the data stage in wasm).
 /// Fails where the memory for the pairs is not there.
 pub fn passive_pairs_in(p: &Params, integrator: Integrator, dt: f64, ranges: &DataRanges, n: usize, rng: &mut MatlabRng, buf: Pairs) -> Result<Pairs, String> {
     let Pairs { mut x_t, mut x_tp1, mut u } = buf.fit_to(n)?;

@@ -72,8 +72,7 @@ fn exp_kernel(x: f64) -> f64 {
 
 /// Elements [`exp_in_place`] takes at a time (the bits do not depend on it). In wasm eight:
 /// sixteen put the polynomial and the reduced arguments in 16 vector registers, all that V8
-/// gives wasm on x86-64, and spilled; with eight the fit at the paper's settings took
-/// 27.7–28.2 ms in Node against 28.9–29.5 ms (four: the same as eight).
+/// gives wasm on x86-64, and spilled (docs/performance.md, "Why the code is shaped so").
 #[cfg(not(target_arch = "wasm32"))]
 const LANES: usize = 16;
 #[cfg(target_arch = "wasm32")]

@@ -62,9 +62,9 @@ pub fn threads() -> usize {
 /// Makes the calling thread one of the threads of rayon's global pool, for a native process's
 /// main thread, first thing (the `cck` CLI, the benchmarks). Otherwise every parallel loop that
 /// main calls hands its work to the pool and main sleeps until the pool is done: a wake-up each
-/// way per loop, and the k-means runs one loop a Lloyd pass (up to 100 a retrain). On this
-/// 2-core machine that cost 1 ms of a 12.5 ms retrain at the paper's settings (the k-means 7.2
-/// → 6.3 ms). As a pool thread, main takes its share of each loop at once. The pool keeps its
+/// way per loop, and the k-means runs one loop a Lloyd pass (up to 100 a retrain;
+/// docs/performance.md, "Why the code is shaped so"). As a pool thread, main takes its share of
+/// each loop at once. The pool keeps its
 /// size (a thread a core, or `RAYON_NUM_THREADS`), main included. Does nothing where the pool
 /// already exists, or in wasm.
 pub fn join_pool() {
@@ -79,8 +79,7 @@ pub fn join_pool() {
 /// retrain repeatedly (the `cck` CLI's searches, the benchmarks). By default glibc returns a
 /// freed heap top larger than its (dynamically adjusted) trim threshold to the kernel, and
 /// whether a retrain's 4 MB of training data crosses it depends on the heap's layout: when it
-/// does, the next retrain faults every page in again (about 1 000 page faults, 0.8 ms at the
-/// paper's settings). A 256 MB trim threshold and a fixed 32 MB mmap threshold (glibc's
+/// does, the next retrain faults every page in again (about 1 000 page faults). A 256 MB trim threshold and a fixed 32 MB mmap threshold (glibc's
 /// largest) take the layout out of it. Does nothing elsewhere (wasm, other C libraries).
 pub fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]

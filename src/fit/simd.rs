@@ -7,8 +7,7 @@
 //! time, and v = x / v₀, nothing fused. So every build gives the same bits (tested in `fit` and
 //! `tests/pipeline.rs`). Four partial sums rather than eight: a panel's four dots then take
 //! eight simd128 registers, where with eight sums they took all 16 that V8 gives wasm and
-//! spilled (in Node the fit at the paper's settings 27.7–28.4 → 23.1–23.2 ms, at N = 100 000,
-//! M = 50 511–516 → 399–405 ms; natively the same speed).
+//! spilled (docs/performance.md, "Why the code is shaped so").
 //!
 //! The reflections go in panels of [`PANEL`] = 4 ([`flush_panel`]). A panel's reflections are
 //! formed one after another on its own columns (reflection k from column k as the earlier ones
@@ -385,7 +384,7 @@ mod wasm {
 
     /// The block update of a full block with simd128: the four dots' sums are eight of the 16
     /// vector registers V8 gives wasm on x86-64 (with eight partial sums a dot, the sixteen
-    /// spilled: the fit at N = 100 000, M = 50 took 527–561 ms in Node against 425–427 ms).
+    /// spilled).
     pub(in crate::fit) fn flush_simd128(r: &mut [f64], w: &mut [f64], block: &mut [f64], p: usize, q: usize) {
         // SAFETY: this build has simd128 (the cfg above); `flush_panel` checks the sizes.
         unsafe { flush_panel::<W, { SHAPE.0 }, { SHAPE.1 }>(r, w, block, p, q) }

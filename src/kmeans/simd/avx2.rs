@@ -452,7 +452,7 @@ pub(in crate::kmeans) unsafe fn collect_body_avx2(
 
 /// [`seed_chunk`] for AVX2, four points at a time with the minimum taken by `vminpd` and
 /// stored whole: compiled from the plain loop, the conditional `*wi = min2(*wi, s)` became a
-/// masked store (`vmaskmovpd`, microcoded on AMD) that took over 40 % of the seeding. The same
+/// masked store (`vmaskmovpd`, microcoded on AMD) that dominated the seeding. The same
 /// arithmetic and sum order (the distance from 0.0 + e₀², as [`sqdist_n`]), and minpd(s, w)
 /// is min2(w, s) exactly (s when s < w, else w).
 #[target_feature(enable = "avx2")]

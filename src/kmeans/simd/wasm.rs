@@ -269,7 +269,7 @@ pub(in crate::kmeans) fn push_set_bits(list: &mut [u32], mut n: usize, base: usi
 
 /// [`rebuild_wasm`] for k ≤ 16, the sums from the pair table; the same operations. Its own
 /// loop, like [`collect_dense_pairs_wasm`]: one loop with the sums' loader as a closure (as
-/// the AVX2 scans have) ran the wasm k-means 25–30 % slower in V8.
+/// the AVX2 scans have) ran the wasm k-means slower in V8 (docs/performance.md).
 pub(in crate::kmeans) fn rebuild_pairs_wasm(pass: &Pass, t: &PairDrifts, ch: &mut Chunk, h: f64) -> (usize, usize) {
     use std::arch::wasm32::*;
     let len = ch.assign.len();
@@ -365,7 +365,7 @@ pub(in crate::kmeans) fn rebuild_wasm(pass: &Pass, ch: &mut Chunk, h: f64) -> Op
 /// assignment and move, is the naive search's (`check_near_ties` puts two centres an ulp
 /// apart, the later one nearer; the k-means tests cluster a lattice full of exact ties).
 /// The bounds are not bit for bit those of the other builds; they only decide which points
-/// are checked, never the result. 4 % off the wasm k-means in Node.
+/// are checked, never the result.
 pub(in crate::kmeans) fn search_wasm<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk) {
     use std::arch::wasm32::*;
     pub(in crate::kmeans) const V: usize = LANES / 2;
