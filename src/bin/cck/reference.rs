@@ -62,8 +62,8 @@ impl Models {
             Models::Dir(dir) => {
                 let path = dir.join(name);
                 let len = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-                if len > crate::MODEL_LIMIT {
-                    return Err(format!("model '{}' is {:.1} MB; at most {} MB is allowed", path.display(), len as f64 / 1e6, crate::MODEL_LIMIT / 1_000_000));
+                if len > crate::cmd::io::MODEL_LIMIT {
+                    return Err(format!("model '{}' is {:.1} MB; at most {} MB is allowed", path.display(), len as f64 / 1e6, crate::cmd::io::MODEL_LIMIT / 1_000_000));
                 }
                 std::fs::read_to_string(&path).map_err(|e| {
                     format!(
@@ -88,4 +88,24 @@ impl Models {
 /// One of the authors' saved Fig.-6 trajectories, by file name.
 pub fn fig6_run(name: &str) -> Option<&'static str> {
     FIG6_RUNS.iter().find(|(n, _)| *n == name).map(|(_, text)| *text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_preset_is_built_into_cck() {
+        for p in &cck_lab::presets::PRESETS {
+            assert!(MODELS.iter().any(|(n, _)| *n == p.file), "preset {}: '{}' is not embedded", p.key, p.file);
+            assert!(Models::Embedded.read(p.file).is_ok_and(|t| t.contains("\"A\"")), "preset {}: '{}' is not a model", p.key, p.file);
+        }
+    }
+
+    #[test]
+    fn the_authors_fig6_runs_are_built_in() {
+        assert_eq!(FIG6_RUNS.len(), 7);
+        assert!(fig6_run("klqr_rng0.csv").is_some_and(|t| t.lines().count() == 5));
+        assert!(fig6_run("nothing.csv").is_none());
+    }
 }
