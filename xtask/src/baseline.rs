@@ -93,9 +93,9 @@ fn median(v: &[f64]) -> f64 {
     if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
 }
 
-/// The whole retrain, cck-lab and the baseline in turn, ROUNDS times: the host's speed
-/// drifts by up to 1.6× within minutes, so a ratio of two figures measured minutes apart (the
-/// stage table) moves with it. Each round's ratio compares figures taken within seconds of
+/// The whole retrain, cck-lab and the baseline in turn, ROUNDS times: a shared host's speed
+/// drifts within minutes (docs/performance.md), so a ratio of two figures measured minutes
+/// apart (the stage table) moves with it. Each round's ratio compares figures taken within seconds of
 /// each other; the median of the rounds' ratios is the figure to report.
 fn interleaved(py: &Path) -> Result<(), String> {
     let id = "whole/retrain_walls_spring_N50k_M9";

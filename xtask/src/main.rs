@@ -16,6 +16,7 @@ use std::process::{Command, ExitCode};
 mod baseline;
 mod fuzz;
 mod serve;
+mod server;
 mod setup;
 mod web;
 

@@ -165,7 +165,7 @@ pub fn wasm_tests(b: &Browser) -> Result<(), String> {
 
 /// Serves web/ on a free port; returns its URL and the artifacts folder for screenshots.
 fn serve_web() -> Result<(String, PathBuf), String> {
-    let port = crate::serve::spawn_background(root().join("web"))?;
+    let port = crate::server::spawn_background(root().join("web"))?;
     let artifacts = root().join("tests/artifacts");
     std::fs::create_dir_all(&artifacts).map_err(|e| e.to_string())?;
     Ok((format!("http://127.0.0.1:{port}/"), artifacts))
