@@ -4,7 +4,7 @@
 //! the same baseline.
 
 use crate::web::target_dir;
-use crate::{root, run};
+use crate::exec::{root, run};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

@@ -3,7 +3,7 @@
 //! mutational fuzzer in fuzz/url_query.mjs. The seed corpus lives in fuzz/corpus/<target>; what a
 //! run adds goes to target/fuzz-corpus/<target> (kept between local runs, never committed).
 
-use crate::{root, run, run_env};
+use crate::exec::{root, run, run_env};
 
 /// Pinned so that a fresh machine gets the version this was tried with.
 const CARGO_FUZZ: &str = "0.13.1";

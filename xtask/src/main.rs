@@ -10,39 +10,18 @@
 //!
 //! Only std, so that the task runner itself builds in seconds.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, ExitCode};
+use std::process::ExitCode;
 
 mod baseline;
+mod exec;
 mod fuzz;
 mod serve;
 mod server;
 mod setup;
 mod web;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-/// Runs a command in the repository root, echoing it; Err if it fails.
-pub fn run(cmd: &str, args: &[&str]) -> Result<(), String> {
-    run_env(cmd, args, &[])
-}
-
-pub fn run_env(cmd: &str, args: &[&str], env: &[(&str, &str)]) -> Result<(), String> {
-    eprintln!("xtask: $ {cmd} {}", args.join(" "));
-    let status = Command::new(cmd)
-        .args(args)
-        .envs(env.iter().copied())
-        .current_dir(root())
-        .status()
-        .map_err(|e| format!("cannot start '{cmd}': {e}"))?;
-    if status.success() {
-        Ok(())
-    } else {
-        Err(format!("'{cmd} {}' failed ({status})", args.join(" ")))
-    }
-}
+/// At the crate root too, for tasks that call `crate::run`.
+pub use exec::{root, run, run_env};
 
 fn test(args: &[String]) -> Result<(), String> {
     let t0 = std::time::Instant::now();

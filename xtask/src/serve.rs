@@ -22,7 +22,7 @@ pub fn serve(args: &[String]) -> Result<(), String> {
         }
     }
     crate::web::build()?;
-    let root = crate::root().join("web");
+    let root = crate::exec::root().join("web");
     let listener = TcpListener::bind(("127.0.0.1", port))
         .map_err(|e| format!("cannot listen on 127.0.0.1:{port}: {e}"))?;
     eprintln!("xtask: serving {} on http://127.0.0.1:{port}/ (Ctrl-C stops)", root.display());

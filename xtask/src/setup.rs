@@ -3,7 +3,7 @@
 //! runs. Where the command cannot run (no apt-get, not root, no npm) the task stops with a message
 //! saying what to install by hand.
 
-use crate::run;
+use crate::exec::run;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -44,7 +44,7 @@ pub fn apt_install(what: &str, packages: &[&str], otherwise: &str) -> Result<(),
     run("apt-get", &["update", "-q"])?;
     let mut args = vec!["install", "-y", "-q", "--no-install-recommends"];
     args.extend_from_slice(packages);
-    crate::run_env("apt-get", &args, &[("DEBIAN_FRONTEND", "noninteractive")])
+    crate::exec::run_env("apt-get", &args, &[("DEBIAN_FRONTEND", "noninteractive")])
 }
 
 /// `cargo install NAME --version VERSION` unless `check` already holds.

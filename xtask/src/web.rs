@@ -4,7 +4,7 @@
 //! headless Chromium and the end-to-end tests.
 
 use crate::setup::Browser;
-use crate::{root, run, run_env};
+use crate::exec::{root, run, run_env};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
