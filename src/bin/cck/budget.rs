@@ -44,6 +44,7 @@ fn address_space_limit() -> Option<u64> {
     let mut r = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
     // SAFETY: getrlimit writes the struct it is given.
     let ok = unsafe { libc::getrlimit(libc::RLIMIT_AS, &mut r) } == 0;
+    #[allow(clippy::unnecessary_cast)] // rlim_t is u64 on Linux, not on every unix
     (ok && r.rlim_cur != libc::RLIM_INFINITY).then_some(r.rlim_cur as u64)
 }
 
@@ -83,7 +84,8 @@ pub fn parse_size(s: &str) -> Result<u64, String> {
         _ => return Err(bad()),
     };
     let bytes = v * mult;
-    if !(bytes.is_finite() && bytes >= 1.0 && bytes < 1.8e19) {
+    // Also refuses NaN and infinity.
+    if !(1.0..1.8e19).contains(&bytes) {
         return Err(format!("--max-memory {s} is not allowed: give a size of at least 1 byte"));
     }
     Ok(bytes as u64)

@@ -12,8 +12,9 @@ use indicatif::ProgressBar;
 use serde_json::{json, Value};
 use std::path::PathBuf;
 
-/// Batch sizes and horizons (docs/method.md §10–§11).
+/// The trials of a mean-curve batch (Figs. 4, 8; docs/method.md §10–§11).
 pub const TRIALS: u32 = 100;
+/// 12 s of samples: the horizon of Figs. 4, 6 and 8.
 pub const STEPS_12S: usize = 1200;
 
 /// Bytes of one kept trajectory sample: the state and the command.
