@@ -2,7 +2,7 @@
 //! on seeds 0 and 5 (docs/method.md §11.3): model C, the CCK controller trained with walls and
 //! spring, stabilises; every run the authors saved is reproduced to [`MATCH_TOL`].
 
-use super::experiment::{check, jnum, num, preset_file, Context, Experiment, Outcome, Row, Check, SAMPLE_BYTES, STEPS_12S};
+use super::experiment::{check, jnum, num, preset_file, Check, Context, Experiment, Outcome, Row, SAMPLE_BYTES, STEPS_12S};
 use crate::plot::{color, Figure, Kind, Legend, Panel, Series};
 use cck_lab::closed_loop::{SimConfig, Trajectory};
 use cck_lab::evaluate::run_batch_with_progress;
@@ -14,9 +14,10 @@ use std::fmt::Write as _;
 
 /// One of Models A–D, with the authors' saved trajectories (seed, file).
 struct Fig6Model {
-    /// Its preset key, A–D, and name in the figure.
+    /// Its name in the paper and the figure, A–D, which is also its preset key.
     name: &'static str,
     what: &'static str,
+    /// The preset's model file.
     file: &'static str,
     authors: &'static [(u32, &'static str)],
 }

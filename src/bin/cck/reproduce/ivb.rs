@@ -3,8 +3,8 @@
 //! scored over the final second (docs/method.md §11.2).
 
 use super::experiment::{check, num, percent, preset_file, Batch, Check, Context, Experiment, Outcome, Row};
-use cck_lab::metrics::BatchSummary;
 use cck_lab::evaluate::summarize;
+use cck_lab::metrics::BatchSummary;
 use cck_lab::plant::Scenario;
 use cck_lab::rng::IcGenerator;
 use serde_json::json;

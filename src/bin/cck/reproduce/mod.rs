@@ -64,6 +64,8 @@ fn check_memory(models: &[(String, Model)]) -> Result<(), String> {
     cck_lab::memory::check("cck reproduce", &need, &cck_lab::memory::budget(), &["--max-memory where more memory is free".into()])
 }
 
+/// Runs every experiment with `models`, writes their files and the summary into `out`, and
+/// prints a verdict line per experiment.
 pub fn run(out: &Path, models: Models) -> Result<(), String> {
     let start = Instant::now();
     let total: u64 = EXPERIMENTS.iter().map(|e| e.trials()).sum();
