@@ -75,7 +75,7 @@ pub fn human(bytes: u64) -> String {
     } else if b >= 1e3 {
         (b / 1e3, "kB")
     } else {
-        return format!("{bytes} bytes");
+        return if bytes == 1 { "1 byte".into() } else { format!("{bytes} bytes") };
     };
     if v >= 100.0 {
         format!("{v:.0} {unit}")
