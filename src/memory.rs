@@ -2,16 +2,13 @@
 //! and the budget it has to fit in.
 //!
 //! Every stage knows its own large buffers (`data::bytes`, `kmeans::bytes`, `fit::bytes`,
-//! `lqr::bytes`); [`retrain`] adds them up the way the stages hold them (the training data
+//! `lqr::bytes`); `pipeline::memory_need` adds them up the way the stages hold them (the training data
 //! stay while the centres and the fit are computed; the k-means buffers are gone before the
 //! fit). A setting whose need exceeds the [`Budget`] is refused with a message that names the
 //! figure and the largest setting that fits, instead of aborting when an allocation fails. The
 //! estimate is an upper bound of what the heap holds at its peak (`tests/memory.rs` measures
 //! that with a counting allocator), and the large buffers are allocated fallibly as well, so a
 //! wrong estimate still ends in the same message.
-
-use crate::fit::FitMethod;
-use crate::pipeline::TrainConfig;
 
 /// How much memory a command may use, and what sets that limit (for messages).
 #[derive(Clone, Debug, PartialEq)]
@@ -97,51 +94,6 @@ pub fn grouped(n: u64) -> String {
     out
 }
 
-/// The peak memory of one retrain ([`crate::pipeline::train`]) of `cfg` on `threads` threads.
-/// The stages run one after another: the data stage holds the pairs; the centres stage the
-/// pairs, the clustering copy and the k-means; the fit stage the pairs, the streams in flight
-/// and the model; the DARE its matrices. The largest of these is the peak.
-pub fn retrain(cfg: &TrainConfig, threads: usize) -> Need {
-    let rows = crate::data::rows(cfg.samples, cfg.method == FitMethod::Dmdc) as u64;
-    let pairs = crate::data::bytes(rows);
-    let clustered = if cfg.kmeans_sample > 0 { (cfg.kmeans_sample as u64).min(rows) } else { rows };
-    let d = 5 - usize::from(cfg.nox);
-    let k = cfg.observables as u64;
-    // The rows are clustered in place unless a coordinate is dropped or scaled (`pipeline::centers`).
-    let copy = if cfg.nox || cfg.scale_states { clustered * d as u64 * 8 } else { 0 };
-    let kmeans = crate::kmeans::bytes(clustered, k, d as u64);
-    let n = 5 + k;
-    let with_u = cfg.method == FitMethod::Dmdc;
-    let p = n - u64::from(cfg.nox) + u64::from(with_u);
-    let q = n - u64::from(cfg.nox);
-    let fit = crate::fit::bytes(p, q, threads as u64);
-    let model = crate::model::bytes(n, k, d as u64);
-    let lqr = crate::lqr::bytes(n);
-    let stages = [
-        ("training pairs", pairs),
-        ("k-means", pairs.saturating_add(copy).saturating_add(kmeans)),
-        ("fit", pairs.saturating_add(fit)),
-        ("DARE", pairs.saturating_add(lqr).saturating_add(model)),
-    ];
-    // The small allocations of every stage (settings, messages, the thread pool's jobs).
-    const SMALL: u64 = 64 << 10;
-    let top = stages.iter().map(|s| s.1).max().unwrap_or(0);
-    let peak = top + SMALL;
-    let centres_peak = stages[1].1 == top;
-    let mut parts = vec![("training pairs", pairs)];
-    if centres_peak {
-        parts.push(("k-means", copy.saturating_add(kmeans)));
-    } else if stages[2].1 == top {
-        parts.push(("the fit", fit));
-    } else if stages[3].1 == top {
-        parts.push(("the DARE and the model", lqr.saturating_add(model)));
-    }
-    // The marginal cost of one more sample (the k-means only where it clusters every sample).
-    let per_row = crate::data::bytes(1) + if centres_peak && cfg.kmeans_sample == 0 { crate::kmeans::bytes_per_point() + if copy > 0 { d as u64 * 8 } else { 0 } } else { 0 };
-    let per_sample = per_row * crate::data::rows(1, cfg.method == FitMethod::Dmdc) as u64;
-    Need { bytes: peak, parts, per_sample }
-}
-
 /// Checks a need against a budget. The message names what needs it, the need and its parts,
 /// the budget and where it comes from, then the remedies, e.g. "N = 2 000 000 000 samples with
 /// M = 9 would need 291 GB (training pairs 176 GB, k-means 115 GB); the memory available is
@@ -185,7 +137,7 @@ pub fn largest_fitting(budget: &Budget, lo: usize, hi: usize, need_at: impl Fn(u
 }
 
 /// `m` rounded down to its two leading digits (95 312 004 → 95 000 000).
-fn round_down(m: u64) -> u64 {
+pub(crate) fn round_down(m: u64) -> u64 {
     let mut p = 1u64;
     while m / p >= 100 {
         p *= 10;
@@ -229,25 +181,5 @@ mod tests {
         assert_eq!(grouped(950), "950");
         assert_eq!(round_down(95_312_004), 95_000_000);
         assert_eq!(round_down(7), 7);
-    }
-
-    #[test]
-    fn the_paper_setting_fits_and_a_huge_one_is_refused_with_the_largest_that_fits() {
-        let cfg = TrainConfig::paper(crate::plant::Scenario::WallsSpring, 2.0, 9, 1.1, 50_000, 1);
-        let need = retrain(&cfg, 2);
-        assert!(need.bytes > 50_000 * 88 && need.bytes < 20_000_000, "{need:?}");
-        let budget = Budget { bytes: 4_000_000_000, source: "the address-space limit".into(), cli: true };
-        assert!(check("N = 50 000 samples", &need, &budget, &[]).is_ok());
-        let mut big = cfg.clone();
-        big.samples = 2_000_000_000;
-        let e = check("N = 2 000 000 000 samples", &retrain(&big, 2), &budget, &["use fewer".into(), "".into(), "or that".into()]).unwrap_err();
-        assert!(e.starts_with("N = 2 000 000 000 samples would need 291 GB (training pairs 176 GB, k-means 115 GB)"), "{e}");
-        assert!(e.ends_with("the memory available is 4.0 GB (the address-space limit): use fewer, or or that"), "{e}");
-        // The largest N that fits does, and one a little larger (past the rounding) does not.
-        let at = |n: usize| retrain(&TrainConfig { samples: n, ..cfg.clone() }, 2).bytes;
-        let n = largest_fitting(&budget, 1, big.samples, at).unwrap();
-        assert!(at(n) <= budget.bytes && at((n as f64 * 1.12) as usize) > budget.bytes, "{n}");
-        assert_eq!(n, round_down(n as u64) as usize);
-        assert_eq!(largest_fitting(&Budget { bytes: 10, ..budget }, 1, 10, at), None);
     }
 }

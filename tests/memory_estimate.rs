@@ -1,4 +1,4 @@
-//! The memory estimate of a retrain (`memory::retrain`) against the heap it really takes: at
+//! The memory estimate of a retrain (`pipeline::memory_need`) against the heap it really takes: at
 //! small sizes, over generated settings, the estimate is an upper bound of the measured peak and
 //! within 10 % of it. A counting allocator measures the peak (this file is its own test binary,
 //! so nothing else allocates meanwhile).
@@ -85,7 +85,7 @@ proptest! {
         // Warm: the thread pool and lazy statics allocate on first use, not per retrain.
         let _ = measured_peak(&TrainConfig { samples: 3000, ..cfg.clone() });
         let peak = measured_peak(&cfg) as u64;
-        let estimate = cck_lab::memory::retrain(&cfg, cck_lab::par::threads()).bytes;
+        let estimate = cck_lab::pipeline::memory_need(&cfg, cck_lab::par::threads()).bytes;
         prop_assert!(peak <= estimate, "peak {peak} above the estimate {estimate} for {cfg:?}");
         prop_assert!(estimate as f64 <= 1.10 * peak as f64, "estimate {estimate} more than 10 % above the peak {peak} for {cfg:?}");
     }

@@ -2,7 +2,7 @@
 //! straight into its own [`StreamQr`] (in parallel natively), the streams merged in chunk order
 //! (TSQR) a window at a time, so that only a window's streams are held, whatever N.
 
-use super::stream::{StreamQr, BLOCK};
+use super::stream::{widths, StreamQr, BLOCK};
 use crate::data::Pairs;
 use crate::isa::Isa;
 use crate::observables::Observables;
@@ -60,12 +60,6 @@ pub fn chunk_count(pairs: &Pairs) -> usize {
     pairs.len().div_ceil(CHUNK)
 }
 
-/// The regressor and target widths (p, q) of the stream for these observables.
-pub(super) fn widths(obs: &Observables, with_u: bool) -> (usize, usize) {
-    let n = obs.lifted_dim();
-    let off = usize::from(obs.nox);
-    (n - off + usize::from(with_u), n - off)
-}
 
 /// The streams of chunks `chunks` (each flushed), for another worker to [`merge_parts`] with
 /// the rest in chunk order: a page's second worker lifts half the samples. Merged in order,

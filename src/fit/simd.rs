@@ -22,7 +22,7 @@
 //! RᵀR = DᵀD), and they read a column twice a panel instead of eight times and write it once
 //! instead of four (docs/performance.md has what that gained).
 
-use super::stream::BLOCK;
+use crate::observables::LIFT_BLOCK as BLOCK;
 
 /// The scalar part of one reflection: from R(j, j) = α and σ = ‖block column j‖², the new
 /// diagonal β, the divisor v₀ of the reflector and τ (every build, the portable one included).

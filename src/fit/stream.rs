@@ -47,7 +47,7 @@ impl StreamQr {
     /// An empty stream of the widths the regression of these observables has (with the DMDc
     /// input column when `with_u`).
     pub fn new_for(obs: &Observables, with_u: bool) -> StreamQr {
-        let (p, q) = super::accumulate::widths(obs, with_u);
+        let (p, q) = widths(obs, with_u);
         StreamQr::new(p, q)
     }
 
@@ -340,4 +340,11 @@ pub struct Solve {
     pub condition: f64,
     pub used_pinv: bool,
     pub rank: usize,
+}
+
+/// The regressor and target widths (p, q) of the stream for these observables.
+pub(super) fn widths(obs: &Observables, with_u: bool) -> (usize, usize) {
+    let n = obs.lifted_dim();
+    let off = usize::from(obs.nox);
+    (n - off + usize::from(with_u), n - off)
 }

@@ -22,7 +22,7 @@
 //! at most [`COARSE_MAX`] in magnitude, so nothing overflows (a centre is a mean of points, so
 //! within their range too, and each pass checks the centres again).
 
-use super::bounds::{index_bits, pack_pair, Chunk, Pass, SLACK, SLACK_ABS};
+use super::kernels::{index_bits, pack_pair, Chunk, Coarse, Pass, SLACK, SLACK_ABS};
 
 /// |s̃ − s| ≤ COARSE_K·(‖x‖² + ‖c‖²) + COARSE_ABS (see the module's note).
 const COARSE_K: f64 = 20.0 / 16_777_216.0;
@@ -36,17 +36,6 @@ const COARSE_MAX: f64 = 1_099_511_627_776.0;
 /// means of the points, are checked again each pass).
 pub(super) fn in_range(data: &[f64]) -> bool {
     data.iter().all(|v| v.abs() <= COARSE_MAX)
-}
-
-/// What one pass's coarse searches read: the centres in f32 and the largest squared norm of
-/// a centre (rounded up). The points are read from the f64 data and rounded as they are loaded
-/// (an f32 copy would be one more cache miss a due point: its f64 row is read again anyway
-/// when it moves).
-pub(super) struct Coarse {
-    centers: Vec<f32>,
-    nc_max: f64,
-    /// Index bits packed into each distance (k ≤ 256).
-    bits: u32,
 }
 
 impl Coarse {
@@ -88,7 +77,7 @@ fn settle_group<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk, idx: &
     for (l, &j) in idx.iter().enumerate() {
         if g.doubt & (1 << l) != 0 {
             #[cfg(all(test, any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128"))))]
-            super::bounds::PACKED_TIES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            super::kernels::PACKED_TIES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             #[cfg(test)]
             DOUBTS.with(|c| c.set(c.get() + 1));
             pass.search::<D>(base, j, ch);

@@ -28,6 +28,7 @@ use crate::rng::MatlabRng;
 
 mod bounds;
 mod coarse;
+mod kernels;
 pub mod reference;
 mod seeding;
 mod simd;
@@ -35,12 +36,13 @@ mod split;
 #[cfg(test)]
 mod tests;
 
-use bounds::{sqdist, Chunk, PairDrifts, Pass, CHUNK, HORIZON, LIGHT_PASS};
+use bounds::{HORIZON, LIGHT_PASS};
+use kernels::{sqdist, Chunk, PairDrifts, Pass, CHUNK};
 #[cfg(test)]
 pub(crate) use bounds::{check_coarse, check_near_ties, check_scans};
 #[cfg(all(test, target_arch = "wasm32", target_feature = "simd128"))]
-pub(crate) use bounds::PACKED_TIES;
-pub use split::{kmeans_split, Partner, Split};
+pub(crate) use kernels::PACKED_TIES;
+pub use split::{Partner, Split};
 
 #[derive(Clone, Copy, Debug)]
 pub struct KMeansConfig {
@@ -80,6 +82,15 @@ pub fn kmeans_isa(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRn
         return Err(format!("k-means: this CPU cannot run the {isa:?} build"));
     }
     lloyd_d(data, d, cfg, rng, isa, None)
+}
+
+/// [`kmeans`] split over two workers (`split.rs` says how): each side returns the
+/// one-worker result bit for bit.
+pub fn kmeans_split(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng, split: &mut Split) -> Result<KMeansResult, String> {
+    if split.side > 1 {
+        return Err(format!("k-means split: side {} (allowed: 0, 1)", split.side));
+    }
+    lloyd_d(data, d, cfg, rng, Isa::best(), Some(split))
 }
 
 /// [`lloyd`] with the RBF inputs' dimensions (4 or 5) fixed at compile time.
@@ -190,7 +201,7 @@ fn lloyd<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut M
         // The pair sums where the scans read them: wasm, AVX2 and the portable build (which
         // the equivalence tests run natively).
         let pairs = if matches!(isa, Isa::Simd128 | Isa::Avx2 | Isa::Portable) && !full { PairDrifts::new(&clock.drift, clock.drift_max) } else { None };
-        let co = if coarse_search { coarse::Coarse::new(&centers, d) } else { None };
+        let co = if coarse_search { kernels::Coarse::new(&centers, d) } else { None };
         let pass = Pass { data, d, centers: &centers, drift: &clock.drift, drift_max: clock.drift_max, pairs: pairs.as_deref(), full, rebuild, batch: true, isa, coarse: co.as_ref() };
         // A light pass (few candidates left) runs on this thread: waking the pool costs more
         // than the pass. The chunks and their merge are the same either way.
@@ -306,7 +317,7 @@ pub fn bytes_per_point() -> u64 {
 pub fn bytes(n: u64, k: u64, d: u64) -> u64 {
     let chunks = n.div_ceil(CHUNK as u64);
     let centres = 4 * k * d * 8 + 3 * k * 8;
-    let blocks = n.div_ceil(seeding::SEED_BLOCK as u64) * 8 * 3 + n.div_ceil(seeding::SEED_CHUNK as u64) * 64;
+    let blocks = n.div_ceil(kernels::SEED_BLOCK as u64) * 8 * 3 + n.div_ceil(kernels::SEED_CHUNK as u64) * 64;
     let seeding = n * 8 + blocks;
     let per_chunk = std::mem::size_of::<Chunk>() as u64 + k * d * 8 + k * 8;
     let lloyd = n.saturating_mul(bytes_per_point()) + chunks.saturating_mul(per_chunk) + std::mem::size_of::<PairDrifts>() as u64 + k * d * 4;

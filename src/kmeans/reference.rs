@@ -11,9 +11,9 @@ use super::{points, KMeansConfig, KMeansResult};
 use crate::rng::MatlabRng;
 
 /// Points per partial sum of the k-means++ weights (as the fast seeding's blocks).
-pub const SEED_BLOCK: usize = super::seeding::SEED_BLOCK;
+pub const SEED_BLOCK: usize = super::kernels::SEED_BLOCK;
 /// Points per chunk of the cluster sums (as the fast passes' chunks).
-pub const CHUNK: usize = super::bounds::CHUNK;
+pub const CHUNK: usize = super::kernels::CHUNK;
 
 /// k-means++ seeding, then Lloyd's iterations until no point moves (at most `cfg.max_iter`),
 /// an empty cluster re-seeded with the point farthest from its centre.

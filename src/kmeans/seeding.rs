@@ -3,24 +3,11 @@
 //! MATLAB's random stream. The weights are kept per point and summed per block in a fixed
 //! order, so that the picks do not depend on threads, builds or a split over two workers.
 
-use super::bounds::sqdist_n;
+use super::kernels::{seed_chunk, SEED_BLOCK, SEED_CHUNK};
 use super::simd;
 use super::split::Split;
-use super::Isa;
+use crate::isa::Isa;
 use crate::rng::MatlabRng;
-
-/// The smaller of a and b (a when equal), for operands that are never NaN. `f64::min` is a
-/// libm call in wasm (its NaN rules differ from `f64.min`'s); this is one select there and
-/// one `minsd` natively.
-#[inline(always)]
-pub(super) fn min2(a: f64, b: f64) -> f64 {
-    if b < a { b } else { a }
-}
-
-/// Points per parallel task of the seeding's distance update.
-pub(super) const SEED_CHUNK: usize = 16384;
-/// Points per partial sum of the seeding's D² weights (a multiple of 4, dividing SEED_CHUNK).
-pub(super) const SEED_BLOCK: usize = 1024;
 
 /// Lowers each D² weight to the squared distance to the new centre `c` (element-wise minima:
 /// exact, so the chunks may run in parallel) and returns the weights' sums per `SEED_BLOCK`
@@ -41,30 +28,6 @@ pub(super) fn seed_update<const D: usize>(data: &[f64], d: usize, c: &[f64], d2:
         }
     });
     parts.concat()
-}
-
-/// [`seed_update`] on the weights `w` of the points `rows`.
-#[inline(always)]
-pub(super) fn seed_chunk<const D: usize>(rows: &[f64], d: usize, c: &[f64], w: &mut [f64]) -> Vec<f64> {
-    let d = if D == 0 { d } else { D };
-    for (wi, x) in w.iter_mut().zip(rows.chunks_exact(d)) {
-        *wi = min2(*wi, sqdist_n::<D>(x, c));
-    }
-    w.chunks(SEED_BLOCK).map(block_sum).collect::<Vec<f64>>()
-}
-
-/// The sum of a block of weights: four partial sums by index mod 4, then the tail.
-#[inline(always)]
-pub(super) fn block_sum(w: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let quads = w.chunks_exact(4);
-    let tail: f64 = quads.remainder().iter().sum();
-    for q in quads {
-        for l in 0..4 {
-            acc[l] += q[l];
-        }
-    }
-    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + tail
 }
 
 /// k-means++ seeding: first centre uniform, then each with probability ∝ D². The pick walks

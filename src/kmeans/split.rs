@@ -10,12 +10,10 @@
 //! one-worker result bit for bit (`tests/kmeans_equivalence.rs`). With fewer than two chunks
 //! both sides cluster everything alone and never swap.
 
-use super::bounds::{Chunk, CHUNK};
-use super::{Isa, KMeansConfig, KMeansResult};
-use crate::rng::MatlabRng;
+use super::kernels::{Chunk, CHUNK};
 use std::ops::Range;
 
-/// The other side of a k-means split over two workers ([`kmeans_split`]).
+/// The other side of a k-means split over two workers ([`super::kmeans_split`]).
 pub trait Partner {
     /// Hands this side's values for one step to the other side and returns the other side's
     /// values for the same step (waiting for them). An error (the other side is gone or too
@@ -28,15 +26,6 @@ pub trait Partner {
 pub struct Split<'a> {
     pub side: usize,
     pub partner: &'a mut dyn Partner,
-}
-
-/// [`super::kmeans`] split over two workers (see the module's note): each side returns the
-/// one-worker result bit for bit.
-pub fn kmeans_split(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut MatlabRng, split: &mut Split) -> Result<KMeansResult, String> {
-    if split.side > 1 {
-        return Err(format!("k-means split: side {} (allowed: 0, 1)", split.side));
-    }
-    super::lloyd_d(data, d, cfg, rng, Isa::best(), Some(split))
 }
 
 /// The chunks this side passes over — all of them, or its half of a split — and the chunk at

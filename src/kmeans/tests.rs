@@ -29,7 +29,7 @@ fn the_packed_search_decides_exact_ties_as_the_reference() {
     // must give the reference clustering.
     let lattice: Vec<f64> = (0..60 * 81).flat_map(|i| (0..4).map(move |j| ((i % 81) / 3usize.pow(j)) as f64 % 3.0)).collect();
     #[cfg(any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128")))]
-    let before = bounds::PACKED_TIES.load(std::sync::atomic::Ordering::Relaxed);
+    let before = kernels::PACKED_TIES.load(std::sync::atomic::Ordering::Relaxed);
     for k in [2, 5, 17] {
         let cfg = KMeansConfig { k, max_iter: 100 };
         let plain = reference::kmeans(&lattice, 4, &cfg, &mut MatlabRng::new(7)).unwrap();
@@ -40,7 +40,7 @@ fn the_packed_search_decides_exact_ties_as_the_reference() {
     }
     #[cfg(any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128")))]
     if Isa::available().contains(&Isa::Avx2) {
-        assert!(bounds::PACKED_TIES.load(std::sync::atomic::Ordering::Relaxed) > before, "the lattice has ties");
+        assert!(kernels::PACKED_TIES.load(std::sync::atomic::Ordering::Relaxed) > before, "the lattice has ties");
     }
 }
 

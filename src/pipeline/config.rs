@@ -1,6 +1,10 @@
 //! The settings of a retrain: the paper's, and the options beyond it (docs/method.md §15).
 
-use super::*;
+use crate::data::DataRanges;
+use crate::fit::{FitMethod, FitOptions};
+use crate::observables::Kernel;
+use crate::plant::{Integrator, Params, Scenario, DT};
+use serde::{Deserialize, Serialize};
 
 /// Which samples the centres are clustered on.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]

@@ -1,7 +1,10 @@
 //! What a retrain gives: the trained model with its stage times and warnings, or the stage
 //! that stopped it.
 
-use super::*;
+use crate::kmeans::KMeansResult;
+use crate::lqr::{LqrError, LqrSolution};
+use crate::model::Model;
+use serde::Serialize;
 
 /// The pipeline's stages, for progress reports.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -71,3 +74,10 @@ impl std::fmt::Display for TrainError {
     }
 }
 impl std::error::Error for TrainError {}
+
+/// Which stages a retrain took over from the previous one ([`Reuse`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Reused {
+    pub data: bool,
+    pub centers: bool,
+}

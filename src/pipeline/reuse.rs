@@ -3,8 +3,16 @@
 //! retrain cut around its fit, so that a second worker can lift half of the samples and run half
 //! of the k-means.
 
-use super::*;
-use super::checks::vanishing_message;
+use crate::data::Pairs;
+use crate::fit::{FitMethod, FitOptions};
+use crate::kmeans::{KMeansResult, Split};
+use crate::observables::Kernel;
+use crate::plant::DT;
+use crate::rng::MatlabRng;
+use super::checks::{check_memory, vanishing_message, vanishing_observables};
+use super::config::{CentersFrom, TrainConfig};
+use super::outcome::{Reused, Stage, TrainError};
+use super::stages::{centers, centers_with, observables_for, training_data_in, Prepared};
 
 /// What a retrain may take over from the previous one, so that a slider that only changes the
 /// observables or the fit does not redo the stages before them: the training data (kept while
@@ -105,28 +113,6 @@ impl Reuse {
     pub fn pairs(&self) -> Option<&Pairs> {
         self.data.as_ref().map(|(_, p, _)| p)
     }
-}
-
-/// Which stages a retrain took over from the previous one ([`Reuse`]).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
-pub struct Reused {
-    pub data: bool,
-    pub centers: bool,
-}
-
-/// A retrain up to its fit ([`prepare_reusing`]): the observables on the kept data, the
-/// centres, the warnings so far and the stage clock readings. [`finish`] fits and solves.
-pub struct Prepared {
-    pub obs: Observables,
-    pub kmeans: KMeansResult,
-    pub reused: Reused,
-    /// A k-means split over two workers ([`prepare_split`]): Some(Ok) when it ran split,
-    /// Some(Err(why)) when it failed and ran here alone; None without a split (or no k-means).
-    pub kmeans_split: Option<Result<(), String>>,
-    pub(super) warnings: Vec<String>,
-    pub(super) scale: Vec<f64>,
-    /// Clock readings at the start of the data, the centres and the fit.
-    pub(super) t: [f64; 3],
 }
 
 /// Stages 1–2 of [`train_reusing`] (data and centres, taken over from `reuse` where the

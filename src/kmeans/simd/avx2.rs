@@ -2,11 +2,10 @@
 //! helpers the AVX-512 build shares: each function is a step of the portable pass
 //! (`bounds.rs`, `seeding.rs`) with the same arithmetic in the same order, so the same bits.
 
-use crate::kmeans::bounds::*;
-use crate::kmeans::seeding::{block_sum, min2, seed_chunk, SEED_BLOCK};
+use crate::kmeans::kernels::*;
 
 /// One centre's squared distances `s` (its index as `cf`) into the three smallest so far,
-/// lane by lane: the compare-and-blend form of [`crate::kmeans::bounds::nearest_three`]'s branches, the
+/// lane by lane: the compare-and-blend form of [`crate::kmeans::kernels::nearest_three`]'s branches, the
 /// same values and indices (blendv(a, b, m) = m ? b : a). Inlined into AVX2 callers only.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -33,7 +32,7 @@ pub(in crate::kmeans) unsafe fn keep_three_x86(
 #[target_feature(enable = "avx2")]
 pub(in crate::kmeans) unsafe fn nearest_three_avx2<const D: usize>(xs: &[[f64; LANES]; 5], centers: &[f64], d: usize) -> Found {
     use std::arch::x86_64::*;
-    pub(in crate::kmeans) const V: usize = LANES / 4;
+    const V: usize = LANES / 4;
     let d = if D == 0 { d } else { D };
     let x: [[__m256d; V]; 5] = std::array::from_fn(|j| std::array::from_fn(|h| _mm256_loadu_pd(xs[j][4 * h..].as_ptr())));
     let inf = _mm256_set1_pd(f64::INFINITY);
@@ -86,7 +85,7 @@ pub(in crate::kmeans) unsafe fn store_group(ch: &mut Chunk, idx: &[usize; LANES]
         *ch.due_rest.get_unchecked_mut(j) = due_rest[l];
         *ch.second.get_unchecked_mut(j) = ib[l] as u32;
         let a = ia[l] as u32;
-        *ch.pair.get_unchecked_mut(j) = crate::kmeans::bounds::pack_pair(a, ib[l] as u32);
+        *ch.pair.get_unchecked_mut(j) = crate::kmeans::kernels::pack_pair(a, ib[l] as u32);
         let old = ch.assign.get_unchecked_mut(j);
         if *old != a {
             ch.moves.push((j as u32, *old, a));
@@ -108,7 +107,7 @@ pub(in crate::kmeans) unsafe fn prefetch_next(pending: &[u32], gi: usize, data: 
 }
 
 /// Lanes 4h..4h + 4's squared distances to the centre `cv` (broadcast coordinates), the
-/// coordinates summed in order from 0.0 as [`crate::kmeans::bounds::sqdist_n`] does.
+/// coordinates summed in order from 0.0 as [`crate::kmeans::kernels::sqdist_n`] does.
 #[inline(always)]
 pub(in crate::kmeans) unsafe fn sqdist_x86<const D: usize, const V: usize>(x: &[[std::arch::x86_64::__m256d; V]; D], h: usize, cv: &[std::arch::x86_64::__m256d; D]) -> std::arch::x86_64::__m256d {
     use std::arch::x86_64::*;
@@ -123,7 +122,7 @@ pub(in crate::kmeans) unsafe fn sqdist_x86<const D: usize, const V: usize>(x: &[
 #[inline(always)]
 pub(in crate::kmeans) unsafe fn search_x86<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk) {
     use std::arch::x86_64::*;
-    pub(in crate::kmeans) const V: usize = LANES / 4;
+    const V: usize = LANES / 4;
     assert!(pass.d == D && (D == 4 || D == 5));
     let pending = std::mem::take(&mut ch.pending);
     let len = ch.assign.len();
@@ -135,7 +134,7 @@ pub(in crate::kmeans) unsafe fn search_x86<const D: usize>(pass: &Pass, base: us
     let dm = _mm256_set1_pd(pass.drift_max);
     // The index bits of the packed search (as `search_wasm`), for k ≤ 256 centres.
     let k = pass.centers.len() / D;
-    let packed = (k <= 256).then(|| crate::kmeans::bounds::index_bits(k));
+    let packed = (k <= 256).then(|| crate::kmeans::kernels::index_bits(k));
     let bits = packed.unwrap_or(0);
     let (hi, lo) = (_mm256_set1_epi64x(-1i64 << bits), _mm256_set1_epi64x(!(-1i64 << bits)));
     let (hi_pd, unit, max) = (_mm256_castsi256_pd(hi), _mm256_set1_epi64x(1i64 << bits), _mm256_set1_pd(f64::MAX));
@@ -225,7 +224,7 @@ pub(in crate::kmeans) unsafe fn search_x86<const D: usize>(pass: &Pass, base: us
             for l in 0..n {
                 if tie & (1 << l) != 0 {
                     #[cfg(test)]
-                    crate::kmeans::bounds::PACKED_TIES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    crate::kmeans::kernels::PACKED_TIES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     pass.search::<D>(base, idx[l], ch);
                 } else {
                     let one_lane: [usize; LANES] = [idx[l]; LANES];
@@ -246,7 +245,7 @@ pub(in crate::kmeans) fn rebuild_tail(pass: &Pass, ch: &mut Chunk, h: f64, j: us
     let (drift, drift_max, g) = (pass.drift, pass.drift_max, 2.0 * pass.drift_max);
     for j in j..ch.assign.len() {
         let (da, db) = (drift[ch.assign[j] as usize], drift[ch.second[j] as usize]);
-        let slack = crate::kmeans::seeding::min2(ch.due_ab[j] - (da + db), ch.due_rest[j] - (da + drift_max));
+        let slack = crate::kmeans::kernels::min2(ch.due_ab[j] - (da + db), ch.due_rest[j] - (da + drift_max));
         let w = g + slack - WAKE_SLACK;
         ch.cand[n] = j as u32;
         n += usize::from(w <= h);

@@ -2,7 +2,7 @@
 //! exact search with one zmm register per coordinate and the scans with compress-stores; the
 //! same arithmetic as the portable pass (`bounds.rs`).
 
-use crate::kmeans::bounds::*;
+use crate::kmeans::kernels::*;
 use super::avx2::{collect_tail, prefetch_next, rebuild_tail, store_group};
 
 /// [`search_avx2`] with the eight lanes in one AVX-512 register per coordinate (half the

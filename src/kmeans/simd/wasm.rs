@@ -2,7 +2,7 @@
 //! a vector, the scans through 64-point masks, the seeding's weights; the same arithmetic as the
 //! portable pass (`bounds.rs`, `seeding.rs`).
 
-use crate::kmeans::bounds::*;
+use crate::kmeans::kernels::*;
 
 /// [`keep_three_x86`] for wasm simd128: the distances by a min/max network (b1 ≤ b2 ≤ b3
 /// throughout; pmin and pmax are one instruction each, a bitselect three), the same values
@@ -28,7 +28,7 @@ pub(in crate::kmeans) fn keep_three_wasm(
 }
 
 /// The squared distances of two points (lanes; their first `d` of `X` coordinates) to the
-/// centre `cen`, the coordinates summed in order from 0.0 as [`crate::kmeans::bounds::sqdist_n`] does.
+/// centre `cen`, the coordinates summed in order from 0.0 as [`crate::kmeans::kernels::sqdist_n`] does.
 #[inline(always)]
 pub(in crate::kmeans) fn sqdist_pair_wasm<const X: usize>(x: &[std::arch::wasm32::v128; X], cen: &[f64], d: usize) -> std::arch::wasm32::v128 {
     use std::arch::wasm32::*;
@@ -90,7 +90,7 @@ pub(in crate::kmeans) fn nearest_pair_packed_wasm<const X: usize>(
     (b1, b2, b3)
 }
 
-/// [`crate::kmeans::seeding::seed_chunk`] for wasm simd128, two points a vector (rows transposed in
+/// [`crate::kmeans::kernels::seed_chunk`] for wasm simd128, two points a vector (rows transposed in
 /// registers as in [`search_wasm`]); the same sums and comparisons lane by lane.
 pub(in crate::kmeans) fn seed_chunk_wasm<const D: usize>(rows: &[f64], c: &[f64], w: &mut [f64]) -> Vec<f64> {
     use std::arch::wasm32::*;
@@ -124,9 +124,9 @@ pub(in crate::kmeans) fn seed_chunk_wasm<const D: usize>(rows: &[f64], c: &[f64]
         w[2 * i + 1] = f64x2_extract_lane::<1>(m);
     }
     for i in 2 * pairs..w.len() {
-        w[i] = crate::kmeans::seeding::min2(w[i], crate::kmeans::bounds::sqdist_n::<D>(&rows[i * D..(i + 1) * D], c));
+        w[i] = crate::kmeans::kernels::min2(w[i], crate::kmeans::kernels::sqdist_n::<D>(&rows[i * D..(i + 1) * D], c));
     }
-    w.chunks(crate::kmeans::seeding::SEED_BLOCK).map(crate::kmeans::seeding::block_sum).collect::<Vec<f64>>()
+    w.chunks(crate::kmeans::kernels::SEED_BLOCK).map(crate::kmeans::kernels::block_sum).collect::<Vec<f64>>()
 }
 
 /// The drifts as a 64-entry table for the wasm scans, if k ≤ 64: a masked index needs no
@@ -296,7 +296,7 @@ pub(in crate::kmeans) fn rebuild_pairs_wasm(pass: &Pass, t: &PairDrifts, ch: &mu
         }
         if j < end {
             let [sab, srs] = t.0[pair[j] as usize];
-            let w = g1 + crate::kmeans::seeding::min2(due_ab[j] - sab, due_rest[j] - srs) - WAKE_SLACK;
+            let w = g1 + crate::kmeans::kernels::min2(due_ab[j] - sab, due_rest[j] - srs) - WAKE_SLACK;
             mc |= u64::from(w <= h) << (j - base);
             md |= u64::from((sab >= due_ab[j]) | (srs >= due_rest[j])) << (j - base);
         }
@@ -307,7 +307,7 @@ pub(in crate::kmeans) fn rebuild_pairs_wasm(pass: &Pass, t: &PairDrifts, ch: &mu
 }
 
 /// [`Pass::rebuild_candidates`] for wasm simd128 and k ≤ 64: two points a step, the same
-/// operations (`f64x2_pmin(a, b)` is [`crate::kmeans::seeding::min2`], `f64x2_ge` is `>=` lane by lane);
+/// operations (`f64x2_pmin(a, b)` is [`crate::kmeans::kernels::min2`], `f64x2_ge` is `>=` lane by lane);
 /// returns the numbers of candidates and of due points, or None for k > 64.
 pub(in crate::kmeans) fn rebuild_wasm(pass: &Pass, ch: &mut Chunk, h: f64) -> Option<(usize, usize)> {
     use std::arch::wasm32::*;
@@ -341,7 +341,7 @@ pub(in crate::kmeans) fn rebuild_wasm(pass: &Pass, ch: &mut Chunk, h: f64) -> Op
         }
         if j < end {
             let (da, db) = (look(assign[j]), look(second[j]));
-            let slack = crate::kmeans::seeding::min2(due_ab[j] - (da + db), due_rest[j] - (da + drift_max));
+            let slack = crate::kmeans::kernels::min2(due_ab[j] - (da + db), due_rest[j] - (da + drift_max));
             let w = g1 + slack - WAKE_SLACK;
             mc |= u64::from(w <= h) << (j - base);
             md |= u64::from((da + db >= due_ab[j]) | (da + drift_max >= due_rest[j])) << (j - base);
@@ -368,7 +368,7 @@ pub(in crate::kmeans) fn rebuild_wasm(pass: &Pass, ch: &mut Chunk, h: f64) -> Op
 /// are checked, never the result.
 pub(in crate::kmeans) fn search_wasm<const D: usize>(pass: &Pass, base: usize, ch: &mut Chunk) {
     use std::arch::wasm32::*;
-    pub(in crate::kmeans) const V: usize = LANES / 2;
+    const V: usize = LANES / 2;
     assert!(pass.d == D && (D == 4 || D == 5));
     let pending = std::mem::take(&mut ch.pending);
     let len = ch.assign.len();
@@ -378,7 +378,7 @@ pub(in crate::kmeans) fn search_wasm<const D: usize>(pass: &Pass, base: usize, c
     let dm = f64x2_splat(pass.drift_max);
     // The index bits of the packed search, for k ≤ 256 centres (more: the index search).
     let k = pass.centers.len() / D;
-    let packed = (k <= 256).then(|| crate::kmeans::bounds::index_bits(k));
+    let packed = (k <= 256).then(|| crate::kmeans::kernels::index_bits(k));
     for group in pending.chunks(LANES) {
         let n = group.len();
         let idx: [usize; LANES] = std::array::from_fn(|l| group[l.min(n - 1)] as usize);
@@ -440,7 +440,7 @@ pub(in crate::kmeans) fn search_wasm<const D: usize>(pass: &Pass, base: usize, c
             if tie & (1 << l) != 0 {
                 // The nearest in doubt: the exact search (in index order, as every move).
                 #[cfg(test)]
-                crate::kmeans::bounds::PACKED_TIES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                crate::kmeans::kernels::PACKED_TIES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 pass.search::<D>(base, j, ch);
                 continue;
             }
@@ -448,7 +448,7 @@ pub(in crate::kmeans) fn search_wasm<const D: usize>(pass: &Pass, base: usize, c
             ch.due_rest[j] = out[1][l];
             ch.second[j] = ib[l] as u32;
             let a = ia[l] as u32;
-            ch.pair[j] = crate::kmeans::bounds::pack_pair(a, ib[l] as u32);
+            ch.pair[j] = crate::kmeans::kernels::pack_pair(a, ib[l] as u32);
             let old = ch.assign[j];
             if old != a {
                 ch.moves.push((j as u32, old, a));
@@ -462,7 +462,7 @@ pub(in crate::kmeans) fn search_wasm<const D: usize>(pass: &Pass, base: usize, c
 
 pub(in crate::kmeans) fn nearest_three_wasm<const D: usize>(xs: &[[f64; LANES]; 5], centers: &[f64], d: usize) -> Found {
     use std::arch::wasm32::*;
-    pub(in crate::kmeans) const V: usize = LANES / 2;
+    const V: usize = LANES / 2;
     let d = if D == 0 { d } else { D };
     let x: [[v128; V]; 5] = std::array::from_fn(|j| std::array::from_fn(|h| f64x2(xs[j][2 * h], xs[j][2 * h + 1])));
     let inf = f64x2_splat(f64::INFINITY);

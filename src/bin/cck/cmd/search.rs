@@ -147,9 +147,9 @@ fn check_search_memory(grid: &cck_lab::search::Grid, indices: &[usize]) -> Resul
     let worst = indices
         .iter()
         .map(|&i| grid.config(&grid.point(i)))
-        .max_by_key(|c| cck_lab::memory::retrain(c, 1).bytes)
+        .max_by_key(|c| cck_lab::pipeline::memory_need(c, 1).bytes)
         .ok_or("the grid is empty")?;
-    let one = cck_lab::memory::retrain(&worst, 1);
+    let one = cck_lab::pipeline::memory_need(&worst, 1);
     let need = cck_lab::memory::Need {
         bytes: one.bytes.saturating_mul(threads as u64),
         parts: vec![("a retrain on each thread", one.bytes)],
@@ -159,7 +159,7 @@ fn check_search_memory(grid: &cck_lab::search::Grid, indices: &[usize]) -> Resul
     let what = format!("a search at N = {} samples with M up to {} on {threads} thread{plural}", cck_lab::memory::grouped(grid.samples as u64), worst.observables);
     let budget = cck_lab::memory::budget();
     let fewer_n = cck_lab::memory::largest_fitting(&budget, worst.observables + 5, grid.samples, |n| {
-        cck_lab::memory::retrain(&cck_lab::pipeline::TrainConfig { samples: n, ..worst.clone() }, 1).bytes.saturating_mul(threads as u64)
+        cck_lab::pipeline::memory_need(&cck_lab::pipeline::TrainConfig { samples: n, ..worst.clone() }, 1).bytes.saturating_mul(threads as u64)
     });
     let remedies = [
         fewer_n.map_or(String::new(), |n| format!("use at most N = {}", cck_lab::memory::grouped(n as u64))),
