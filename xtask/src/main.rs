@@ -3,6 +3,8 @@
 //! - `cargo xtask test`  — every test: native (unit, reference, CLI, pipeline), the wasm build
 //!   of the core, and whatever the browser layer adds. Installs what a fresh machine lacks.
 //! - `cargo xtask serve` — builds the browser app and serves it on http://127.0.0.1:$PORT.
+//! - `cargo xtask dist` — the static site in dist/ (the lab, the element, the book); `cargo
+//!   xtask book` the book alone; `cargo xtask test-dist` dist/ tested as a plain server serves it.
 //! - `cargo xtask fuzz [SECONDS]` — every fuzz target for SECONDS each (default 60).
 //! - `cargo xtask bench-web` — the browser benchmarks (worker stage times, idle page, slider).
 //! - `cargo xtask bench-baseline` — the native stage benches beside `bench/baseline.py` (numpy,
@@ -14,6 +16,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
 mod baseline;
+mod dist;
 mod fuzz;
 mod serve;
 mod setup;
@@ -58,6 +61,8 @@ fn test(args: &[String]) -> Result<(), String> {
         // The browser layer: the app build, wasm-bindgen tests in headless Chromium, then the
         // end-to-end test (WebGPU and WebGL2).
         web::test()?;
+        // dist/ as a plain static server serves it: the lab and every book page with a lab.
+        dist::test()?;
     }
     // Fuzzing of the untrusted-input parsers, bounded: 20 s a target (10 minutes in --long).
     let long = args.iter().any(|a| a == "--long");
@@ -75,7 +80,7 @@ fn test(args: &[String]) -> Result<(), String> {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | build-web | test-web | e2e | bench-web | bench-baseline | fuzz [SECONDS]>".into()
+    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | dist | book | test-dist | build-web | test-web | e2e | bench-web | bench-baseline | fuzz [SECONDS]>".into()
 }
 
 fn main() -> ExitCode {
@@ -86,6 +91,9 @@ fn main() -> ExitCode {
         Some("test-web") => web::test(),
         Some("e2e") => setup::browser().and_then(|b| web::build().and_then(|()| web::e2e(&b))),
         Some("build-web") => web::build(),
+        Some("dist") => dist::dist(),
+        Some("book") => dist::book_only(),
+        Some("test-dist") => dist::test(),
         Some("bench-web") => web::bench(),
         Some("bench-baseline") => baseline::bench(),
         Some("fuzz") => {
