@@ -240,3 +240,32 @@ pub fn test() -> Result<(), String> {
     eprintln!("xtask: the dist test passed in {:.0} s", t0.elapsed().as_secs_f64());
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn root_relative_urls_are_refused_and_relative_ones_pass() {
+        let dir = std::env::temp_dir().join(format!("xtask-dist-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let ok = dir.join("ok.html");
+        std::fs::write(&ok, r#"<script src="cck-lab.js"></script><a href="../index.html">x</a><a href="//cdn.example/x">y</a><a href="https://example.org/">z</a>"#).unwrap();
+        let css = dir.join("ok.css");
+        std::fs::write(&css, "a { background: url(figures/x.svg) }").unwrap();
+        assert!(check_relative(&[ok.clone(), css.clone()], &dir).is_ok());
+        let bad = dir.join("bad.html");
+        std::fs::write(&bad, "<p>\n<script src=\"/pkg/cck_lab.js\"></script>").unwrap();
+        let err = check_relative(&[ok, css, bad], &dir).unwrap_err();
+        assert!(err.contains("bad.html:2"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn headers_file_gives_the_lab_its_policy_and_the_book_its_own() {
+        let h = headers_file();
+        assert!(h.contains("/*\n  Cross-Origin-Opener-Policy: same-origin\n  Cross-Origin-Embedder-Policy: require-corp\n"));
+        assert!(h.contains(&format!("/index.html\n  Content-Security-Policy: {}\n", crate::serve::CSP)));
+        assert!(h.contains("/book/*\n  Content-Security-Policy: default-src 'self'; script-src 'self' 'unsafe-inline'"));
+    }
+}
