@@ -3,6 +3,9 @@
 //! within 10 % of it. A counting allocator measures the peak (this file is its own test binary,
 //! so nothing else allocates meanwhile).
 
+// A native test: `wasm-pack test` builds every test target for wasm32, where it is empty.
+#![cfg(not(target_arch = "wasm32"))]
+
 use cck_lab::fit::FitMethod;
 use cck_lab::pipeline::{train, TrainConfig};
 use cck_lab::plant::Scenario;

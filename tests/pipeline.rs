@@ -1,6 +1,9 @@
 //! The fresh pipeline end to end, without any stored model: data → k-means++ → fit → DARE →
 //! closed loop on the true plant; model files round-trip; bad settings are named.
 
+// A native test: `wasm-pack test` builds every test target for wasm32, where it is empty.
+#![cfg(not(target_arch = "wasm32"))]
+
 use cck_lab::closed_loop::SimConfig;
 use cck_lab::evaluate::{run_batch, summarize};
 use cck_lab::fit::FitMethod;

@@ -2,6 +2,9 @@
 //! model whose numbers are all finite or a named error (never a panic), and a model saved and
 //! loaded again is identical.
 
+// A native test: `wasm-pack test` builds every test target for wasm32, where it is empty.
+#![cfg(not(target_arch = "wasm32"))]
+
 use cck_lab::fit::FitMethod;
 use cck_lab::model::Model;
 use cck_lab::pipeline::{train, TrainConfig};

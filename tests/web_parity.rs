@@ -2,6 +2,9 @@
 //! wasm and compares with tests/fixtures/web_parity.json). This test keeps the fixture current:
 //! `CCK_UPDATE_FIXTURES=1 cargo test --release --test web_parity` rewrites it.
 
+// A native test: `wasm-pack test` builds every test target for wasm32, where it is empty.
+#![cfg(not(target_arch = "wasm32"))]
+
 mod parity_case;
 
 const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/web_parity.json");
