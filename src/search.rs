@@ -15,6 +15,8 @@ use crate::plant::{Integrator, Params, Scenario, DT};
 use crate::rng::IcGenerator;
 use serde::{Deserialize, Serialize};
 
+pub mod shards;
+
 /// The loss of a candidate without a stabilizing gain (and of a NaN mean), as the authors.
 pub const FAILED_LOSS: f64 = 1000.0;
 
@@ -162,6 +164,9 @@ impl Grid {
 pub struct Row {
     #[serde(flatten)]
     pub point: Point,
+    /// The number of points of the whole grid (the same in every shard), by which a merge
+    /// knows it has every row ([`shards::merge`]).
+    pub grid_points: usize,
     pub scenario: Scenario,
     pub samples: usize,
     pub method: FitMethod,
@@ -193,6 +198,7 @@ pub fn score_reusing(grid: &Grid, p: &Point, reuse: &mut Reuse) -> (Row, Option<
     let cfg = grid.config(p);
     let base = |loss, error: Option<String>| Row {
         point: *p,
+        grid_points: grid.len(),
         scenario: grid.scenario,
         samples: grid.samples,
         method: grid.method,

@@ -49,6 +49,76 @@ fn merged_shards_equal_the_unsharded_search() {
     assert_eq!(n0 + n1, 8);
 }
 
+/// A shard file cut mid-row or at a row's end, an emptied one and a missing one are refused by
+/// name; `--skip-complete` keeps a whole shard file and reruns a cut one.
+#[test]
+fn truncated_or_incomplete_shards_are_refused_by_name() {
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("search-cut");
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = |n: &str| dir.join(n).to_str().unwrap().to_owned();
+    let grid = ["--scenario", "walls", "--tau", "2", "--observables", "3", "--dilation", "1.1,2.1", "--samples", "2000", "--seed", "1,2,3", "--trials", "2"];
+    let shard = |k: usize, extra: &[&str]| {
+        let (s, out) = (format!("{k}/3"), p(&format!("s{k}.jsonl")));
+        let mut a = vec!["search"];
+        a.extend_from_slice(&grid);
+        a.extend_from_slice(&["--shard", &s, "--out", &out]);
+        a.extend_from_slice(extra);
+        let (code, err) = cck(&a);
+        assert_eq!(code, 0, "{err}");
+        err
+    };
+    for k in 0..3 {
+        shard(k, &[]);
+    }
+    let (s0, s1, s2, merged) = (p("s0.jsonl"), p("s1.jsonl"), p("s2.jsonl"), p("merged.jsonl"));
+    let merge = |files: &[&str]| {
+        let mut a = vec!["search", "merge"];
+        a.extend_from_slice(files);
+        a.extend_from_slice(&["--out", &merged]);
+        cck(&a)
+    };
+    let (code, err) = merge(&[&s2, &s0, &s1]);
+    assert_eq!(code, 0, "{err}");
+    let whole = std::fs::read_to_string(&merged).unwrap();
+    assert_eq!(whole.lines().count(), 6);
+    assert!(whole.lines().all(|l| l.contains("\"grid_points\":6")), "{whole}");
+    let text1 = std::fs::read_to_string(&s1).unwrap();
+    assert_eq!(text1.lines().count(), 2);
+    let refused = |files: &[&str], want: &[&str]| {
+        let _ = std::fs::remove_file(&merged);
+        let (code, err) = merge(files);
+        assert_eq!(code, 1, "{err}");
+        for w in want {
+            assert!(err.contains(w), "'{w}' not in: {err}");
+        }
+        assert!(!std::path::Path::new(&merged).exists(), "a refused merge wrote --out");
+    };
+    // Cut mid-row, as a job killed while writing leaves it.
+    std::fs::write(&s1, &text1[..text1.len() - 40]).unwrap();
+    refused(&[&s0, &s1, &s2], &[&format!("'{s1}' is truncated: its last line (line 2) stops mid-row"), "--shard"]);
+    // Cut at a row's end: only the grid's size tells.
+    std::fs::write(&s1, text1.lines().next().unwrap().to_owned() + "\n").unwrap();
+    refused(&[&s0, &s1, &s2], &[&format!("'{s1}' is incomplete: it holds 1 of the 2 rows of shard 1/3")]);
+    std::fs::write(&s1, "").unwrap();
+    refused(&[&s0, &s1, &s2], &[&format!("'{s1}' holds no rows")]);
+    refused(&[&s0, &s2], &["2 of the grid's 6 points are in no file given (indices 1, 4): the file of shard 1/3 is missing"]);
+    // Resumed: the whole shard 0 is kept as it is, the emptied shard 1 runs again.
+    let before = std::fs::metadata(&s0).unwrap().modified().unwrap();
+    assert!(shard(0, &["--skip-complete"]).contains("already holds shard 0/3 (2 rows): skipped"));
+    assert_eq!(std::fs::metadata(&s0).unwrap().modified().unwrap(), before);
+    assert!(shard(1, &["--skip-complete"]).contains("holds 0 of the shard's 2 rows: running shard 1/3 again"));
+    let (code, err) = merge(&[&s0, &s1, &s2]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(std::fs::read_to_string(&merged).unwrap(), whole);
+    // A shard file of another grid (here N differs) is not taken for this one's.
+    let mut other = vec!["search"];
+    other.extend(grid.iter().map(|&a| if a == "2000" { "2500" } else { a }));
+    other.extend_from_slice(&["--shard", "2/3", "--skip-complete", "--out", &s2]);
+    let (code, err) = cck(&other);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("has samples = 2000, this shard's has 2500: running shard 2/3 again"), "{err}");
+}
+
 #[test]
 fn bad_shards_and_lists_are_named() {
     let (code, err) = cck(&["search", "--scenario", "walls", "--tau", "2", "--observables", "3", "--dilation", "1", "--shard", "2/2", "--out", "/tmp/x"]);
@@ -103,6 +173,8 @@ fn one_point_grids_score_as_the_search_and_return_the_model() {
     let mut other = score(&grid, &grid.point(3));
     assert_eq!((other.point.observables, other.point.dilation), (4, 2.0));
     other.point.index = 0;
+    assert_eq!(other.grid_points, 4);
+    other.grid_points = 1;
     assert_eq!(row, other);
     assert_eq!(row, score(&single, &single.point(0)));
     // The returned model is the one the pipeline trains for that setting.

@@ -3,6 +3,8 @@
 //! - `cargo xtask test`  — every test: native (unit, reference, CLI, pipeline), the wasm build
 //!   of the core, and whatever the browser layer adds. Installs what a fresh machine lacks.
 //! - `cargo xtask serve` — builds the browser app and serves it on http://127.0.0.1:$PORT.
+//! - `cargo xtask test-slurm` — the job-array scripts of examples/slurm/ on a one-node Slurm
+//!   cluster it starts on localhost (installs slurm-wlm and munge when missing; needs root).
 //! - `cargo xtask fuzz [SECONDS]` — every fuzz target for SECONDS each (default 60).
 //! - `cargo xtask bench-web` — the browser benchmarks (worker stage times, idle page, slider).
 //! - `cargo xtask bench-baseline` — the native stage benches beside `bench/baseline.py` (numpy,
@@ -17,6 +19,7 @@ mod baseline;
 mod fuzz;
 mod serve;
 mod setup;
+mod slurm;
 mod web;
 
 fn root() -> PathBuf {
@@ -59,6 +62,8 @@ fn test(args: &[String]) -> Result<(), String> {
         // end-to-end test (WebGPU and WebGL2).
         web::test()?;
     }
+    // The cluster path: the examples/slurm/ job array on a one-node Slurm cluster.
+    slurm::test()?;
     // Fuzzing of the untrusted-input parsers, bounded: 20 s a target (10 minutes in --long).
     let long = args.iter().any(|a| a == "--long");
     fuzz::fuzz(if long { 600 } else { 20 })?;
@@ -75,7 +80,7 @@ fn test(args: &[String]) -> Result<(), String> {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | build-web | test-web | e2e | bench-web | bench-baseline | fuzz [SECONDS]>".into()
+    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | build-web | test-web | test-slurm | e2e | bench-web | bench-baseline | fuzz [SECONDS]>".into()
 }
 
 fn main() -> ExitCode {
@@ -84,6 +89,7 @@ fn main() -> ExitCode {
         Some("test") => test(&args[1..]),
         Some("serve") => serve::serve(&args[1..]),
         Some("test-web") => web::test(),
+        Some("test-slurm") => slurm::test(),
         Some("e2e") => setup::browser().and_then(|b| web::build().and_then(|()| web::e2e(&b))),
         Some("build-web") => web::build(),
         Some("bench-web") => web::bench(),

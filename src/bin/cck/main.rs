@@ -124,6 +124,10 @@ struct GridArgs {
     /// Run only slice i of n of the grid (0-based i), e.g. --shard 3/16 for a job array.
     #[arg(long, value_parser = parse_shard)]
     shard: Option<(usize, usize)>,
+    /// Keep --out and do nothing when it already holds every row of this shard of this grid
+    /// (a resubmitted job array reruns only the unfinished shards).
+    #[arg(long)]
+    skip_complete: bool,
     /// Output file, one JSON line per grid point.
     #[arg(long)]
     out: PathBuf,
@@ -805,6 +809,17 @@ fn search(a: SearchArgs) -> Result<(), String> {
     };
     let (i, n) = g.shard.unwrap_or((0, 1));
     let indices = grid.shard(i, n);
+    if g.skip_complete {
+        if let Ok(text) = std::fs::read_to_string(&g.out) {
+            match cck_lab::search::shards::holds(&g.out.display().to_string(), &text, &grid, &indices) {
+                Ok(()) => {
+                    eprintln!("'{}' already holds shard {i}/{n} ({} rows): skipped", g.out.display(), indices.len());
+                    return Ok(());
+                }
+                Err(why) => eprintln!("{why}: running shard {i}/{n} again"),
+            }
+        }
+    }
     check_search_memory(&grid, &indices)?;
     let pb = bar(indices.len() as u64, "grid points");
     let rows = cck_lab::search::run(&grid, &indices, &|| pb.inc(1));
@@ -814,7 +829,10 @@ fn search(a: SearchArgs) -> Result<(), String> {
         text.push_str(&serde_json::to_string(r).unwrap());
         text.push('\n');
     }
-    std::fs::write(&g.out, text).map_err(|e| format!("cannot write --out '{}': {e}", g.out.display()))?;
+    // Written whole, then renamed: a job killed mid-write leaves no --out that looks finished.
+    let partial = PathBuf::from(format!("{}.partial", g.out.display()));
+    std::fs::write(&partial, text).map_err(|e| format!("cannot write '{}' (for --out): {e}", partial.display()))?;
+    std::fs::rename(&partial, &g.out).map_err(|e| format!("cannot write --out '{}': {e}", g.out.display()))?;
     if let Some(best) = rows.iter().min_by(|x, y| x.loss.total_cmp(&y.loss)) {
         eprintln!(
             "{} of {} grid points (shard {i}/{n}) → {}; best loss {:.4} at T = {}, M = {}, ε = {}, seed {}",
@@ -861,33 +879,17 @@ fn check_search_memory(grid: &cck_lab::search::Grid, indices: &[usize]) -> Resul
     cck_lab::memory::check(&what, &need, &budget, &remedies)
 }
 
-/// Merges shard files: lines ordered by their grid `index`, a repeated index kept once.
+/// Merges shard files ([`cck_lab::search::shards::merge`]): lines ordered by their grid `index`,
+/// a repeated index kept once; a truncated or incomplete shard file is refused by name.
 fn merge(files: &[PathBuf], out: &Path) -> Result<(), String> {
-    let mut rows: Vec<(u64, String)> = Vec::new();
-    for f in files {
-        let text = std::fs::read_to_string(f).map_err(|e| format!("cannot read '{}': {e}", f.display()))?;
-        for (ln, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-            let v: serde_json::Value = serde_json::from_str(line)
-                .map_err(|e| format!("'{}' line {}: not a search row ({e})", f.display(), ln + 1))?;
-            let idx = v["index"]
-                .as_u64()
-                .ok_or_else(|| format!("'{}' line {}: no grid \"index\"", f.display(), ln + 1))?;
-            rows.push((idx, line.to_owned()));
-        }
-    }
-    rows.sort_by_key(|r| r.0);
-    rows.dedup_by_key(|r| r.0);
-    let mut text = String::new();
-    for (_, l) in &rows {
-        text.push_str(l);
-        text.push('\n');
-    }
-    std::fs::write(out, text).map_err(|e| format!("cannot write --out '{}': {e}", out.display()))?;
-    if let (Some(first), Some(last)) = (rows.first(), rows.last()) {
-        let missing = (last.0 + 1 - first.0) as usize - rows.len();
-        eprintln!("merged {} rows (indices {}…{}) → {}{}", rows.len(), first.0, last.0, out.display(),
-            if missing > 0 { format!("; {missing} indices in that range are missing") } else { String::new() });
-    }
+    let texts = files
+        .iter()
+        .map(|f| std::fs::read_to_string(f).map(|t| (f.display().to_string(), t)).map_err(|e| format!("cannot read '{}': {e}", f.display())))
+        .collect::<Result<Vec<_>, _>>()?;
+    let m = cck_lab::search::shards::merge(&texts)?;
+    std::fs::write(out, &m.text).map_err(|e| format!("cannot write --out '{}': {e}", out.display()))?;
+    let gaps = if m.gaps > 0 { format!("; {} indices in that range are missing", m.gaps) } else { String::new() };
+    eprintln!("merged {} rows from {} files → {}{gaps}", m.rows, files.len(), out.display());
     Ok(())
 }
 
