@@ -62,8 +62,9 @@ fn test(args: &[String]) -> Result<(), String> {
         // end-to-end test (WebGPU and WebGL2).
         web::test()?;
     }
-    // The cluster path: the examples/slurm/ job array on a one-node Slurm cluster.
-    slurm::test()?;
+    // The cluster path: the examples/slurm/ job array on a one-node Slurm cluster, with the
+    // cck that the native tests built.
+    slurm::test(false)?;
     // Fuzzing of the untrusted-input parsers, bounded: 20 s a target (10 minutes in --long).
     let long = args.iter().any(|a| a == "--long");
     fuzz::fuzz(if long { 600 } else { 20 })?;
@@ -89,7 +90,7 @@ fn main() -> ExitCode {
         Some("test") => test(&args[1..]),
         Some("serve") => serve::serve(&args[1..]),
         Some("test-web") => web::test(),
-        Some("test-slurm") => slurm::test(),
+        Some("test-slurm") => slurm::test(true),
         Some("e2e") => setup::browser().and_then(|b| web::build().and_then(|()| web::e2e(&b))),
         Some("build-web") => web::build(),
         Some("bench-web") => web::bench(),

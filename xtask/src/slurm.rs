@@ -167,10 +167,11 @@ impl Cluster {
             format!("--log-file={}", p("log/munged.log")),
             format!("--seed-file={}", p("munge/munged.seed")),
         ];
+        let since = Instant::now();
         run("munged", &munged_args.iter().map(String::as_str).collect::<Vec<_>>())?;
         cluster.env_run("slurmctld", &[])?;
         cluster.env_run("slurmd", &[])?;
-        cluster.wait_idle()?;
+        cluster.wait_idle(since)?;
         Ok(cluster)
     }
 
@@ -186,9 +187,8 @@ impl Cluster {
         output(cmd, args, &self.env())
     }
 
-    /// The node idle, within 60 s of the daemons' start.
-    fn wait_idle(&self) -> Result<(), String> {
-        let t0 = Instant::now();
+    /// The node idle, within 60 s of the daemons' start (`t0`).
+    fn wait_idle(&self, t0: Instant) -> Result<(), String> {
         loop {
             let state = self.out("sinfo", &["-h", "-o", "%T"]).unwrap_or_default();
             if state.trim() == "idle" {
@@ -291,15 +291,22 @@ fn same_lines(what: &str, got: &Path, want: &Path) -> Result<(), String> {
     Ok(())
 }
 
-pub fn test() -> Result<(), String> {
+/// The test; `build_cck`: build target/release/cck first (false where the native tests have
+/// just built it: a plain build of it after them compiles the crate again, with other features).
+pub fn test(build_cck: bool) -> Result<(), String> {
     let t0 = Instant::now();
     if output("id", &["-u"], &[]).map(|u| u.trim() != "0").unwrap_or(true) {
         return Err("test-slurm starts slurmd, which runs the jobs and needs root: run it as root (in a container or VM)".into());
     }
     install()?;
-    run("cargo", &["build", "--release", "--bin", "cck"])?;
+    if build_cck {
+        run("cargo", &["build", "--release", "--bin", "cck"])?;
+    }
     let root = root();
     let cck = root.join("target/release/cck");
+    if !cck.is_file() {
+        return Err(format!("'{}' is missing: build it with `cargo build --release`", cck.display()));
+    }
     let dir = root.join("target/slurm");
     let cluster = Cluster::start(&dir)?;
     let d = |s: &str| dir.join(s).display().to_string();

@@ -6,6 +6,7 @@ mod budget;
 mod plot;
 mod reference;
 mod reproduce;
+mod shards;
 
 use cck_lab::closed_loop::{closed_loop_each, open_loop_each, Controller, SimConfig};
 use cck_lab::data::{read_pairs, DataRanges};
@@ -63,7 +64,7 @@ struct SearchArgs {
 
 #[derive(Subcommand)]
 enum SearchCommand {
-    /// Combine the JSONL slices of a sharded search (ordered by grid index, duplicates dropped).
+    /// Combine the JSONL slices of a sharded search (ordered by grid index, duplicates dropped; a truncated or incomplete shard file is refused by name).
     Merge {
         /// The shard files.
         #[arg(required = true)]
@@ -785,7 +786,7 @@ fn train_cmd(a: TrainArgs) -> Result<(), String> {
 
 fn search(a: SearchArgs) -> Result<(), String> {
     if let Some(SearchCommand::Merge { files, out }) = a.merge {
-        return merge(&files, &out);
+        return shards::merge(&files, &out);
     }
     let g = a.grid.ok_or("cck search needs --scenario, --tau, --observables, --dilation and --out (or `merge`)")?;
     let grid = cck_lab::search::Grid {
@@ -809,16 +810,8 @@ fn search(a: SearchArgs) -> Result<(), String> {
     };
     let (i, n) = g.shard.unwrap_or((0, 1));
     let indices = grid.shard(i, n);
-    if g.skip_complete {
-        if let Ok(text) = std::fs::read_to_string(&g.out) {
-            match cck_lab::search::shards::holds(&g.out.display().to_string(), &text, &grid, &indices) {
-                Ok(()) => {
-                    eprintln!("'{}' already holds shard {i}/{n} ({} rows): skipped", g.out.display(), indices.len());
-                    return Ok(());
-                }
-                Err(why) => eprintln!("{why}: running shard {i}/{n} again"),
-            }
-        }
+    if g.skip_complete && shards::complete(&g.out, &grid, (i, n), &indices) {
+        return Ok(());
     }
     check_search_memory(&grid, &indices)?;
     let pb = bar(indices.len() as u64, "grid points");
@@ -829,10 +822,7 @@ fn search(a: SearchArgs) -> Result<(), String> {
         text.push_str(&serde_json::to_string(r).unwrap());
         text.push('\n');
     }
-    // Written whole, then renamed: a job killed mid-write leaves no --out that looks finished.
-    let partial = PathBuf::from(format!("{}.partial", g.out.display()));
-    std::fs::write(&partial, text).map_err(|e| format!("cannot write '{}' (for --out): {e}", partial.display()))?;
-    std::fs::rename(&partial, &g.out).map_err(|e| format!("cannot write --out '{}': {e}", g.out.display()))?;
+    shards::write(&g.out, &text)?;
     if let Some(best) = rows.iter().min_by(|x, y| x.loss.total_cmp(&y.loss)) {
         eprintln!(
             "{} of {} grid points (shard {i}/{n}) → {}; best loss {:.4} at T = {}, M = {}, ε = {}, seed {}",
@@ -877,20 +867,6 @@ fn check_search_memory(grid: &cck_lab::search::Grid, indices: &[usize]) -> Resul
         "--max-memory where more memory is free".into(),
     ];
     cck_lab::memory::check(&what, &need, &budget, &remedies)
-}
-
-/// Merges shard files ([`cck_lab::search::shards::merge`]): lines ordered by their grid `index`,
-/// a repeated index kept once; a truncated or incomplete shard file is refused by name.
-fn merge(files: &[PathBuf], out: &Path) -> Result<(), String> {
-    let texts = files
-        .iter()
-        .map(|f| std::fs::read_to_string(f).map(|t| (f.display().to_string(), t)).map_err(|e| format!("cannot read '{}': {e}", f.display())))
-        .collect::<Result<Vec<_>, _>>()?;
-    let m = cck_lab::search::shards::merge(&texts)?;
-    std::fs::write(out, &m.text).map_err(|e| format!("cannot write --out '{}': {e}", out.display()))?;
-    let gaps = if m.gaps > 0 { format!("; {} indices in that range are missing", m.gaps) } else { String::new() };
-    eprintln!("merged {} rows from {} files → {}{gaps}", m.rows, files.len(), out.display());
-    Ok(())
 }
 
 /// Negative numbers are values, not flags, in every subcommand: `--ridge -1` gets "must be
