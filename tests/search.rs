@@ -230,3 +230,42 @@ fn a_search_that_reuses_data_and_centres_scores_each_point_as_alone() {
         }
     }
 }
+
+/// The merge's checks on the rows themselves: grids of two sizes are not merged, and rows
+/// without `grid_points` (older files) merge with their gaps counted.
+#[test]
+fn shard_rows_of_other_grids_or_without_a_size_are_named() {
+    use cck_lab::search::shards::merge;
+    let row = |i: usize, n: Option<usize>| match n {
+        Some(n) => format!("{{\"index\":{i},\"grid_points\":{n},\"loss\":1.0}}\n"),
+        None => format!("{{\"index\":{i},\"loss\":1.0}}\n"),
+    };
+    let file = |name: &str, rows: &[(usize, Option<usize>)]| (name.to_owned(), rows.iter().map(|&(i, n)| row(i, n)).collect::<String>());
+    let e = merge(&[file("a", &[(0, Some(4)), (2, Some(4))]), file("b", &[(1, Some(6)), (3, Some(6))])]).unwrap_err();
+    assert_eq!(e, "'a' is from a grid of 4 points and 'b' from one of 6: merge the shards of one search");
+    let e = merge(&[file("a", &[(0, None)]), file("b", &[(1, Some(2))])]).unwrap_err();
+    assert!(e.contains("'a' has rows without \"grid_points\" and 'b' rows with"), "{e}");
+    let e = merge(&[file("a", &[(5, Some(4))])]).unwrap_err();
+    assert!(e.contains("'a' line 1: grid index 5 is outside its grid of 4 points"), "{e}");
+    let m = merge(&[file("a", &[(0, None), (3, None)]), file("b", &[(1, None), (0, None)])]).unwrap();
+    assert_eq!((m.rows, m.gaps), (3, 1));
+    assert_eq!(m.text, [row(0, None), row(1, None), row(3, None)].concat());
+    // A size that no search could have is an answer, not a long count or an allocation.
+    let e = merge(&[file("a", &[(0, Some(1 << 60)), (7, Some(1 << 60))])]).unwrap_err();
+    assert!(e.starts_with("'a' is incomplete: it holds 2 of the 164703072086692426 rows of shard 0/7"), "{e}");
+    let e = merge(&[file("a", &[(0, Some(1 << 60))])]).unwrap_err();
+    assert_eq!(e, "1152921504606846975 of the grid's 1152921504606846976 points are in no file given (indices 1, 2, 3, 4, 5, 6, 7, 8, …): give the file of every shard");
+    // Whole shards of a grid merge, in index order, whatever the order of the files.
+    let m = merge(&[file("b", &[(1, Some(3))]), file("a", &[(0, Some(3)), (2, Some(3))])]).unwrap();
+    assert_eq!((m.rows, m.gaps), (3, 0));
+}
+
+/// Files of one row each do not tell the shard count: a missing point is listed, not pinned on
+/// a shard, and no file is called incomplete for it.
+#[test]
+fn one_row_shard_files_list_the_missing_points() {
+    use cck_lab::search::shards::merge;
+    let file = |name: &str, i: usize| (name.to_owned(), format!("{{\"index\":{i},\"grid_points\":4,\"loss\":1.0}}\n"));
+    let e = merge(&[file("s0", 0), file("s1", 1), file("s2", 2)]).unwrap_err();
+    assert_eq!(e, "1 of the grid's 4 points is in no file given (indices 3): give the file of every shard");
+}

@@ -147,19 +147,31 @@ pub fn merge(files: &[(String, String)]) -> Result<Merged, String> {
     Ok(Merged { text, rows: rows.len(), gaps })
 }
 
+/// The indices i, i + n, … below `size`: how many rows shard i/n has.
+fn shard_rows(i: usize, n: usize, size: usize) -> usize {
+    if i < size {
+        (size - i - 1) / n + 1
+    } else {
+        0
+    }
+}
+
 /// Every index of a grid of `size` points in some file, and each file of the i/n scheme whole.
+/// Work in proportion to the rows, not to `size` (which a file states).
 fn check_complete(files: &[(&str, Vec<ShardRow>)], size: usize) -> Result<(), String> {
-    // n: the stride of the files that hold two rows or more, else the number of files.
+    // n of the i/n scheme: the common stride of the files that hold two rows or more. Without
+    // one (no such file, or files of several n) no file is judged on its own.
     let strides: Vec<usize> = files.iter().filter(|(_, r)| r.len() >= 2).map(|(_, r)| r[1].index.saturating_sub(r[0].index)).collect();
     let n = match strides.first() {
-        Some(&s) if s > 0 && strides.iter().all(|&t| t == s) => s,
-        _ => files.len(),
+        Some(&s) if s > 0 && strides.iter().all(|&t| t == s) => Some(s),
+        _ => None,
     };
     let mut problems = Vec::new();
     for (name, rows) in files {
+        let Some(n) = n else { break };
         let i = rows[0].index;
         let of_scheme = i < n && rows.iter().enumerate().all(|(k, r)| r.index == i + k * n);
-        let want = (i..size).step_by(n).count();
+        let want = shard_rows(i, n, size);
         if of_scheme && rows.len() < want {
             problems.push(format!(
                 "'{name}' is incomplete: it holds {} of the {want} rows of shard {i}/{n} (the file was cut or its job stopped early); {}",
@@ -168,21 +180,33 @@ fn check_complete(files: &[(&str, Vec<ShardRow>)], size: usize) -> Result<(), St
             ));
         }
     }
-    let mut seen = vec![false; size];
-    for (_, rows) in files {
-        for r in rows {
-            seen[r.index] = true;
-        }
-    }
-    let missing: Vec<usize> = (0..size).filter(|&k| !seen[k]).collect();
-    if problems.is_empty() && !missing.is_empty() {
-        let mut shards: Vec<usize> = missing.iter().map(|k| k % n).collect();
-        shards.dedup();
-        shards.sort_unstable();
-        shards.dedup();
-        let list = |v: &[usize]| v.iter().take(8).map(|k| k.to_string()).collect::<Vec<_>>().join(", ") + if v.len() > 8 { ", …" } else { "" };
-        let whose = if shards.len() == 1 { format!("the file of shard {}/{n} is", shards[0]) } else { format!("the files of shards {} (of {n}) are", list(&shards)) };
-        problems.push(format!("{} of the grid's {size} points are in no file given (indices {}): {whose} missing", missing.len(), list(&missing)));
+    let seen: std::collections::BTreeSet<usize> = files.iter().flat_map(|(_, rows)| rows.iter().map(|r| r.index)).collect();
+    if problems.is_empty() && seen.len() < size {
+        let list = |v: &[usize], more: bool| v.iter().map(|k| k.to_string()).collect::<Vec<_>>().join(", ") + if more { ", …" } else { "" };
+        // The first few missing indices: among the first seen + 8 there are 8 (or all).
+        let missing: Vec<usize> = (0..size).filter(|k| !seen.contains(k)).take(8).collect();
+        let count = size - seen.len();
+        let whose = match n {
+            Some(n) => {
+                // A shard misses rows when it holds fewer than its share. One that holds its
+                // share has a row, so the first 9 short ones lie within the first seen + 9.
+                let mut held: std::collections::BTreeMap<usize, usize> = std::collections::BTreeMap::new();
+                for k in &seen {
+                    *held.entry(k % n).or_default() += 1;
+                }
+                let mut shards = (0..n).filter(|r| held.get(r).copied().unwrap_or(0) < shard_rows(*r, n, size));
+                let first: Vec<usize> = shards.by_ref().take(8).collect();
+                let more = shards.next().is_some();
+                if first.len() == 1 {
+                    format!("the file of shard {}/{n} is missing", first[0])
+                } else {
+                    format!("the files of shards {} (of {n}) are missing", list(&first, more))
+                }
+            }
+            None => "give the file of every shard".into(),
+        };
+        let are = if count == 1 { "is" } else { "are" };
+        problems.push(format!("{count} of the grid's {size} points {are} in no file given (indices {}): {whose}", list(&missing, count > missing.len())));
     }
     if problems.is_empty() {
         Ok(())
