@@ -49,6 +49,76 @@ fn merged_shards_equal_the_unsharded_search() {
     assert_eq!(n0 + n1, 8);
 }
 
+/// A shard file cut mid-row or at a row's end, an emptied one and a missing one are refused by
+/// name; `--skip-complete` keeps a whole shard file and reruns a cut one.
+#[test]
+fn truncated_or_incomplete_shards_are_refused_by_name() {
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("search-cut");
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = |n: &str| dir.join(n).to_str().unwrap().to_owned();
+    let grid = ["--scenario", "walls", "--tau", "2", "--observables", "3", "--dilation", "1.1,2.1", "--samples", "2000", "--seed", "1,2,3", "--trials", "2"];
+    let shard = |k: usize, extra: &[&str]| {
+        let (s, out) = (format!("{k}/3"), p(&format!("s{k}.jsonl")));
+        let mut a = vec!["search"];
+        a.extend_from_slice(&grid);
+        a.extend_from_slice(&["--shard", &s, "--out", &out]);
+        a.extend_from_slice(extra);
+        let (code, err) = cck(&a);
+        assert_eq!(code, 0, "{err}");
+        err
+    };
+    for k in 0..3 {
+        shard(k, &[]);
+    }
+    let (s0, s1, s2, merged) = (p("s0.jsonl"), p("s1.jsonl"), p("s2.jsonl"), p("merged.jsonl"));
+    let merge = |files: &[&str]| {
+        let mut a = vec!["search", "merge"];
+        a.extend_from_slice(files);
+        a.extend_from_slice(&["--out", &merged]);
+        cck(&a)
+    };
+    let (code, err) = merge(&[&s2, &s0, &s1]);
+    assert_eq!(code, 0, "{err}");
+    let whole = std::fs::read_to_string(&merged).unwrap();
+    assert_eq!(whole.lines().count(), 6);
+    assert!(whole.lines().all(|l| l.contains("\"grid_points\":6")), "{whole}");
+    let text1 = std::fs::read_to_string(&s1).unwrap();
+    assert_eq!(text1.lines().count(), 2);
+    let refused = |files: &[&str], want: &[&str]| {
+        let _ = std::fs::remove_file(&merged);
+        let (code, err) = merge(files);
+        assert_eq!(code, 1, "{err}");
+        for w in want {
+            assert!(err.contains(w), "'{w}' not in: {err}");
+        }
+        assert!(!std::path::Path::new(&merged).exists(), "a refused merge wrote --out");
+    };
+    // Cut mid-row, as a job killed while writing leaves it.
+    std::fs::write(&s1, &text1[..text1.len() - 40]).unwrap();
+    refused(&[&s0, &s1, &s2], &[&format!("'{s1}' is truncated: its last line (line 2) stops mid-row"), "--shard"]);
+    // Cut at a row's end: only the grid's size tells.
+    std::fs::write(&s1, text1.lines().next().unwrap().to_owned() + "\n").unwrap();
+    refused(&[&s0, &s1, &s2], &[&format!("'{s1}' is incomplete: it holds 1 of the 2 rows of shard 1/3")]);
+    std::fs::write(&s1, "").unwrap();
+    refused(&[&s0, &s1, &s2], &[&format!("'{s1}' holds no rows")]);
+    refused(&[&s0, &s2], &["2 of the grid's 6 points are in no file given (indices 1, 4): the file of shard 1/3 is missing"]);
+    // Resumed: the whole shard 0 is kept as it is, the emptied shard 1 runs again.
+    let before = std::fs::metadata(&s0).unwrap().modified().unwrap();
+    assert!(shard(0, &["--skip-complete"]).contains("already holds shard 0/3 (2 rows): skipped"));
+    assert_eq!(std::fs::metadata(&s0).unwrap().modified().unwrap(), before);
+    assert!(shard(1, &["--skip-complete"]).contains("holds 0 of the shard's 2 rows: running shard 1/3 again"));
+    let (code, err) = merge(&[&s0, &s1, &s2]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(std::fs::read_to_string(&merged).unwrap(), whole);
+    // A shard file of another grid (here N differs) is not taken for this one's.
+    let mut other = vec!["search"];
+    other.extend(grid.iter().map(|&a| if a == "2000" { "2500" } else { a }));
+    other.extend_from_slice(&["--shard", "2/3", "--skip-complete", "--out", &s2]);
+    let (code, err) = cck(&other);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("has samples = 2000, this shard's has 2500: running shard 2/3 again"), "{err}");
+}
+
 #[test]
 fn bad_shards_and_lists_are_named() {
     let (code, err) = cck(&["search", "--scenario", "walls", "--tau", "2", "--observables", "3", "--dilation", "1", "--shard", "2/2", "--out", "/tmp/x"]);
@@ -103,6 +173,8 @@ fn one_point_grids_score_as_the_search_and_return_the_model() {
     let mut other = score(&grid, &grid.point(3));
     assert_eq!((other.point.observables, other.point.dilation), (4, 2.0));
     other.point.index = 0;
+    assert_eq!(other.grid_points, 4);
+    other.grid_points = 1;
     assert_eq!(row, other);
     assert_eq!(row, score(&single, &single.point(0)));
     // The returned model is the one the pipeline trains for that setting.
@@ -157,4 +229,43 @@ fn a_search_that_reuses_data_and_centres_scores_each_point_as_alone() {
             assert_eq!(*row, score(&grid, &grid.point(i)), "point {i}");
         }
     }
+}
+
+/// The merge's checks on the rows themselves: grids of two sizes are not merged, and rows
+/// without `grid_points` (older files) merge with their gaps counted.
+#[test]
+fn shard_rows_of_other_grids_or_without_a_size_are_named() {
+    use cck_lab::search::shards::merge;
+    let row = |i: usize, n: Option<usize>| match n {
+        Some(n) => format!("{{\"index\":{i},\"grid_points\":{n},\"loss\":1.0}}\n"),
+        None => format!("{{\"index\":{i},\"loss\":1.0}}\n"),
+    };
+    let file = |name: &str, rows: &[(usize, Option<usize>)]| (name.to_owned(), rows.iter().map(|&(i, n)| row(i, n)).collect::<String>());
+    let e = merge(&[file("a", &[(0, Some(4)), (2, Some(4))]), file("b", &[(1, Some(6)), (3, Some(6))])]).unwrap_err();
+    assert_eq!(e, "'a' is from a grid of 4 points and 'b' from one of 6: merge the shards of one search");
+    let e = merge(&[file("a", &[(0, None)]), file("b", &[(1, Some(2))])]).unwrap_err();
+    assert!(e.contains("'a' has rows without \"grid_points\" and 'b' rows with"), "{e}");
+    let e = merge(&[file("a", &[(5, Some(4))])]).unwrap_err();
+    assert!(e.contains("'a' line 1: grid index 5 is outside its grid of 4 points"), "{e}");
+    let m = merge(&[file("a", &[(0, None), (3, None)]), file("b", &[(1, None), (0, None)])]).unwrap();
+    assert_eq!((m.rows, m.gaps), (3, 1));
+    assert_eq!(m.text, [row(0, None), row(1, None), row(3, None)].concat());
+    // A size that no search could have is an answer, not a long count or an allocation.
+    let e = merge(&[file("a", &[(0, Some(1 << 60)), (7, Some(1 << 60))])]).unwrap_err();
+    assert!(e.starts_with("'a' is incomplete: it holds 2 of the 164703072086692426 rows of shard 0/7"), "{e}");
+    let e = merge(&[file("a", &[(0, Some(1 << 60))])]).unwrap_err();
+    assert_eq!(e, "1152921504606846975 of the grid's 1152921504606846976 points are in no file given (indices 1, 2, 3, 4, 5, 6, 7, 8, …): give the file of every shard");
+    // Whole shards of a grid merge, in index order, whatever the order of the files.
+    let m = merge(&[file("b", &[(1, Some(3))]), file("a", &[(0, Some(3)), (2, Some(3))])]).unwrap();
+    assert_eq!((m.rows, m.gaps), (3, 0));
+}
+
+/// Files of one row each do not tell the shard count: a missing point is listed, not pinned on
+/// a shard, and no file is called incomplete for it.
+#[test]
+fn one_row_shard_files_list_the_missing_points() {
+    use cck_lab::search::shards::merge;
+    let file = |name: &str, i: usize| (name.to_owned(), format!("{{\"index\":{i},\"grid_points\":4,\"loss\":1.0}}\n"));
+    let e = merge(&[file("s0", 0), file("s1", 1), file("s2", 2)]).unwrap_err();
+    assert_eq!(e, "1 of the grid's 4 points is in no file given (indices 3): give the file of every shard");
 }

@@ -5,6 +5,8 @@
 //! - `cargo xtask serve` — builds the browser app and serves it on http://127.0.0.1:$PORT.
 //! - `cargo xtask dist` — the static site in dist/ (the lab, the element, the book); `cargo
 //!   xtask book` the book alone; `cargo xtask test-dist` dist/ tested as a plain server serves it.
+//! - `cargo xtask test-slurm` — the job-array scripts of examples/slurm/ on a one-node Slurm
+//!   cluster it starts on localhost (installs slurm-wlm and munge when missing; needs root).
 //! - `cargo xtask fuzz [SECONDS]` — every fuzz target for SECONDS each (default 60).
 //! - `cargo xtask bench-web` — the browser benchmarks (worker stage times, idle page, slider).
 //! - `cargo xtask bench-baseline` — the native stage benches beside `bench/baseline.py` (numpy,
@@ -21,6 +23,7 @@ mod fuzz;
 mod serve;
 mod server;
 mod setup;
+mod slurm;
 mod web;
 
 /// At the crate root too, for tasks that call `crate::run`.
@@ -44,6 +47,9 @@ fn test(args: &[String]) -> Result<(), String> {
         // dist/ as a plain static server serves it: the lab and every book page with a lab.
         dist::test()?;
     }
+    // The cluster path: the examples/slurm/ job array on a one-node Slurm cluster, with the
+    // cck that the native tests built.
+    slurm::test(false)?;
     // Fuzzing of the untrusted-input parsers, bounded: 20 s a target (10 minutes in --long).
     let long = args.iter().any(|a| a == "--long");
     fuzz::fuzz(if long { 600 } else { 20 })?;
@@ -60,7 +66,7 @@ fn test(args: &[String]) -> Result<(), String> {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | dist | book | test-dist | build-web | test-web | e2e | bench-web | bench-baseline | fuzz [SECONDS]>".into()
+    "usage: cargo xtask <test [--long] [--no-web] | serve [--port PORT] | dist | book | test-dist | build-web | test-web | test-slurm | e2e | bench-web | bench-baseline | fuzz [SECONDS]>".into()
 }
 
 fn main() -> ExitCode {
@@ -69,6 +75,7 @@ fn main() -> ExitCode {
         Some("test") => test(&args[1..]),
         Some("serve") => serve::serve(&args[1..]),
         Some("test-web") => web::test(),
+        Some("test-slurm") => slurm::test(true),
         Some("e2e") => setup::browser().and_then(|b| web::build().and_then(|()| web::e2e(&b))),
         Some("build-web") => web::build(),
         Some("dist") => dist::dist(),

@@ -10,6 +10,7 @@ mod cmd;
 mod plot;
 mod reference;
 mod reproduce;
+mod shards;
 
 use clap::{Args, Parser, Subcommand};
 use cmd::evaluate::EvaluateArgs;

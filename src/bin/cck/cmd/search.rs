@@ -8,7 +8,7 @@ use cck_lab::observables::Kernel;
 use cck_lab::pipeline::CentersFrom;
 use cck_lab::plant::Scenario;
 use clap::{Args, Subcommand};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// The flags of `cck search`: a grid, or `merge`.
 #[derive(Args)]
@@ -22,7 +22,7 @@ pub struct SearchArgs {
 
 #[derive(Subcommand)]
 enum SearchCommand {
-    /// Combine the JSONL slices of a sharded search (ordered by grid index, duplicates dropped).
+    /// Combine the JSONL slices of a sharded search (ordered by grid index, duplicates dropped; a truncated or incomplete shard file is refused by name).
     Merge {
         /// The shard files.
         #[arg(required = true)]
@@ -83,6 +83,10 @@ struct GridArgs {
     /// Run only slice i of n of the grid (0-based i), e.g. --shard 3/16 for a job array.
     #[arg(long, value_parser = parse_shard)]
     shard: Option<(usize, usize)>,
+    /// Keep --out and do nothing when it already holds every row of this shard of this grid
+    /// (a resubmitted job array reruns only the unfinished shards).
+    #[arg(long)]
+    skip_complete: bool,
     /// Output file, one JSON line per grid point.
     #[arg(long)]
     out: PathBuf,
@@ -90,7 +94,7 @@ struct GridArgs {
 
 pub fn run(a: SearchArgs) -> Result<(), String> {
     if let Some(SearchCommand::Merge { files, out }) = a.merge {
-        return merge(&files, &out);
+        return crate::shards::merge(&files, &out);
     }
     let g = a.grid.ok_or("cck search needs --scenario, --tau, --observables, --dilation and --out (or `merge`)")?;
     let grid = cck_lab::search::Grid {
@@ -114,6 +118,9 @@ pub fn run(a: SearchArgs) -> Result<(), String> {
     };
     let (i, n) = g.shard.unwrap_or((0, 1));
     let indices = grid.shard(i, n);
+    if g.skip_complete && crate::shards::complete(&g.out, &grid, (i, n), &indices) {
+        return Ok(());
+    }
     check_search_memory(&grid, &indices)?;
     let pb = bar(indices.len() as u64, "grid points");
     let rows = cck_lab::search::run(&grid, &indices, &|| pb.inc(1));
@@ -123,7 +130,7 @@ pub fn run(a: SearchArgs) -> Result<(), String> {
         text.push_str(&serde_json::to_string(r).unwrap());
         text.push('\n');
     }
-    std::fs::write(&g.out, text).map_err(|e| format!("cannot write --out '{}': {e}", g.out.display()))?;
+    crate::shards::write(&g.out, &text)?;
     if let Some(best) = rows.iter().min_by(|x, y| x.loss.total_cmp(&y.loss)) {
         eprintln!(
             "{} of {} grid points (shard {i}/{n}) → {}; best loss {:.4} at T = {}, M = {}, ε = {}, seed {}",
@@ -170,32 +177,3 @@ fn check_search_memory(grid: &cck_lab::search::Grid, indices: &[usize]) -> Resul
     cck_lab::memory::check(&what, &need, &budget, &remedies)
 }
 
-/// Merges shard files: lines ordered by their grid `index`, a repeated index kept once.
-fn merge(files: &[PathBuf], out: &Path) -> Result<(), String> {
-    let mut rows: Vec<(u64, String)> = Vec::new();
-    for f in files {
-        let text = std::fs::read_to_string(f).map_err(|e| format!("cannot read '{}': {e}", f.display()))?;
-        for (ln, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-            let v: serde_json::Value = serde_json::from_str(line)
-                .map_err(|e| format!("'{}' line {}: not a search row ({e})", f.display(), ln + 1))?;
-            let idx = v["index"]
-                .as_u64()
-                .ok_or_else(|| format!("'{}' line {}: no grid \"index\"", f.display(), ln + 1))?;
-            rows.push((idx, line.to_owned()));
-        }
-    }
-    rows.sort_by_key(|r| r.0);
-    rows.dedup_by_key(|r| r.0);
-    let mut text = String::new();
-    for (_, l) in &rows {
-        text.push_str(l);
-        text.push('\n');
-    }
-    std::fs::write(out, text).map_err(|e| format!("cannot write --out '{}': {e}", out.display()))?;
-    if let (Some(first), Some(last)) = (rows.first(), rows.last()) {
-        let missing = (last.0 + 1 - first.0) as usize - rows.len();
-        eprintln!("merged {} rows (indices {}…{}) → {}{}", rows.len(), first.0, last.0, out.display(),
-            if missing > 0 { format!("; {missing} indices in that range are missing") } else { String::new() });
-    }
-    Ok(())
-}
