@@ -26,8 +26,7 @@ mod setup;
 mod slurm;
 mod web;
 
-/// At the crate root too, for tasks that call `crate::run`.
-pub use exec::{root, run, run_env};
+use exec::run;
 
 fn test(args: &[String]) -> Result<(), String> {
     let t0 = std::time::Instant::now();

@@ -9,7 +9,8 @@
 //! never runs, and the resubmitted array reruns only those two shards (the complete ones are
 //! skipped) and again merges to the unsharded search.
 
-use crate::{root, run, setup};
+use crate::exec::{root, run, run_env};
+use crate::setup;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -180,7 +181,7 @@ impl Cluster {
     }
 
     fn env_run(&self, cmd: &str, args: &[&str]) -> Result<(), String> {
-        crate::run_env(cmd, args, &self.env())
+        run_env(cmd, args, &self.env())
     }
 
     fn out(&self, cmd: &str, args: &[&str]) -> Result<String, String> {
