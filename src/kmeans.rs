@@ -2064,7 +2064,7 @@ fn kmeans_n<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mu
     while iterations < cfg.max_iter {
         // A stale retrain stops between passes (the page moved on; `crate::cancel`). A split's
         // other side then finds this one gone at its next swap.
-        crate::cancel::check()?;
+        crate::cancel::check().map_err(|c| c.to_string())?;
         iterations += 1;
         let full = !hamerly || full_search;
         let g = 2.0 * drift_max;

@@ -190,9 +190,10 @@ pub enum TrainError {
 }
 
 impl TrainError {
-    /// A stage's error: [`TrainError::Cancelled`] where the stage stopped for a cancellation.
+    /// A stage's error: [`TrainError::Cancelled`] where the stage stopped for a cancellation
+    /// (a stage that fails after a check found its request cancelled: see [`crate::cancel`]).
     fn of_stage(stage: fn(String) -> TrainError, e: String) -> TrainError {
-        if e == crate::cancel::CANCELLED { TrainError::Cancelled } else { stage(e) }
+        if crate::cancel::stopped() { TrainError::Cancelled } else { stage(e) }
     }
 }
 
@@ -204,11 +205,17 @@ impl std::fmt::Display for TrainError {
             TrainError::Fit(s) => write!(f, "fit: {s}"),
             TrainError::Lqr(e) => write!(f, "{e}"),
             TrainError::Memory(s) => f.write_str(s),
-            TrainError::Cancelled => f.write_str(crate::cancel::CANCELLED),
+            TrainError::Cancelled => write!(f, "{}", crate::cancel::Cancelled),
         }
     }
 }
 impl std::error::Error for TrainError {}
+
+impl From<crate::cancel::Cancelled> for TrainError {
+    fn from(_: crate::cancel::Cancelled) -> TrainError {
+        TrainError::Cancelled
+    }
+}
 
 /// Training data of a configuration (stage 1).
 pub fn training_data(cfg: &TrainConfig, rng: &mut MatlabRng) -> Pairs {
@@ -538,7 +545,7 @@ pub fn prepare_split(
     let Some((_, pairs, rng_after_data)) = reuse.data.as_ref() else { unreachable!() };
     let t1 = clock();
     progress(Stage::Centers);
-    crate::cancel::check().map_err(|_| TrainError::Cancelled)?;
+    crate::cancel::check()?;
     let centers_key = Reuse::centers_key(cfg);
     let mut kmeans_split = None;
     let km = match &reuse.centers {
@@ -553,7 +560,7 @@ pub fn prepare_split(
                         kmeans_split = Some(Ok(()));
                         km
                     }
-                    Err(e) if e == crate::cancel::CANCELLED => return Err(TrainError::Cancelled),
+                    Err(_) if crate::cancel::stopped() => return Err(TrainError::Cancelled),
                     Err(e) => {
                         // Alone: a real error of the data comes back the same; a failed
                         // split leaves the one-worker centres.
@@ -587,7 +594,7 @@ pub fn prepare_split(
     crate::fit::check_data(&obs, pairs, cfg.method == FitMethod::Dmdc).map_err(TrainError::Fit)?;
     let t2 = clock();
     progress(Stage::Fit);
-    crate::cancel::check().map_err(|_| TrainError::Cancelled)?;
+    crate::cancel::check()?;
     Ok(Prepared { obs, kmeans: km, reused, kmeans_split, warnings, scale, t: [t0, t1, t2] })
 }
 
@@ -673,7 +680,7 @@ pub fn finish(
     }
     let t3 = clock();
     progress(Stage::Lqr);
-    crate::cancel::check().map_err(|_| TrainError::Cancelled)?;
+    crate::cancel::check()?;
     let n = obs.lifted_dim();
     let q_diag = paper_q_diag(n);
     let q = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&q_diag));

@@ -93,9 +93,9 @@ fn the_worker_keeps_data_and_centres_while_only_epsilon_moves() {
     let first = request(50, &cfg(5, 1.1));
     assert_eq!(first["type"], "trained", "{first}");
     let moved = request(51, &cfg(5, 1.4));
-    assert_eq!((moved["reused"]["data"].as_bool(), moved["reused"]["centers"].as_bool()), (Some(true), Some(true)), "{moved}");
+    assert_eq!((moved["reused"]["data"].as_bool(), moved["reused"]["centres"].as_bool()), (Some(true), Some(true)), "{moved}");
     let m_moved = request(52, &cfg(6, 1.4));
-    assert_eq!((m_moved["reused"]["data"].as_bool(), m_moved["reused"]["centers"].as_bool()), (Some(true), Some(false)));
+    assert_eq!((m_moved["reused"]["data"].as_bool(), m_moved["reused"]["centres"].as_bool()), (Some(true), Some(false)));
     // What a worker with nothing kept computes: the same model.
     let fresh_text = format!(r#"{{"type":"train","id":53,"fresh":true,"config":{}}}"#, cfg(5, 1.4));
     let fresh: Value = serde_json::from_str(&handle_request_with(&fresh_text, &|| 0.0, &mut |_| {})).unwrap();
@@ -386,7 +386,7 @@ fn a_failed_kmeans_split_clusters_alone_and_gives_the_same_model() {
     assert!(runs_kmeans(&format!(r#"{{"type":"train","id":73,"fresh":true,"config":{eps}}}"#)));
     let out = call(req, Some(&mut Broken("gone")));
     assert_eq!(out["type"], "trained", "{out}");
-    assert_eq!(out["reused"]["centers"], true, "{out}");
+    assert_eq!(out["reused"]["centres"], true, "{out}");
     assert!(out.get("kmeans_split").is_none(), "{out}");
     assert!(!runs_kmeans("{not json"));
     // The helper's side: named failures, without a partner or with one that is gone.
@@ -446,7 +446,7 @@ fn the_kmeans_subsample_setting_reaches_the_pipeline() {
     assert_eq!(all["type"], "trained", "{all}");
     let sub = request(61, &cfg(1500));
     assert_eq!(sub["type"], "trained", "{sub}");
-    assert_eq!((sub["reused"]["data"].as_bool(), sub["reused"]["centers"].as_bool()), (Some(true), Some(false)), "{sub}");
+    assert_eq!((sub["reused"]["data"].as_bool(), sub["reused"]["centres"].as_bool()), (Some(true), Some(false)), "{sub}");
     let (m_all, m_sub) = (Model::from_json(all["model"].as_str().unwrap()).unwrap(), Model::from_json(sub["model"].as_str().unwrap()).unwrap());
     assert_eq!(m_all.training.as_ref().unwrap().kmeans_samples, 6000);
     assert_eq!(m_sub.training.as_ref().unwrap().kmeans_samples, 1500);

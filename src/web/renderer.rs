@@ -1,0 +1,203 @@
+//! The canvas renderer: WebGPU where an adapter exists, else WebGL2 (src/render draws the
+//! scene); it presents a frame only when the picture changes.
+
+use super::lab::Lab;
+use crate::render::scene::{self, SceneState, View};
+use crate::render::{backend_name, instance_descriptor, Gpu};
+use wasm_bindgen::prelude::*;
+
+/// The canvas renderer. Keep it alive: dropping the surface blanks the canvas.
+#[wasm_bindgen]
+pub struct Renderer {
+    gpu: Gpu,
+    surface: wgpu::Surface<'static>,
+    config: wgpu::SurfaceConfiguration,
+    view: View,
+    /// Set by the device-lost callback (WebGPU's `GPUDevice.lost`): why the device went away.
+    lost: std::sync::Arc<std::sync::Mutex<Option<String>>>,
+    /// The picture on the canvas now: its size and vertices (None: none, or to be redrawn).
+    /// A frame that would draw the same picture is skipped: the canvas keeps showing it, and a
+    /// paused or settled lab then costs no drawing (on a machine without a GPU the browser
+    /// composites in software, and each presented frame took most of a core).
+    shown: Option<(u32, u32, Vec<scene::Vertex>)>,
+}
+
+/// Creates a renderer on a canvas: WebGPU where an adapter exists, else WebGL2 (or WebGL2 only
+/// with `force_webgl`). Fails with a readable message when neither works.
+#[wasm_bindgen]
+pub async fn create_renderer(
+    canvas: web_sys::HtmlCanvasElement,
+    force_webgl: bool,
+) -> Result<Renderer, JsError> {
+    let (w, h) = (canvas.width().max(1), canvas.height().max(1));
+    let instance = wgpu::util::new_instance_with_webgpu_detection(instance_descriptor(force_webgl)).await;
+    let surface = instance
+        .create_surface(wgpu::SurfaceTarget::Canvas(canvas))
+        .map_err(|e| JsError::new(&format!("this browser can draw with neither WebGPU nor WebGL2 ({e})")))?;
+    let mut chosen = None;
+    let gpu = Gpu::new(&instance, Some(&surface), |adapter| {
+        let caps = surface.get_capabilities(adapter);
+        let f = caps
+            .formats
+            .iter()
+            .copied()
+            .find(|f| !f.is_srgb())
+            .or_else(|| caps.formats.first().copied())
+            .unwrap_or(wgpu::TextureFormat::Rgba8Unorm);
+        chosen = Some(caps);
+        f
+    })
+    .await
+    .map_err(|e| JsError::new(&format!("this browser can draw with neither WebGPU nor WebGL2 ({e})")))?;
+    let caps = chosen.unwrap();
+    let config = wgpu::SurfaceConfiguration {
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+        format: gpu.format,
+        width: w,
+        height: h,
+        present_mode: wgpu::PresentMode::Fifo,
+        desired_maximum_frame_latency: 2,
+        alpha_mode: caps.alpha_modes.first().copied().unwrap_or(wgpu::CompositeAlphaMode::Auto),
+        view_formats: vec![],
+        color_space: wgpu::SurfaceColorSpace::Auto,
+    };
+    surface.configure(&gpu.device, &config);
+    // The page polls this each frame and re-creates the renderer (or falls back to WebGL2).
+    let lost = std::sync::Arc::new(std::sync::Mutex::new(None));
+    let flag = lost.clone();
+    gpu.device.set_device_lost_callback(move |reason, message| {
+        let why = match reason {
+            wgpu::DeviceLostReason::Destroyed => "destroyed",
+            _ => "lost",
+        };
+        let text = if message.is_empty() { why.to_string() } else { format!("{why}: {message}") };
+        if let Ok(mut l) = flag.lock() {
+            *l = Some(text);
+        }
+    });
+    Ok(Renderer {
+        view: View::fit(w, h, 0.0),
+        gpu,
+        surface,
+        config,
+        lost,
+        shown: None,
+    })
+}
+
+#[wasm_bindgen]
+impl Renderer {
+    /// "WebGPU" or "WebGL2".
+    pub fn backend(&self) -> String {
+        backend_name(self.gpu.backend).into()
+    }
+
+    /// Why the graphics device was lost ("destroyed: …", "lost: …"), or undefined while it works.
+    /// A lost renderer draws nothing; the page replaces it.
+    pub fn lost(&self) -> Option<String> {
+        self.lost.lock().ok().and_then(|l| l.clone())
+    }
+
+    /// Draws the lab at the given drawing-buffer size (CSS size × devicePixelRatio). Returns
+    /// whether a frame was presented: false where the picture would be the one shown already
+    /// (see [`Renderer::invalidate`] for when the canvas lost it) or the device is lost.
+    pub fn draw(&mut self, lab: &Lab, width: u32, height: u32) -> bool {
+        if self.lost().is_some() {
+            return false;
+        }
+        let max = self.gpu.device.limits().max_texture_dimension_2d;
+        let (w, h) = (width.clamp(1, max), height.clamp(1, max));
+        let state = lab.scene_state();
+        self.view = View::fit(w, h, state.x);
+        let verts = scene::build(&state, &self.view);
+        if matches!(&self.shown, Some((sw, sh, v)) if *sw == w && *sh == h && *v == verts) {
+            return false;
+        }
+        self.shown = None;
+        if w != self.config.width || h != self.config.height {
+            self.config.width = w;
+            self.config.height = h;
+            self.surface.configure(&self.gpu.device, &self.config);
+        }
+        let frame = match self.surface.get_current_texture() {
+            wgpu::CurrentSurfaceTexture::Success(f) | wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
+            _ => {
+                self.surface.configure(&self.gpu.device, &self.config);
+                return false;
+            }
+        };
+        let target = frame.texture.create_view(&Default::default());
+        self.gpu.draw(&target, &verts);
+        self.gpu.queue.present(frame);
+        self.shown = Some((w, h, verts));
+        true
+    }
+
+    /// Forgets the picture on the canvas, so that the next [`Renderer::draw`] presents a frame
+    /// even if the lab is unchanged: after anything that clears the canvas (setting its width
+    /// or height, even to the same value).
+    pub fn invalidate(&mut self) {
+        self.shown = None;
+    }
+
+    /// Pixel x (drawing-buffer pixels) → world x (m), for dragging.
+    pub fn pixel_to_world_x(&self, px: f64) -> f64 {
+        self.view.pixel_to_world_x(px as f32) as f64
+    }
+
+    /// World x (m) → pixel x, and the cart's pixel rectangle [x0, y0, x1, y1] for hit tests.
+    pub fn cart_rect(&self, lab: &Lab) -> Vec<f64> {
+        let x = lab.cart_x() as f32;
+        let (x0, y0) = self
+            .view
+            .to_pixel(glam::Vec2::new(x - 0.5 * scene::CART_W - 0.03, scene::PIVOT_Y + 0.03));
+        let (x1, y1) = self.view.to_pixel(glam::Vec2::new(x + 0.5 * scene::CART_W + 0.03, -0.02));
+        vec![x0 as f64, y0 as f64, x1 as f64, y1 as f64]
+    }
+}
+
+/// Test builds only (feature `test-hooks`): the page's test hooks (web/js/test-hooks.js).
+#[cfg(feature = "test-hooks")]
+#[wasm_bindgen]
+impl Renderer {
+    /// Destroys the graphics device, as a driver reset or GPU process crash would lose it (the
+    /// device-lost callback then fires, as it does for a real loss).
+    pub fn debug_destroy_device(&self) {
+        self.gpu.device.destroy();
+    }
+}
+
+/// Test support: draws a scene offscreen (Rgba8Unorm) and returns the pixels and the view.
+#[doc(hidden)]
+pub async fn render_offscreen_for_test(
+    state: &SceneState,
+    width: u32,
+    height: u32,
+    force_webgl: bool,
+) -> Result<(Vec<u8>, View, String), String> {
+    let instance = wgpu::util::new_instance_with_webgpu_detection(instance_descriptor(force_webgl)).await;
+    let document = web_sys::window().and_then(|w| w.document()).ok_or("no document")?;
+    let canvas: web_sys::HtmlCanvasElement = document
+        .create_element("canvas")
+        .map_err(|_| "no canvas")?
+        .dyn_into()
+        .map_err(|_| "not a canvas")?;
+    canvas.set_width(width);
+    canvas.set_height(height);
+    let surface = instance
+        .create_surface(wgpu::SurfaceTarget::Canvas(canvas))
+        .map_err(|e| e.to_string())?;
+    let mut gpu = Gpu::new(&instance, Some(&surface), |_| wgpu::TextureFormat::Rgba8Unorm).await?;
+    let backend = backend_name(gpu.backend).to_string();
+    let px = crate::render::draw_offscreen(&mut gpu, state, width, height, || async {
+        let p = js_sys::Promise::new(&mut |res, _| {
+            let _ = web_sys::window()
+                .unwrap()
+                .set_timeout_with_callback_and_timeout_and_arguments_0(&res, 5);
+        });
+        let _ = wasm_bindgen_futures::JsFuture::from(p).await;
+    })
+    .await?;
+    drop(surface);
+    Ok((px, View::fit(width, height, state.x), backend))
+}
