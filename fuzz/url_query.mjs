@@ -12,9 +12,12 @@
 import { readdirSync, readFileSync, mkdirSync, writeFileSync } from 'node:fs';
 import { dirname, join } from 'node:path';
 import { fileURLToPath } from 'node:url';
-import { DEFAULTS, LIMITS, SCENARIOS, METHODS, PRESETS, parseConfig, toQuery } from '../web/js/config.js';
+import { DEFAULTS, LIMITS, SCENARIOS, METHODS, parseConfig, toQuery } from '../web/js/config.js';
 
 const here = dirname(fileURLToPath(import.meta.url));
+// The preset names, from their one list in the core (the page reads it from the wasm module).
+const PRESETS = [...readFileSync(join(here, '..', 'src', 'presets.rs'), 'utf8').matchAll(/key: "([^"]+)"/g)].map((m) => m[1]);
+if (PRESETS.length < 2) throw new Error('no presets found in src/presets.rs');
 const seconds = Number(process.argv[2] ?? 20);
 let state = (Number(process.argv[3] ?? 1) >>> 0) || 1;
 const rand = () => { state ^= state << 13; state >>>= 0; state ^= state >>> 17; state ^= state << 5; state >>>= 0; return state / 4294967296; };
@@ -51,7 +54,7 @@ function check(config, warnings) {
   for (const k of Object.keys(DEFAULTS)) if (!(k in config)) problems.push(`missing ${k}`);
   if (!SCENARIOS.some(([id]) => id === config.scenario)) problems.push(`scenario ${config.scenario}`);
   if (!METHODS.some(([id]) => id === config.method)) problems.push(`method ${config.method}`);
-  if (config.preset !== '' && !Object.prototype.hasOwnProperty.call(PRESETS, config.preset)) problems.push(`preset ${config.preset}`);
+  if (config.preset !== '' && !PRESETS.includes(config.preset)) problems.push(`preset ${config.preset}`);
   if (typeof config.scale !== 'boolean') problems.push(`scale ${config.scale}`);
   for (const [k, lim] of Object.entries(LIMITS)) {
     const v = config[k];
@@ -70,15 +73,15 @@ function runOne(q) {
   let parsed;
   try {
     const p = new URLSearchParams(q);
-    parsed = parseConfig((k) => p.get(k));
+    parsed = parseConfig((k) => p.get(k), { presets: PRESETS });
     const attrs = new Map([...p.entries()]);
-    check(parseConfig((k) => attrs.get(k) ?? null).config, []).forEach((x) => problems.push(`attributes: ${x}`));
+    check(parseConfig((k) => attrs.get(k) ?? null, { presets: PRESETS }).config, []).forEach((x) => problems.push(`attributes: ${x}`));
   } catch (e) {
     return [`threw ${e?.stack ?? e}`];
   }
   problems.push(...check(parsed.config, parsed.warnings));
   const back = new URLSearchParams(toQuery(parsed.config));
-  const again = parseConfig((k) => back.get(k));
+  const again = parseConfig((k) => back.get(k), { presets: PRESETS });
   if (again.warnings.length) problems.push(`round trip warns: ${again.warnings.join('; ')}`);
   for (const k of Object.keys(DEFAULTS)) {
     if (!Object.is(again.config[k], parsed.config[k])) problems.push(`round trip changed ${k}: ${parsed.config[k]} → ${again.config[k]}`);

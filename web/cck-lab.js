@@ -7,6 +7,7 @@
 // Several elements on one page run independently: each has its own simulation, renderer and
 // retrain worker (they share the loaded wasm module).
 import { LabApp } from './js/app.js';
+import { loadCore } from './js/wasm.js';
 
 const here = new URL('.', import.meta.url);
 if (!document.querySelector('link[data-cck-lab-style]')) {
@@ -18,15 +19,24 @@ if (!document.querySelector('link[data-cck-lab-style]')) {
 }
 
 class CckLab extends HTMLElement {
+  // The lab is built once the wasm core is loaded: its presets and constants come from the core.
   connectedCallback() {
-    if (this.app) return;
-    const compact = this.hasAttribute('compact');
-    this.app = new LabApp(this, {
-      mode: compact ? 'compact' : 'full',
-      urlState: this.hasAttribute('url-state'),
-      attrs: (k) => (this.hasAttribute(k) ? this.getAttribute(k) : null),
-    });
-    this.ready = this.app.start();
+    if (this.ready) return;
+    const status = document.createElement('div');
+    status.className = 'cck-status';
+    status.setAttribute('data-testid', 'model-status');
+    status.setAttribute('data-model-version', '0');
+    status.setAttribute('role', 'status');
+    status.textContent = 'loading the wasm core…';
+    this.replaceChildren(status);
+    this.ready = loadCore().then((core) => {
+      this.app = new LabApp(this, core, {
+        mode: this.hasAttribute('compact') ? 'compact' : 'full',
+        urlState: this.hasAttribute('url-state'),
+        attrs: (k) => (this.hasAttribute(k) ? this.getAttribute(k) : null),
+      });
+      return this.app.start();
+    }, (e) => { status.textContent = `The wasm core did not load: ${e}`; });
   }
   // For tests and benchmarks.
   stats() { return this.app?.stats(); }

@@ -47,7 +47,7 @@ const stat = (b, key) => {
   return `${v[v.length >> 1].toFixed(2)} (min ${v[0].toFixed(2)})`;
 };
 for (const b of [0, 1]) {
-  console.log(`${[dirA, dirB][b]}: data ${stat(b, 'data_ms')} · k-means++ ${stat(b, 'centers_ms')} · fit ${stat(b, 'fit_ms')} · DARE ${stat(b, 'lqr_ms')} · total ${stat(b, 'total_ms')} ms`);
+  console.log(`${[dirA, dirB][b]}: data ${stat(b, 'data_ms')} · k-means++ ${stat(b, 'centres_ms')} · fit ${stat(b, 'fit_ms')} · DARE ${stat(b, 'lqr_ms')} · total ${stat(b, 'total_ms')} ms`);
 }
 if (models[0] !== models[1]) {
   // The largest difference of each numeric field, relative to the field's largest magnitude.

@@ -16,7 +16,7 @@ for (const seed of [2, 3, 4, 5, 6]) {
   const out = JSON.parse(handle_request(req, () => performance.now(), () => {}));
   if (out.type !== 'trained') throw new Error(out.message);
   const t = out.times;
-  console.log(`seed=${seed} data ${t.data_ms.toFixed(1)} ms · k-means++ ${t.centers_ms.toFixed(1)} ms (${out.kmeans_iterations} iterations) · fit ${t.fit_ms.toFixed(1)} ms · DARE ${t.lqr_ms.toFixed(1)} ms · total ${t.total_ms.toFixed(1)} ms`);
+  console.log(`seed=${seed} data ${t.data_ms.toFixed(1)} ms · k-means++ ${t.centres_ms.toFixed(1)} ms (${out.kmeans_iterations} iterations) · fit ${t.fit_ms.toFixed(1)} ms · DARE ${t.lqr_ms.toFixed(1)} ms · total ${t.total_ms.toFixed(1)} ms`);
 }
 // Moving ε alone: the core keeps the last job's data and centres (seed 6 above).
 for (const dilation of [1.0, 1.2, 1.3, 1.4, 1.5]) {
@@ -24,7 +24,7 @@ for (const dilation of [1.0, 1.2, 1.3, 1.4, 1.5]) {
   const out = JSON.parse(handle_request(req, () => performance.now(), () => {}));
   if (out.type !== 'trained') throw new Error(out.message);
   const t = out.times;
-  console.log(`ε=${dilation} (data, centres kept: ${out.reused.data}, ${out.reused.centers}) fit ${t.fit_ms.toFixed(1)} ms · DARE ${t.lqr_ms.toFixed(1)} ms · total ${t.total_ms.toFixed(1)} ms`);
+  console.log(`ε=${dilation} (data, centres kept: ${out.reused.data}, ${out.reused.centres}) fit ${t.fit_ms.toFixed(1)} ms · DARE ${t.lqr_ms.toFixed(1)} ms · total ${t.total_ms.toFixed(1)} ms`);
 }
 // Moving T alone: the core keeps the data's draws and plant steps and recomputes their filter
 // row (forward Euler); the centres are made again.
@@ -33,7 +33,7 @@ for (const tau of [1.5, 2.5, 3.0]) {
   const out = JSON.parse(handle_request(req, () => performance.now(), () => {}));
   if (out.type !== 'trained') throw new Error(out.message);
   const t = out.times;
-  console.log(`T=${tau} (filter row recomputed) data ${t.data_ms.toFixed(2)} ms · k-means++ ${t.centers_ms.toFixed(1)} ms · fit ${t.fit_ms.toFixed(1)} ms · DARE ${t.lqr_ms.toFixed(1)} ms · total ${t.total_ms.toFixed(1)} ms`);
+  console.log(`T=${tau} (filter row recomputed) data ${t.data_ms.toFixed(2)} ms · k-means++ ${t.centres_ms.toFixed(1)} ms · fit ${t.fit_ms.toFixed(1)} ms · DARE ${t.lqr_ms.toFixed(1)} ms · total ${t.total_ms.toFixed(1)} ms`);
 }
 console.log(`wasm memory after the paper's settings: ${mib()} MiB`);
 if (process.argv.includes('--large')) {

@@ -30,7 +30,7 @@ try {
         if (m.type === 'progress' && m.id === my) stamps[m.stage] = m.t;
         // A failed job (N = 500 000, M = 50: the DARE finds no stabilizing gain) has no times:
         // the worker's progress stamps give the stages before it.
-        const times = m.times ?? { data_ms: stamps.centres - stamps.data, centers_ms: stamps.fit - stamps.centres, fit_ms: stamps.lqr - stamps.fit, total_ms: stamps.lqr - stamps.data };
+        const times = m.times ?? { data_ms: stamps.centres - stamps.data, centres_ms: stamps.fit - stamps.centres, fit_ms: stamps.lqr - stamps.fit, total_ms: stamps.lqr - stamps.data };
         if ((m.type === 'trained' || m.type === 'failed') && m.id === my) resolve({ ...m, times, roundtrip: performance.now() - t0 });
       };
       worker.postMessage(JSON.stringify({ type: 'train', id: my, config, ...extra }));
@@ -68,7 +68,7 @@ try {
     const how = [...new Set(runs.map((m) => `k-means: ${m.kmeans_split ? `${m.kmeans_split}${m.kmeans_split_error ? ` (${m.kmeans_split_error})` : ''}` : 'one worker'}, fit: ${m.split ?? 'one worker'}`))].join('; ');
     const waits = runs.filter((m) => m.swap_wait_ms !== undefined);
     const wait = waits.length ? ` · waiting for the helper ${fmt(waits.map((m) => m.swap_wait_ms))} ms, ${fmt(waits.map((m) => m.swap_sleeps))} sleeps` : '';
-    console.log(`${name}: total ${fmt(t('total_ms'))} ms · k-means ${fmt(t('centers_ms'))} · fit ${fmt(t('fit_ms'))} · data ${fmt(t('data_ms'))}${wait} [${how}; ${runs[0].type}]`);
+    console.log(`${name}: total ${fmt(t('total_ms'))} ms · k-means ${fmt(t('centres_ms'))} · fit ${fmt(t('fit_ms'))} · data ${fmt(t('data_ms'))}${wait} [${how}; ${runs[0].type}]`);
     const key = name.replace(/, (one worker|k-means split|k-means and fit split.*)$/, '');
     (models[key] ??= new Set()).add(runs.map((m) => m.model ?? m.message).join('|'));
   }

@@ -68,7 +68,7 @@ try {
         if (m.type === 'progress' && m.id === my) stamps[m.stage] = m.t;
         if ((m.type === 'trained' || m.type === 'failed') && m.id === my) {
           // A failed job has no times: the stage starts (worker clock) still give data, k-means, fit.
-          const st = m.times ?? { data_ms: stamps.centres - stamps.data, centers_ms: stamps.fit - stamps.centres, fit_ms: stamps.lqr - stamps.fit };
+          const st = m.times ?? { data_ms: stamps.centres - stamps.data, centres_ms: stamps.fit - stamps.centres, fit_ms: stamps.lqr - stamps.fit };
           reply = { ...m, model: undefined, times: st, roundtrip_ms: performance.now() - t0 };
         }
         if (m.type === 'memory' && reply) resolve({ ...reply, wasm_bytes: m.bytes });
@@ -116,7 +116,7 @@ try {
   for (const { name, runs } of results.out) {
     const t = (k) => med(runs.map((r) => r.times?.[k])).toFixed(1);
     const kinds = [...new Set(runs.map((r) => r.type + (r.type === 'failed' ? ` at ${r.stage}: ${r.message}` : '')))].join('; ');
-    console.log(`${name}: data ${t('data_ms')} · k-means++ ${t('centers_ms')} · fit ${t('fit_ms')} · DARE ${t('lqr_ms')} · total ${t('total_ms')} ms`
+    console.log(`${name}: data ${t('data_ms')} · k-means++ ${t('centres_ms')} · fit ${t('fit_ms')} · DARE ${t('lqr_ms')} · total ${t('total_ms')} ms`
       + ` · round trip ${med(runs.map((r) => r.roundtrip_ms)).toFixed(1)} ms (${range(runs.map((r) => r.roundtrip_ms))}) · worker wasm memory ${(Math.max(...runs.map((r) => r.wasm_bytes)) / 2 ** 20).toFixed(1)} MiB`
       + ` (median of ${runs.length}; ${kinds})`);
   }

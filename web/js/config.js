@@ -1,5 +1,6 @@
-// The lab's configuration: defaults, limits, presets, and the URL query string / element
-// attributes it is read from. Pure functions (no DOM), so that they behave the same everywhere.
+// The lab's configuration: defaults, limits, and the URL query string / element attributes it
+// is read from. Pure functions (no DOM), so that they behave the same everywhere. The presets
+// are the core's (src/presets.rs; the page reads them from the wasm module, js/wasm.js).
 
 export const DEFAULTS = Object.freeze({
   scenario: 'walls-spring',
@@ -36,22 +37,6 @@ export const METHODS = [
   ['dmdc', 'DMDc (B from data)'],
 ];
 
-// The paper's controllers, from the authors' models (copied into web/models by xtask).
-export const PRESETS = {
-  A: { label: 'Fig. 6 Model A — canonical model (no walls, no spring)', scenario: 'walls-spring',
-       file: 'cartpole_tors_walls__tau_2_obs_3_eps_6_NOWALLS_NOSPRING.json' },
-  B: { label: 'Fig. 6 Model B — spring, no walls', scenario: 'walls-spring',
-       file: 'cartpole_tors_walls__tau_2_obs_9_eps_1.1_0_wall_0_2_0.05.json' },
-  C: { label: 'Fig. 6 Model C — spring + walls (CCK)', scenario: 'walls-spring',
-       file: 'cartpole_tors_walls__tau_2.0_obs_9_eps_1.1_-0.2_wall_0.2_2_0.05.json' },
-  D: { label: 'Fig. 6 Model D — spring + walls (DMDc B)', scenario: 'walls-spring',
-       file: 'cartpole_tors_walls__DMDc_tau_2_obs_9_eps_1.1_-0.2_wall_0.2_2_0.05.json' },
-  aware: { label: '§IV.B wall-aware controller (M=25, ε=2.1)', scenario: 'walls',
-           file: 'cartpole_walls__0theta_best_tau_2_obs_25_eps_2.1_-0.2_wall_0.2.json' },
-  unaware: { label: '§IV.B wall-unaware controller (M=3, ε=6)', scenario: 'walls',
-             file: 'cartpole_walls__tau_2_obs_3_eps_6.json' },
-};
-
 // Short keys in the URL and in attributes.
 const KEYS = {
   scenario: ['scenario'],
@@ -85,9 +70,10 @@ function num(name, key, raw, lim, integer, warnings) {
   return r;
 }
 
-// Reads a configuration from a lookup function (URLSearchParams.get or getAttribute).
-// Returns { config, warnings }: bad values fall back to defaults with a readable warning.
-export function parseConfig(get, base = DEFAULTS) {
+// Reads a configuration from a lookup function (URLSearchParams.get or getAttribute); `presets`
+// are the preset names allowed. Returns { config, warnings }: bad values fall back to defaults
+// with a readable warning.
+export function parseConfig(get, { presets = [], base = DEFAULTS } = {}) {
   const config = { ...base };
   const warnings = [];
   let usedKey = '';
@@ -118,8 +104,8 @@ export function parseConfig(get, base = DEFAULTS) {
   }
   const p = raw('preset');
   if (p !== null && p !== '') {
-    if (Object.hasOwn(PRESETS, p)) config.preset = p; // not PRESETS[p]: "constructor" is on every object
-    else warnings.push(`preset=${p} is unknown (allowed: ${Object.keys(PRESETS).join(', ')}); ignoring it`);
+    if (presets.includes(p)) config.preset = p;
+    else warnings.push(`preset=${p} is unknown (allowed: ${presets.join(', ')}); ignoring it`);
   }
   for (const [k, integer] of [['tau', false], ['observables', true], ['dilation', false],
                               ['samples', true], ['kmeans', true], ['seed', true], ['speed', false]]) {

@@ -1,9 +1,7 @@
 // Live plots on 2-D canvases: time series (states and F, u, running cost), the eigenvalues of A
 // and A − BK against the unit circle (coloured as the paper's Fig. 7), and the prediction view.
 
-const STRIDE = 9; // t, x, θ, ẋ, θ̇, F, u, J, wall force (src/web/mod.rs)
-
-export const SERIES_COLORS = ['#5fa8ff', '#ffcf5c', '#7ee0a8', '#ff8fb1', '#ff9a3c'];
+const SERIES_COLORS = ['#5fa8ff', '#ffcf5c', '#7ee0a8', '#ff8fb1', '#ff9a3c'];
 
 function setup(canvas) {
   const dpr = window.devicePixelRatio || 1;
@@ -45,13 +43,14 @@ function frame(ctx, w, h, title, lo, hi) {
   ctx.textAlign = 'left';
 }
 
-// Time series of columns `cols` of the flattened history, over the last `span` seconds.
-export function drawSeries(canvas, hist, cols, labels, title, opts = {}) {
+// Time series of columns `cols` of the flattened history (`stride` values a sample: the core's
+// STRIDE), over the last `span` seconds.
+export function drawSeries(canvas, hist, stride, cols, labels, title, opts = {}) {
   const { ctx, w, h } = setup(canvas);
-  const n = Math.floor(hist.length / STRIDE);
+  const n = Math.floor(hist.length / stride);
   let lo = Infinity, hi = -Infinity;
   for (let i = 0; i < n; i++) for (const c of cols) {
-    const v = hist[i * STRIDE + c];
+    const v = hist[i * stride + c];
     if (Number.isFinite(v)) { if (v < lo) lo = v; if (v > hi) hi = v; }
   }
   if (opts.zero) { lo = Math.min(lo, 0); hi = Math.max(hi, 0); }
@@ -60,7 +59,7 @@ export function drawSeries(canvas, hist, cols, labels, title, opts = {}) {
   if (nonneg) lo = 0;
   frame(ctx, w, h, title, lo, hi);
   if (n < 2) return;
-  const t1 = hist[(n - 1) * STRIDE];
+  const t1 = hist[(n - 1) * stride];
   const t0 = Math.max(hist[0], t1 - (opts.span ?? 10));
   const X = (t) => 6 + (w - 12) * (t - t0) / Math.max(1e-9, t1 - t0);
   const Y = (v) => h - 8 - (h - 26) * (v - lo) / (hi - lo);
@@ -73,7 +72,7 @@ export function drawSeries(canvas, hist, cols, labels, title, opts = {}) {
     ctx.beginPath();
     let pen = false;
     for (let i = 0; i < n; i++) {
-      const t = hist[i * STRIDE], v = hist[i * STRIDE + c];
+      const t = hist[i * stride], v = hist[i * stride + c];
       if (t < t0 || !Number.isFinite(v)) { pen = false; continue; }
       if (pen) ctx.lineTo(X(t), Y(v)); else { ctx.moveTo(X(t), Y(v)); pen = true; }
     }
@@ -148,8 +147,9 @@ export function drawEigen(canvas, info) {
   legend.forEach(([c, l], i) => { ctx.fillStyle = c; ctx.fillText(l, 8, h - 8 - 13 * (legend.length - 1 - i)); });
 }
 
-// Prediction: the model's own closed-loop forecast (dashed) against the true plant (solid).
-export function drawPrediction(canvas, pred, steps, t0) {
+// Prediction: the model's own closed-loop forecast (dashed) against the true plant (solid),
+// `steps` samples `dt` s apart from t0.
+export function drawPrediction(canvas, pred, steps, t0, dt) {
   const { ctx, w, h } = setup(canvas);
   const cols = [0, 1];
   const names = ['x', 'θ'];
@@ -159,7 +159,7 @@ export function drawPrediction(canvas, pred, steps, t0) {
     if (Number.isFinite(v) && Math.abs(v) < 1e3) { lo = Math.min(lo, v); hi = Math.max(hi, v); }
   }
   [lo, hi] = niceRange(lo, hi);
-  frame(ctx, w, h, `forecast, next ${steps / 100} s (from t = ${t0.toFixed(1)})`, lo, hi);
+  frame(ctx, w, h, `forecast, next ${Number((steps * dt).toFixed(6))} s (from t = ${t0.toFixed(1)})`, lo, hi);
   const X = (k) => 6 + (w - 12) * k / Math.max(1, steps - 1);
   const Y = (v) => h - 8 - (h - 26) * (v - lo) / (hi - lo);
   for (const [block, dash] of [[1, []], [0, [5, 4]]]) {

@@ -3,26 +3,25 @@
 // the paper's metrics) in a pool of Web Workers, drawn as two heatmaps (loss, success rate) as
 // the cells arrive. Clicking a cell loads its model into the live simulation.
 //
-// The workers are the retrain worker (worker.js) with the request type "score":
-//   page → worker  {"type":"score","id":n,"config":{…as for "train"},"trials":k}
-//   worker → page  {"type":"scored","id":n,"row":{…search row},"model":"<model JSON>"|null,"ms":t}
-//                  {"type":"failed","id":n,"stage":"config|worker","message":"…"}
+// The workers are the retrain worker (worker.js) with "score" requests, one a cell (the
+// worker protocol: src/web/protocol.rs).
 // Changing T, the scenario or the fit method in the lab cancels a running grid (its heatmap is
 // for one T, scenario and method); stop and cancel terminate the workers.
 import { LIMITS, SCENARIOS, METHODS, fmt } from './config.js';
 import { el } from './dom.js';
 import { startWorker } from './wasm.js';
+import * as msg from './protocol.js';
 
-export const SEARCH_LIMITS = Object.freeze({
+const SEARCH_LIMITS = Object.freeze({
   observables: { min: LIMITS.observables.min, max: LIMITS.observables.max },
   dilation: { min: LIMITS.dilation.min, max: LIMITS.dilation.max },
   samples: { min: LIMITS.samples.min, max: LIMITS.samples.max },
   seed: { min: LIMITS.seed.min, max: LIMITS.seed.max },
-  trials: { min: 1, max: 1000 }, // MAX_TRIALS in src/web/mod.rs
+  trials: { min: 1, max: 1000 }, // MAX_TRIALS in src/web/protocol.rs
   values: 12, // per list
 });
 
-export const SEARCH_DEFAULTS = Object.freeze({
+const SEARCH_DEFAULTS = Object.freeze({
   observables: '3, 5, 7, 9, 12, 16, 25',
   dilation: '0.5, 1.1, 1.5, 2.1, 3, 6',
   samples: 20000,
@@ -30,7 +29,7 @@ export const SEARCH_DEFAULTS = Object.freeze({
 });
 
 // What counts as a success in the success-rate map (fields of the row's `metrics`).
-export const SUCCESS = [
+const SUCCESS = [
   ['frac_mse_below_1', 'full-state MSE < 1 (final 1 s)'],
   ['frac_settled', 'settled (final ‖q‖² < 1e-3)'],
   ['frac_all_three', 'all three §IV.B thresholds'],
@@ -38,13 +37,13 @@ export const SUCCESS = [
 const defaultSuccess = (scenario) => (scenario === 'walls' ? 'frac_mse_below_1' : 'frac_settled');
 
 // Workers in the pool: one core left for the page, at most 4, at least 2.
-export function poolSize(cores = globalThis.navigator?.hardwareConcurrency) {
+function poolSize(cores = globalThis.navigator?.hardwareConcurrency) {
   const c = Number.isFinite(cores) && cores > 0 ? cores : 2;
   return Math.max(2, Math.min(c - 1, 4));
 }
 
 // A list of numbers ("3, 5 7;9"): { values } sorted and without repeats, or { error } in words.
-export function parseList(text, { name, integer, min, max, count = SEARCH_LIMITS.values }) {
+function parseList(text, { name, integer, min, max, count = SEARCH_LIMITS.values }) {
   const allowed = `allowed: ${integer ? 'whole numbers' : 'numbers'} ${min}…${max}, separated by commas or spaces, at most ${count}`;
   const parts = String(text).split(/[\s,;]+/).filter(Boolean);
   if (!parts.length) return { error: `${name}: enter at least one value (${allowed})` };
@@ -62,7 +61,7 @@ export function parseList(text, { name, integer, min, max, count = SEARCH_LIMITS
 }
 
 // One whole number in a range: { value } or { error }.
-export function parseCount(text, { name, min, max }) {
+function parseCount(text, { name, min, max }) {
   const t = String(text).trim();
   const v = Number(t);
   if (t === '' || !Number.isFinite(v) || !Number.isInteger(v) || v < min || v > max) {
@@ -236,27 +235,27 @@ export class SearchPanel {
     c.worker = slot.index;
     slot.job = { id: this.nextId++, cell: k };
     const config = { scenario: g.scenario, tau: g.tau, observables: c.m, dilation: c.e, samples: g.samples, seed: g.seed, method: g.method, scale_states: !!g.scale };
-    slot.worker.postMessage(JSON.stringify({ type: 'score', id: slot.job.id, config, trials: g.trials }));
+    slot.worker.postMessage(msg.score(slot.job.id, config, g.trials));
   }
 
   onMessage(slot, text) {
-    let msg;
-    try { msg = JSON.parse(text); } catch (_) { return; }
-    if (msg.type === 'hello' || msg.type === 'progress') return;
-    if (!slot.job || msg.id !== slot.job.id) return;
+    const m = msg.parse(text);
+    if (!m) return;
+    if (m.type === 'hello' || m.type === 'progress') return;
+    if (!slot.job || m.id !== slot.job.id) return;
     const c = this.cells[slot.job.cell];
     slot.job = null;
-    if (msg.type === 'scored') {
-      c.row = msg.row;
-      c.model = msg.model;
-      c.ms = msg.ms;
-      c.state = msg.row?.lqr_ok && msg.model ? 'done' : 'failed';
-      c.error = msg.row?.error ?? (c.state === 'failed' ? 'no model' : undefined);
+    if (m.type === 'scored') {
+      c.row = m.row;
+      c.model = m.model;
+      c.ms = m.ms;
+      c.state = m.row?.lqr_ok && m.model ? 'done' : 'failed';
+      c.error = m.row?.error ?? (c.state === 'failed' ? 'no model' : undefined);
       this.workersUsed.add(slot.index);
     } else {
       c.state = 'failed';
-      c.error = `${msg.stage === 'worker' ? 'the worker stopped' : 'this setting cannot be trained'}: ${msg.message}`;
-      if (msg.stage === 'worker') { this.onWorkerDied(slot, null); this.update(); return; }
+      c.error = `${m.stage === 'worker' ? 'the worker stopped' : 'this setting cannot be trained'}: ${m.message}`;
+      if (m.stage === 'worker') { this.onWorkerDied(slot, null); this.update(); return; }
     }
     this.update();
     this.dispatch(slot);

@@ -2,7 +2,8 @@
 // search pool) gets the same compiled WebAssembly.Module by postMessage instead of fetching and
 // compiling the 2 MB module again: a restarted worker (after a stale job was cancelled) is ready
 // at once, and V8 shares the module's optimised code between the page and its workers.
-import init from '../pkg/cck_lab.js';
+import init, * as exports from '../pkg/cck_lab.js';
+import { moduleMessage } from './protocol.js';
 
 let compiled = null;
 let ready = null;
@@ -19,10 +20,25 @@ async function compile() {
   }
 }
 
-// Instantiates the core on the page (once); resolves to its exports.
-export function loadWasm() {
+// Instantiates the core on the page (once). Resolves to the core: `exports` (the module's
+// functions and classes: Lab, create_renderer, …), `memory` (its wasm memory) and the constants
+// the page shares with Rust, read from the core rather than copied: DT (the simulation step, s),
+// STRIDE (values per history sample) and PRESETS (the paper's controllers by key: label,
+// scenario, file; src/presets.rs).
+export function loadCore() {
   if (!ready) {
-    ready = compile().then((m) => { compiled = m; return init({ module_or_path: m }); });
+    ready = compile().then(async (m) => {
+      compiled = m;
+      const instance = await init({ module_or_path: m });
+      const presets = JSON.parse(exports.presets());
+      return Object.freeze({
+        exports,
+        memory: instance.memory,
+        DT: exports.dt(),
+        STRIDE: exports.stride(),
+        PRESETS: Object.freeze(Object.fromEntries(presets.map((p) => [p.key, Object.freeze(p)]))),
+      });
+    });
     ready.catch(() => { ready = null; });
   }
   return ready;
@@ -33,6 +49,6 @@ export function loadWasm() {
 // search pool (its workers never start a helper), 'cck-retrain' for the lab's retrain worker.
 export function startWorker(name = 'cck-retrain') {
   const w = new Worker(new URL('./worker.js', import.meta.url), { type: 'module', name });
-  if (compiled) w.postMessage({ type: 'module', module: compiled });
+  if (compiled) w.postMessage(moduleMessage(compiled));
   return w;
 }

@@ -1,47 +1,38 @@
-// The retrain worker: the same wasm core as the page, one job at a time. Protocol (JSON strings):
-//   page → worker  {type: 'module', module: WebAssembly.Module}  (first, not JSON: the page's compiled core)
-//                  {"type":"train","id":n,"config":{scenario,tau,observables,dilation,samples,seed,method},"fresh":bool?}
-//                  (the worker keeps its last data and centres and reuses them when only ε, the kernel, the
-//                  ridge or the centring changed; "fresh": true recomputes every stage)
-//   worker → page  {"type":"progress","id":n,"stage":"data|centres|fit|lqr","t":ms}
-//                  {"type":"trained","id":n,"model":"<model JSON>","times":{…},"radius":ρ,…}
-//                  (a retrain split with the helper adds "split":"helper", or "alone" if the
-//                  helper did not answer and this worker lifted every chunk; a k-means split adds
-//                  "kmeans_split":"helper", or "alone" with "kmeans_split_error", and the time this
-//                  worker waited for the helper, "swap_wait_ms", "swap_sleeps")
-//                  {"type":"failed","id":n,"stage":"config|centres|fit|lqr|worker","message":"…"}
-//                  {"type":"memory","bytes":n}  (after each job: the worker's wasm memory, for the soak test)
-//                  {"type":"cancelled","id":n}  (the page flagged job n stale and it stopped; see below)
-//   The search panel (search.js) sends {"type":"score","id":n,"config":{…},"trials":k} to a pool of
-//   these workers → {"type":"scored","id":n,"row":{…search row},"model":"<model JSON>"|null,"ms":t}.
-//   Train requests may also carry "kmeans_split" and "fit_split" (true forces, false forbids;
-//   benchmarks and tests), "swap_spins" (benchmarks), "debug" (test hooks).
-// A stale job: where the page is cross-origin isolated it first sends {type: 'cancel-buffer', sab}
-// (a SharedArrayBuffer, not JSON) and stores the id of a stale job in it (Atomics); the core checks
-// it before each stage, k-means pass and fit chunk (src/cancel.rs) and the job answers "cancelled",
-// keeping this worker and its data and centres. Otherwise, or if the job does not stop soon, the
-// page terminates the worker and starts a fresh one.
+// The retrain worker: the same wasm core as the page, one job at a time. The messages it takes
+// and sends are the worker protocol (src/web/protocol.rs; built in js/protocol.js). Beside the
+// core's answers it sends "progress" as each stage starts, "memory" after each job and "hello"
+// once started, and it runs the splits with a helper worker of its own (below).
+// A stale job: where the page is cross-origin isolated it sends a "cancel-buffer" and stores the
+// id of a stale job in it; the core checks it before each stage, k-means pass and fit chunk
+// (src/cancel.rs) and the job answers "cancelled", keeping this worker and its data and centres.
+// Otherwise, or if the job does not stop soon, the page terminates the worker and starts a fresh
+// one.
 //
-// The k-means splits with the helper (below) where the page is cross-origin isolated (the server
+// The k-means splits with the helper where the page is cross-origin isolated (the server
 // sends COOP/COEP headers, as `cargo xtask serve` does) and there are four or more cores (see
 // KMEANS_SPLIT_CORES). The helper makes the same data and runs the k-means++ seeding and the
-// Lloyd passes for the second half of the chunks while this worker does the first
-// ({type:'kmeans-part', sab}); they swap block sums and picks for each k-means++ centre, and
-// after every pass their chunks' cluster counts and sums, through a SharedArrayBuffer
-// and both merge them in chunk order (src/kmeans.rs kmeans_split), so the centres are the
-// one-worker centres bit for bit. The helper then lifts half of the fit's chunks at once (it has
-// the data and the same centres) and this worker merges them as below. A helper that does not
-// keep step within SWAP_WAIT_MS is dropped and this worker clusters alone (same centres).
+// Lloyd passes for the second half of the chunks while this worker does the first; they swap
+// block sums and picks for each k-means++ centre, and after every pass their chunks' cluster
+// counts and sums, through a SharedArrayBuffer, and both merge them in chunk order
+// (kmeans_split in src/kmeans.rs), so the centres are the one-worker centres bit for bit. The
+// helper then lifts half of the fit's chunks at once (it has the data and the same centres) and
+// this worker merges them. A helper that does not keep step within SWAP_WAIT_MS is dropped and
+// this worker clusters alone (same centres).
 //
 // With three or more cores, for a large fit on two, after a k-means split (or with "split": true
-// in the request) a retrain splits its fit with a helper: a second copy of this worker,
-// started by this one (so it dies with it). While this worker clusters, the helper makes the
-// same training data ({"type":"prepare"}); given the centres ({"type":"fit-part"}) it lifts the
+// in the request) a retrain splits its fit with the helper: while this worker clusters, the
+// helper makes the same training data ("prepare"); given the centres ("fit-part") it lifts the
 // second half of the fit's chunks while this worker lifts the first ("fit-local"); "fit-finish"
-// merges them in chunk order (the same model bit for bit as one worker computes; see
-// handle_request_with in src/web/mod.rs). A helper that fails or is slow is dropped and this
-// worker lifts its chunks itself. {"split": false} in a train request keeps the fit here.
-import init, { handle_request, handle_request_split, runs_kmeans, last_panic, take_fit_parts, give_fit_parts, set_cancel_check } from '../pkg/cck_lab.js';
+// merges them in chunk order (the same model bit for bit as one worker computes). A helper that
+// fails or is slow is dropped and this worker lifts its chunks itself. "split": false in a train
+// request keeps the fit here.
+import init, * as core from '../pkg/cck_lab.js';
+import * as msg from './protocol.js';
+
+const { handle_request, handle_request_split, runs_kmeans, last_panic, take_fit_parts, give_fit_parts, set_cancel_check } = core;
+// The test hooks ("debug" in a train request) exist only in a test build of the core (feature
+// test-hooks: it exports debug_panic), never in the page's own.
+const TEST_HOOKS = typeof core.debug_panic === 'function';
 
 let wasm = null;
 // The page's stale-job flag (Int32 0: the id of the newest job the page has cancelled), or null.
@@ -77,27 +68,26 @@ self.onmessage = async (ev) => {
     return;
   }
   const text = typeof ev.data === 'string' ? ev.data : JSON.stringify(ev.data);
-  let id = 0, debug;
-  try { const r = JSON.parse(text); id = r?.id ?? 0; debug = r?.debug; } catch (_) { /* handle_request reports it */ }
+  const id = msg.parse(text)?.id ?? 0;
   // Test hook (the page's debugKillWorker('crash')): die as a crashing worker does, with an
   // uncaught error that reaches the page as the Worker's 'error' event.
-  if (debug === 'crash') { setTimeout(() => { throw new Error('the worker crashed (a test asked it to)'); }); return; }
+  if (debugHook(text) === 'crash') { setTimeout(() => { throw new Error('the worker crashed (a test asked it to)'); }); return; }
   await work(text, id);
-  if (wasm) self.postMessage(JSON.stringify({ type: 'memory', bytes: wasm.memory.buffer.byteLength }));
+  if (wasm) self.postMessage(msg.memory(wasm.memory.buffer.byteLength));
 };
 
 async function work(text, id) {
   const ok = await ready;
   if (ok !== true) {
-    self.postMessage(JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the wasm core did not load in the worker: ${ok}` }));
+    self.postMessage(msg.failed(id, 'worker', `the wasm core did not load in the worker: ${ok}`));
     return;
   }
   try {
-    const progress = (stage) => self.postMessage(JSON.stringify({ type: 'progress', id, stage, t: performance.now() }));
+    const progress = (stage) => self.postMessage(msg.progress(id, stage, performance.now()));
     // The core asks this before each stage, k-means pass and fit chunk (a stale job stops).
     const ctl = cancelCtl;
     set_cancel_check(ctl ? () => Atomics.load(ctl, 0) >= id : null);
-    const req = safeParse(text);
+    const req = msg.parse(text);
     // The helper must be running before a k-means split: while this worker is busy in the core,
     // Chromium cannot start a nested worker (the script load needs this worker's event loop),
     // so a split would wait for a helper that never comes. A job that finds none starts one.
@@ -107,11 +97,11 @@ async function work(text, id) {
     const out = kmeans || fit
       ? await trainSplit(req, progress, { kmeans, fit })
       : handle_request(text, () => performance.now(), progress);
-    postReply(out, safeParse(out));
+    postReply(out, msg.parse(out));
   } catch (e) {
     let why = String(e);
     try { const p = last_panic(); if (p) why = `${p.replace(/\s+/g, " ")} (${e})`; } catch (_) { /* the instance is unusable: keep e */ }
-    self.postMessage(JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the retrain stopped: ${why}` }));
+    self.postMessage(msg.failed(id, 'worker', `the retrain stopped: ${why}`));
   }
 }
 
@@ -124,14 +114,15 @@ function postReply(text, reply) {
     parts = take_fit_parts();
   } catch (e) {
     // The core is unusable (a panic): the retrain worker then lifts these chunks itself.
-    self.postMessage(JSON.stringify({ type: 'failed', id: reply.id, stage: 'worker', message: `the helper could not hand over its fit parts: ${e}` }));
+    self.postMessage(msg.failed(reply.id, 'worker', `the helper could not hand over its fit parts: ${e}`));
     return;
   }
   self.postMessage({ text, parts }, [parts.buffer]);
 }
 
-function safeParse(text) {
-  try { return JSON.parse(text); } catch (_) { return null; }
+// The test hook a request asks for: its "debug" field, in test builds only.
+function debugHook(text) {
+  return TEST_HOOKS ? msg.parse(text)?.debug : undefined;
 }
 
 // The helper: only the page's retrain worker starts one (a helper never gets train requests),
@@ -242,22 +233,22 @@ function endSwaps(sab) {
 async function clusterSide({ sab, request, spins, sent }) {
   const got = performance.timeOrigin + performance.now();
   const ok = await ready;
-  const id = safeParse(request)?.id ?? 0;
+  const id = msg.parse(request)?.id ?? 0;
   let out;
   const swap = swapper(sab, 1, spins);
   const t0 = performance.now();
-  if (ok !== true) out = JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the wasm core did not load in the helper: ${ok}` });
+  if (ok !== true) out = msg.failed(id, 'worker', `the wasm core did not load in the helper: ${ok}`);
   else {
     try {
       out = handle_request_split(request, () => performance.now(), () => {}, swap);
     } catch (e) {
-      out = JSON.stringify({ type: 'failed', id, stage: 'worker', message: `the helper stopped: ${e}` });
+      out = msg.failed(id, 'worker', `the helper stopped: ${e}`);
     }
   }
   endSwaps(sab);
   // For the benchmarks: how late the request arrived, how long the helper took, how long it
   // waited for this side's swaps.
-  const r = safeParse(out);
+  const r = msg.parse(out);
   const helper = { arrived_ms: got - sent, ms: performance.now() - t0, swap_wait_ms: swap.waited };
   postReply(r ? JSON.stringify({ ...r, helper }) : out, r);
 }
@@ -272,12 +263,12 @@ const NO_HELPER = ['cck-helper', 'cck-search'];
 function startHelper() {
   if (helper) return helper;
   const w = new Worker(new URL('./worker.js', import.meta.url), { type: 'module', name: 'cck-helper' });
-  if (moduleObj) w.postMessage({ type: 'module', module: moduleObj });
+  if (moduleObj) w.postMessage(msg.moduleMessage(moduleObj));
   const waiting = new Map();
   w.onmessage = (ev) => {
     // Text, or a fit-parts answer's text with its numbers (postReply).
-    const m = typeof ev.data === 'string' ? safeParse(ev.data)
-      : ev.data?.parts instanceof Float64Array ? { ...safeParse(ev.data.text), parts: ev.data.parts } : null;
+    const m = typeof ev.data === 'string' ? msg.parse(ev.data)
+      : ev.data?.parts instanceof Float64Array ? { ...msg.parse(ev.data.text), parts: ev.data.parts } : null;
     if (m?.type === 'hello' && helper?.worker === w) helper.started = true;
     if ((m?.type === 'fit-parts' || m?.type === 'failed') && waiting.has(m.id)) {
       waiting.get(m.id)(m);
@@ -328,16 +319,16 @@ async function trainSplit(req, progress, { kmeans, fit }) {
     // "swap_spins" (benchmarks only): how long a side spins before it sleeps in Atomics.wait.
     const spins = Number.isInteger(req.swap_spins) && req.swap_spins >= 0 ? req.swap_spins : SWAP_SPINS;
     exchange = swapper(sab, 0, spins);
-    const part = JSON.stringify({ type: 'kmeans-part', id: req.id, config: req.config, split: fit });
+    const part = msg.kmeansPart(req.id, req.config, fit);
     // With the fit split, the helper's answer is its half of the fit (or why it failed).
     // Test hook: a helper that never takes its side (this worker waits SWAP_WAIT_MS at its first
     // swap, then clusters alone).
-    const message = req.debug === 'kmeans-helper-silent' ? null : { type: 'kmeans-part', sab, spins, request: part, sent: performance.timeOrigin + performance.now() };
+    const message = TEST_HOOKS && req.debug === 'kmeans-helper-silent' ? null : msg.kmeansPartMessage({ sab, spins, request: part, sent: performance.timeOrigin + performance.now() });
     theirs = h.ask({ id: req.id, message, answer: fit });
   } else {
-    h.worker.postMessage(JSON.stringify({ type: 'prepare', id: req.id, config: req.config }));
+    h.worker.postMessage(msg.prepare(req.id, req.config));
   }
-  const text = JSON.stringify({ ...req, split: fit, kmeans_split: kmeans });
+  const text = msg.train(req.id, req.config, { ...req, split: fit, kmeans_split: kmeans });
   let first;
   try {
     first = exchange ? handle_request_split(text, clock, progress, exchange) : handle_request(text, clock, progress);
@@ -345,7 +336,7 @@ async function trainSplit(req, progress, { kmeans, fit }) {
     // Whatever happened here, the helper must not wait for another swap.
     if (sab) endSwaps(sab);
   }
-  const begun = safeParse(first);
+  const begun = msg.parse(first);
   const swaps = exchange ? { swap_wait_ms: exchange.waited, swap_sleeps: exchange.sleeps } : {};
   // A k-means split that failed ran here alone (same centres): the helper is dropped, and this
   // worker lifts every chunk of a split fit.
@@ -354,20 +345,20 @@ async function trainSplit(req, progress, { kmeans, fit }) {
   else if (begun?.kmeans_split === 'helper') helperFails = 0;
   if (begun?.type !== 'fit-split') return begun && exchange ? JSON.stringify({ ...begun, ...swaps }) : first;
   if (lost) {
-    handle_request(JSON.stringify({ type: 'fit-local', id: req.id }), clock, progress);
-    const out = handle_request(JSON.stringify({ type: 'fit-finish', id: req.id }), clock, progress);
-    const reply = safeParse(out);
+    handle_request(msg.fitLocal(req.id), clock, progress);
+    const out = handle_request(msg.fitFinish(req.id), clock, progress);
+    const reply = msg.parse(out);
     return reply ? JSON.stringify({ ...reply, ...swaps, split: 'alone' }) : out;
   }
-  theirs ??= h.ask({ id: req.id, message: JSON.stringify({ type: 'fit-part', id: req.id, config: req.config, centres: begun.centres, lo: begun.lo, hi: begun.hi }), answer: true });
+  theirs ??= h.ask({ id: req.id, message: msg.fitPart(req.id, req.config, begun), answer: true });
   // Test hook: the helper is lost mid-job without a word (this worker must lift its chunks).
-  if (req.debug === 'helper-lost') h.worker.terminate();
+  if (TEST_HOOKS && req.debug === 'helper-lost') h.worker.terminate();
   const t0 = performance.now();
-  handle_request(JSON.stringify({ type: 'fit-local', id: req.id }), clock, progress);
+  handle_request(msg.fitLocal(req.id), clock, progress);
   const mine = performance.now() - t0;
   // Stale meanwhile: answer now rather than wait for the helper's half (its answer is dropped;
   // the next retrain gives up the pending fit).
-  if (cancelCtl && Atomics.load(cancelCtl, 0) >= req.id) return JSON.stringify({ type: 'cancelled', id: req.id });
+  if (cancelCtl && Atomics.load(cancelCtl, 0) >= req.id) return msg.cancelled(req.id);
   // The helper's half is as much work as ours (plus making the data if it had none): give it
   // that long again, and at least a second, before lifting its chunks here.
   let timer;
@@ -377,10 +368,10 @@ async function trainSplit(req, progress, { kmeans, fit }) {
   const parts = got && got !== 'late' && got.type === 'fit-parts' && got.parts instanceof Float64Array ? got.parts : null;
   if (!parts) dropHelper(); else helperFails = 0;
   if (parts) give_fit_parts(parts);
-  const out = handle_request(JSON.stringify({ type: 'fit-finish', id: req.id }), clock, progress);
+  const out = handle_request(msg.fitFinish(req.id), clock, progress);
   // Say who lifted the second half of the chunks ("helper", or "alone" when this worker did).
-  const reply = safeParse(out);
+  const reply = msg.parse(out);
   return reply ? JSON.stringify({ ...reply, ...swaps, split: parts ? 'helper' : 'alone', ...(got?.helper ? { helper: got.helper } : {}) }) : out;
 }
 
-self.postMessage(JSON.stringify({ type: 'hello' }));
+self.postMessage(msg.hello());

@@ -84,7 +84,7 @@ fn main() -> ExitCode {
         Some("test") => test(&args[1..]),
         Some("serve") => serve::serve(&args[1..]),
         Some("test-web") => web::test(),
-        Some("e2e") => setup::browser().and_then(|b| web::build().and_then(|()| web::e2e(&b))),
+        Some("e2e") => setup::browser().and_then(|b| web::build_tests().and_then(|()| web::e2e(&b))),
         Some("build-web") => web::build(),
         Some("bench-web") => web::bench(),
         Some("bench-baseline") => baseline::bench(),

@@ -61,16 +61,26 @@ fn newer(a: &Path, b: &Path) -> bool {
     }
 }
 
-/// Builds the wasm (profile wasm-release), runs wasm-bindgen (--target web) and wasm-opt -Oz
-/// into web/pkg, and copies the preset models into web/models.
+/// Builds the page's wasm (profile wasm-release), runs wasm-bindgen (--target web) and wasm-opt
+/// -Oz into web/pkg, and copies the preset models into web/models.
 pub fn build() -> Result<(), String> {
+    build_with(false)
+}
+
+/// [`build`] with the core's test hooks (feature `test-hooks`), for the end-to-end tests.
+pub fn build_tests() -> Result<(), String> {
+    build_with(true)
+}
+
+fn build_with(test_hooks: bool) -> Result<(), String> {
     crate::setup::wasm_target()?;
     wasm_bindgen_cli()?;
     npm()?;
-    run(
-        "cargo",
-        &["build", "--lib", "--profile", "wasm-release", "--target", "wasm32-unknown-unknown"],
-    )?;
+    let mut args = vec!["build", "--lib", "--profile", "wasm-release", "--target", "wasm32-unknown-unknown"];
+    if test_hooks {
+        args.extend(["--features", "test-hooks"]);
+    }
+    run("cargo", &args)?;
     let wasm = target_dir().join("wasm32-unknown-unknown/wasm-release/cck_lab.wasm");
     let pkg = root().join("web/pkg");
     let out = pkg.join("cck_lab_bg.wasm");
@@ -188,7 +198,7 @@ pub fn e2e(b: &Browser) -> Result<(), String> {
 /// The long browser checks (`cargo xtask test --long`): the soak test.
 pub fn soak() -> Result<(), String> {
     let b = crate::setup::browser()?;
-    build()?;
+    build_tests()?;
     let (url, artifacts) = serve_web()?;
     node_script(&b, "soak.mjs", &url, &artifacts, "webgpu")
 }
@@ -241,10 +251,18 @@ fn node_script(b: &Browser, script: &str, url: &str, artifacts: &Path, backend: 
 /// The exit code of a browser test whose page stopped answering (see `node_script`).
 const STALL_EXIT: i32 = 75;
 
+/// The page's DOM-free JavaScript (the retrain scheduler, the worker protocol's builders, the
+/// import graph) in Node: tests/e2e/unit.
+pub fn unit() -> Result<(), String> {
+    crate::setup::node()?;
+    run("node", &["--test", "tests/e2e/unit/"])
+}
+
 /// Every browser-side step of `cargo xtask test`.
 pub fn test() -> Result<(), String> {
+    unit()?;
     let b = crate::setup::browser()?;
-    build()?;
+    build_tests()?;
     wasm_tests(&b)?;
     e2e(&b)
 }
