@@ -1,7 +1,8 @@
 //! The browser layer's build and tests: the tools they need (Chromium and ChromeDriver,
 //! wasm-bindgen-cli pinned to the crate's wasm-bindgen, npm packages for wasm-opt and
-//! playwright-core; see `setup`), the wasm build into web/pkg, the wasm-bindgen tests in
-//! headless Chromium and the end-to-end tests.
+//! playwright-core; see `setup`), the wasm build into web/pkg (the page's, or with the core's
+//! test hooks for the end-to-end tests), the Node unit tests of the page's DOM-free JavaScript,
+//! the wasm-bindgen tests in headless Chromium and the end-to-end tests.
 
 use crate::setup::Browser;
 use crate::{root, run, run_env};
