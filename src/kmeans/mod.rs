@@ -192,7 +192,7 @@ fn lloyd<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut M
     while iterations < cfg.max_iter {
         // A stale retrain stops between passes (the page moved on; `crate::cancel`). A split's
         // other side then finds this one gone at its next swap.
-        crate::cancel::check()?;
+        crate::cancel::check().map_err(|c| c.to_string())?;
         iterations += 1;
 
         // 2. Assignment: the points whose bounds expired (all of them after a re-seed).

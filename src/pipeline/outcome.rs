@@ -55,9 +55,10 @@ pub enum TrainError {
 }
 
 impl TrainError {
-    /// A stage's error: [`TrainError::Cancelled`] where the stage stopped for a cancellation.
+    /// A stage's error: [`TrainError::Cancelled`] where the stage stopped for a cancellation
+    /// (a stage that fails after a check found its request cancelled: see [`crate::cancel`]).
     pub(super) fn of_stage(stage: fn(String) -> TrainError, e: String) -> TrainError {
-        if e == crate::cancel::CANCELLED { TrainError::Cancelled } else { stage(e) }
+        if crate::cancel::stopped() { TrainError::Cancelled } else { stage(e) }
     }
 }
 
@@ -69,11 +70,17 @@ impl std::fmt::Display for TrainError {
             TrainError::Fit(s) => write!(f, "fit: {s}"),
             TrainError::Lqr(e) => write!(f, "{e}"),
             TrainError::Memory(s) => f.write_str(s),
-            TrainError::Cancelled => f.write_str(crate::cancel::CANCELLED),
+            TrainError::Cancelled => write!(f, "{}", crate::cancel::Cancelled),
         }
     }
 }
 impl std::error::Error for TrainError {}
+
+impl From<crate::cancel::Cancelled> for TrainError {
+    fn from(_: crate::cancel::Cancelled) -> TrainError {
+        TrainError::Cancelled
+    }
+}
 
 /// Which stages a retrain took over from the previous one ([`Reuse`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]

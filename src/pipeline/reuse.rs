@@ -147,7 +147,7 @@ pub fn prepare_split(
     let Some((_, pairs, rng_after_data)) = reuse.data.as_ref() else { unreachable!() };
     let t1 = clock();
     progress(Stage::Centers);
-    crate::cancel::check().map_err(|_| TrainError::Cancelled)?;
+    crate::cancel::check()?;
     let centers_key = Reuse::centers_key(cfg);
     let mut kmeans_split = None;
     let km = match &reuse.centers {
@@ -162,7 +162,7 @@ pub fn prepare_split(
                         kmeans_split = Some(Ok(()));
                         km
                     }
-                    Err(e) if e == crate::cancel::CANCELLED => return Err(TrainError::Cancelled),
+                    Err(_) if crate::cancel::stopped() => return Err(TrainError::Cancelled),
                     Err(e) => {
                         // Alone: a real error of the data comes back the same; a failed
                         // split leaves the one-worker centres.
@@ -196,6 +196,6 @@ pub fn prepare_split(
     crate::fit::check_data(&obs, pairs, cfg.method == FitMethod::Dmdc).map_err(TrainError::Fit)?;
     let t2 = clock();
     progress(Stage::Fit);
-    crate::cancel::check().map_err(|_| TrainError::Cancelled)?;
+    crate::cancel::check()?;
     Ok(Prepared { obs, kmeans: km, reused, kmeans_split, warnings, scale, t: [t0, t1, t2] })
 }

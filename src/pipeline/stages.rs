@@ -157,7 +157,7 @@ pub fn finish(
     }
     let t3 = clock();
     progress(Stage::Lqr);
-    crate::cancel::check().map_err(|_| TrainError::Cancelled)?;
+    crate::cancel::check()?;
     let n = obs.lifted_dim();
     let q_diag = paper_q_diag(n);
     let q = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&q_diag));

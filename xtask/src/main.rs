@@ -75,7 +75,7 @@ fn main() -> ExitCode {
         Some("serve") => serve::serve(&args[1..]),
         Some("test-web") => web::test(),
         Some("test-slurm") => slurm::test(true),
-        Some("e2e") => setup::browser().and_then(|b| web::build().and_then(|()| web::e2e(&b))),
+        Some("e2e") => setup::browser().and_then(|b| web::build_tests().and_then(|()| web::e2e(&b))),
         Some("build-web") => web::build(),
         Some("dist") => dist::dist(),
         Some("book") => dist::book_only(),
