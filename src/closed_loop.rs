@@ -1,11 +1,14 @@
 //! Closed-loop simulation of the true nonlinear plant under the Koopman LQR, u = −K·ψ(z)
-//! (docs/method.md §10), and open-loop runs. A run is visited sample by sample
+//! (docs/method.md §10), or another [`Policy`] (the clipped LQR and the constrained MPC of §16,
+//! chosen by a [`ControlLaw`]), and open-loop runs. A run is visited sample by sample
 //! ([`closed_loop_each`], [`open_loop_each`]), so a caller that needs only its metrics or
 //! prints it as it goes holds no trajectory; [`closed_loop`] and [`open_loop`] keep one.
 
 use crate::model::Model;
+use crate::mpc::{Condensed, Mpc, MpcError, MpcSettings, MpcStats};
 use crate::observables::Observables;
 use crate::plant::{step, Integrator, Params, State};
+use serde::{Deserialize, Serialize};
 
 /// The controller u = −K·ψ(z): no saturation, no observer, no offset correction.
 #[derive(Clone, Debug)]
@@ -33,6 +36,120 @@ impl Controller {
             s = k.mul_add(*p, s);
         }
         -s
+    }
+}
+
+/// A feedback law the closed loop calls once a sample: u_k from z_k, with ψ(z_k) written into
+/// `psi` (length 5 + M).
+pub trait Policy {
+    fn command(&mut self, z: &State, psi: &mut [f64]) -> f64;
+    /// The lifted dimension 5 + M of `psi`.
+    fn lifted_dim(&self) -> usize;
+}
+
+impl Policy for &Controller {
+    #[inline(always)]
+    fn command(&mut self, z: &State, psi: &mut [f64]) -> f64 {
+        Controller::command(self, z, psi)
+    }
+    fn lifted_dim(&self) -> usize {
+        self.observables.lifted_dim()
+    }
+}
+
+/// The clipped LQR u = clip(−K·ψ, ±u_max) (docs/method.md §16): the baseline a practitioner
+/// would use with a saturating actuator.
+#[derive(Clone, Copy, Debug)]
+pub struct ClippedLqr<'a> {
+    pub lqr: &'a Controller,
+    pub u_max: f64,
+}
+
+impl Policy for ClippedLqr<'_> {
+    #[inline(always)]
+    fn command(&mut self, z: &State, psi: &mut [f64]) -> f64 {
+        self.lqr.command(z, psi).clamp(-self.u_max, self.u_max)
+    }
+    fn lifted_dim(&self) -> usize {
+        self.lqr.observables.lifted_dim()
+    }
+}
+
+/// The constrained MPC (docs/method.md §16) as a closed-loop policy: lifts z_k, takes one
+/// receding-horizon step and counts it. `clock` gives milliseconds (the caller's: natively
+/// `pipeline::native_clock`, `|| 0.0` where no time is wanted); each step is timed from after
+/// the lift to the command.
+pub struct MpcPolicy<'a, C: Fn() -> f64> {
+    pub observables: &'a Observables,
+    pub mpc: Mpc<'a>,
+    pub stats: MpcStats,
+    pub clock: C,
+}
+
+impl<'a, C: Fn() -> f64> MpcPolicy<'a, C> {
+    pub fn new(observables: &'a Observables, condensed: &'a Condensed, clock: C) -> Self {
+        MpcPolicy { observables, mpc: Mpc::new(condensed), stats: MpcStats::default(), clock }
+    }
+}
+
+impl<C: Fn() -> f64> Policy for MpcPolicy<'_, C> {
+    fn command(&mut self, z: &State, psi: &mut [f64]) -> f64 {
+        self.observables.lift_into(z, psi);
+        let t0 = (self.clock)();
+        let step = self.mpc.step(psi);
+        let t1 = (self.clock)();
+        self.stats.add(step.kind, step.slack, t1 - t0);
+        step.u
+    }
+    fn lifted_dim(&self) -> usize {
+        self.observables.lifted_dim()
+    }
+}
+
+/// Which controller closes the loop: the paper's LQR, the clipped LQR, or the constrained MPC
+/// (docs/method.md §16).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControlLaw {
+    Lqr,
+    ClippedLqr { u_max: f64 },
+    Mpc(MpcSettings),
+}
+
+impl ControlLaw {
+    /// "lqr" (clipped or not) or "mpc".
+    pub fn name(&self) -> &'static str {
+        match self {
+            ControlLaw::Lqr | ControlLaw::ClippedLqr { .. } => "lqr",
+            ControlLaw::Mpc(_) => "mpc",
+        }
+    }
+    pub fn u_max(&self) -> Option<f64> {
+        match self {
+            ControlLaw::Lqr => None,
+            ControlLaw::ClippedLqr { u_max } => Some(*u_max),
+            ControlLaw::Mpc(s) => s.u_max,
+        }
+    }
+    pub fn f_max(&self) -> Option<f64> {
+        match self {
+            ControlLaw::Mpc(s) => s.f_max,
+            _ => None,
+        }
+    }
+    pub fn horizon(&self) -> Option<usize> {
+        match self {
+            ControlLaw::Mpc(s) => Some(s.horizon),
+            _ => None,
+        }
+    }
+    /// Checks the law's numbers; the message names the setting and what is allowed.
+    pub fn validate(&self) -> Result<(), MpcError> {
+        match self {
+            ControlLaw::Lqr => Ok(()),
+            ControlLaw::ClippedLqr { u_max } => MpcSettings { u_max: Some(*u_max), ..MpcSettings::default() }.validate(),
+            ControlLaw::Mpc(s) => s.validate(),
+        }
     }
 }
 
@@ -90,13 +207,31 @@ pub fn closed_loop(cfg: &SimConfig, ctrl: &Controller, z0: State) -> Trajectory 
 
 /// [`closed_loop`] without the trajectory: `visit(k, z_k, u_k)` for every sample until the state
 /// is no longer finite; returns the first sample that is not (None for a finite run).
-pub fn closed_loop_each(cfg: &SimConfig, ctrl: &Controller, z0: State, mut visit: impl FnMut(usize, &State, f64)) -> Option<usize> {
+pub fn closed_loop_each(cfg: &SimConfig, ctrl: &Controller, z0: State, visit: impl FnMut(usize, &State, f64)) -> Option<usize> {
+    policy_loop_each(cfg, &mut { ctrl }, z0, visit)
+}
+
+/// [`closed_loop`] under any [`Policy`], keeping the trajectory.
+pub fn policy_loop(cfg: &SimConfig, policy: &mut impl Policy, z0: State) -> Trajectory {
+    let n = cfg.steps;
+    let mut t = Trajectory { z: Vec::with_capacity(n), u: Vec::with_capacity(n), diverged_at: None };
+    if let Some(k) = policy_loop_each(cfg, policy, z0, |_, z, u| {
+        t.z.push(*z);
+        t.u.push(u);
+    }) {
+        t.diverge(k, n);
+    }
+    t
+}
+
+/// [`closed_loop_each`] under any [`Policy`]: the same loop, u_k = policy(z_k).
+pub fn policy_loop_each<P: Policy>(cfg: &SimConfig, policy: &mut P, z0: State, mut visit: impl FnMut(usize, &State, f64)) -> Option<usize> {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
         // SAFETY: the CPU has AVX2 and FMA (checked just above).
-        return unsafe { closed_loop_avx2(cfg, ctrl, z0, &mut visit) };
+        return unsafe { closed_loop_avx2(cfg, policy, z0, &mut visit) };
     }
-    closed_loop_impl(cfg, ctrl, z0, &mut visit)
+    closed_loop_impl(cfg, policy, z0, &mut visit)
 }
 
 /// The same loop compiled for AVX2 + FMA: the lift's exp/sqrt passes run four wide and
@@ -104,14 +239,14 @@ pub fn closed_loop_each(cfg: &SimConfig, ctrl: &Controller, z0: State, mut visit
 /// path, and nothing else is contracted.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn closed_loop_avx2(cfg: &SimConfig, ctrl: &Controller, z0: State, visit: &mut impl FnMut(usize, &State, f64)) -> Option<usize> {
-    closed_loop_impl(cfg, ctrl, z0, visit)
+unsafe fn closed_loop_avx2<P: Policy>(cfg: &SimConfig, policy: &mut P, z0: State, visit: &mut impl FnMut(usize, &State, f64)) -> Option<usize> {
+    closed_loop_impl(cfg, policy, z0, visit)
 }
 
 #[inline(always)]
-fn closed_loop_impl(cfg: &SimConfig, ctrl: &Controller, z0: State, visit: &mut impl FnMut(usize, &State, f64)) -> Option<usize> {
+fn closed_loop_impl<P: Policy>(cfg: &SimConfig, ctrl: &mut P, z0: State, visit: &mut impl FnMut(usize, &State, f64)) -> Option<usize> {
     let n = cfg.steps;
-    let mut psi = vec![0.0; ctrl.observables.lifted_dim()];
+    let mut psi = vec![0.0; ctrl.lifted_dim()];
     let mut z = z0;
     for k in 0..n {
         if !is_finite(&z) {

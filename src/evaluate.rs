@@ -7,9 +7,10 @@
 //! memory and can be stopped between blocks; [`run_batch`] keeps every trial (and, asked,
 //! every trajectory) for callers that need them (figures, tests).
 
-use crate::closed_loop::{closed_loop, closed_loop_each, Controller, SimConfig, Trajectory};
+use crate::closed_loop::{closed_loop, closed_loop_each, policy_loop, policy_loop_each, ClippedLqr, ControlLaw, Controller, MpcPolicy, SimConfig, Trajectory};
 use crate::metrics::{sq_norm_q, trial_metrics, BatchSummary, Running, Tally, TrialMetrics};
 use crate::model::Model;
+use crate::mpc::{Condensed, MpcError, MpcStats};
 use crate::plant::State;
 use crate::rng::IcGenerator;
 
@@ -52,10 +53,97 @@ pub fn stream(
     ics: IcGenerator,
     seed_from: u32,
     count: u64,
-    mut on_block: impl FnMut(&[(u32, TrialMetrics)]) -> bool,
+    on_block: impl FnMut(&[(u32, TrialMetrics)]) -> bool,
 ) -> Tally {
     let ctrl = Controller::from_model(model);
+    stream_by(cfg, ics, seed_from, count, |z0| (score(cfg, &ctrl, model, z0), None), on_block).0
+}
+
+/// A [`ControlLaw`] made ready for a batch: the LQR's controller and, for the MPC, the condensed
+/// QP (built once, shared by every trial).
+#[derive(Clone, Debug)]
+pub struct PreparedLaw {
+    pub law: ControlLaw,
+    pub lqr: Controller,
+    pub mpc: Option<Condensed>,
+}
+
+impl PreparedLaw {
+    pub fn new(model: &Model, law: ControlLaw) -> Result<PreparedLaw, MpcError> {
+        law.validate()?;
+        let mpc = match law {
+            ControlLaw::Mpc(s) => Some(Condensed::new(model, s)?),
+            _ => None,
+        };
+        Ok(PreparedLaw { law, lqr: Controller::from_model(model), mpc })
+    }
+
+    /// One closed-loop run under the law from `z0`, as [`closed_loop_each`]: the first sample
+    /// that is not finite, and the MPC's counts (None for the LQRs). `clock` times the MPC's
+    /// steps (milliseconds; `|| 0.0` for none).
+    pub fn run_each(&self, cfg: &SimConfig, z0: State, clock: &dyn Fn() -> f64, visit: impl FnMut(usize, &State, f64)) -> (Option<usize>, Option<MpcStats>) {
+        match (self.law, &self.mpc) {
+            (ControlLaw::ClippedLqr { u_max }, _) => (policy_loop_each(cfg, &mut ClippedLqr { lqr: &self.lqr, u_max }, z0, visit), None),
+            (ControlLaw::Mpc(_), Some(condensed)) => {
+                let mut p = MpcPolicy::new(&self.lqr.observables, condensed, clock);
+                let end = policy_loop_each(cfg, &mut p, z0, visit);
+                (end, Some(p.stats))
+            }
+            _ => (closed_loop_each(cfg, &self.lqr, z0, visit), None),
+        }
+    }
+
+    /// [`PreparedLaw::run_each`] keeping the trajectory.
+    pub fn run(&self, cfg: &SimConfig, z0: State, clock: &dyn Fn() -> f64) -> (Trajectory, Option<MpcStats>) {
+        match (self.law, &self.mpc) {
+            (ControlLaw::ClippedLqr { u_max }, _) => (policy_loop(cfg, &mut ClippedLqr { lqr: &self.lqr, u_max }, z0), None),
+            (ControlLaw::Mpc(_), Some(condensed)) => {
+                let mut p = MpcPolicy::new(&self.lqr.observables, condensed, clock);
+                let t = policy_loop(cfg, &mut p, z0);
+                (t, Some(p.stats))
+            }
+            _ => (closed_loop(cfg, &self.lqr, z0), None),
+        }
+    }
+
+    /// The metrics of one trial from `z0` (as [`score`]), and the MPC's counts.
+    pub fn score(&self, cfg: &SimConfig, model: &Model, z0: State, clock: &dyn Fn() -> f64) -> (TrialMetrics, Option<MpcStats>) {
+        let mut m = Running::new(&model.q_diag, model.r, &self.lqr.observables);
+        let (end, stats) = self.run_each(cfg, z0, clock, |_, z, u| m.push(z, u));
+        (if end.is_some() { TrialMetrics::failed() } else { m.finish() }, stats)
+    }
+}
+
+/// [`stream`] under a [`ControlLaw`]: also the MPC's counts and step times, summed over the
+/// trials run (None for the LQRs). `clock` gives milliseconds (see [`PreparedLaw::run_each`]).
+#[allow(clippy::too_many_arguments)]
+pub fn stream_law(
+    cfg: &SimConfig,
+    model: &Model,
+    law: &PreparedLaw,
+    clock: &(dyn Fn() -> f64 + Sync),
+    ics: IcGenerator,
+    seed_from: u32,
+    count: u64,
+    on_block: impl FnMut(&[(u32, TrialMetrics)]) -> bool,
+) -> (Tally, Option<MpcStats>) {
+    if law.law == ControlLaw::Lqr {
+        return (stream(cfg, model, ics, seed_from, count, on_block), None);
+    }
+    stream_by(cfg, ics, seed_from, count, |z0| law.score(cfg, model, z0, clock), on_block)
+}
+
+/// The block loop of [`stream`] and [`stream_law`] with `one` scoring a trial.
+fn stream_by(
+    cfg: &SimConfig,
+    ics: IcGenerator,
+    seed_from: u32,
+    count: u64,
+    one: impl Fn(State) -> (TrialMetrics, Option<MpcStats>) + Sync + Send,
+    mut on_block: impl FnMut(&[(u32, TrialMetrics)]) -> bool,
+) -> (Tally, Option<MpcStats>) {
     let mut tally = Tally::default();
+    let mut stats: Option<MpcStats> = None;
     let block = block_trials(cfg.steps) as u64;
     let mut seeds = Vec::with_capacity(block as usize);
     let mut done = 0u64;
@@ -63,14 +151,20 @@ pub fn stream(
         let n = (count - done).min(block);
         seeds.clear();
         seeds.extend((0..n).map(|i| (seed_from as u64 + done + i) as u32));
-        let block = crate::par::map(&seeds, |&seed| (seed, score(cfg, &ctrl, model, ics.generate(seed))));
-        block.iter().for_each(|(_, m)| tally.add(m));
+        let scored = crate::par::map(&seeds, |&seed| (seed, one(ics.generate(seed))));
+        let block: Vec<(u32, TrialMetrics)> = scored.iter().map(|(seed, (m, _))| (*seed, m.clone())).collect();
+        for (_, (m, s)) in &scored {
+            tally.add(m);
+            if let Some(s) = s {
+                stats.get_or_insert_with(MpcStats::default).merge(s);
+            }
+        }
         done += n;
         if !on_block(&block) {
             break;
         }
     }
-    tally
+    (tally, stats)
 }
 
 /// Runs trials for `seeds` with ICs from `ics`, on all cores natively. `keep` keeps the

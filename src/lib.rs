@@ -23,6 +23,7 @@ pub mod math;
 pub mod memory;
 pub mod metrics;
 pub mod model;
+pub mod mpc;
 pub mod observables;
 pub mod par;
 pub mod pipeline;

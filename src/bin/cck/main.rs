@@ -3,11 +3,12 @@
 //! a bad flag exits with status 2 and a message that names it and what is allowed.
 
 mod budget;
+mod control;
 mod plot;
 mod reference;
 mod reproduce;
 
-use cck_lab::closed_loop::{closed_loop_each, open_loop_each, Controller, SimConfig};
+use cck_lab::closed_loop::{open_loop_each, SimConfig};
 use cck_lab::data::{read_pairs, DataRanges};
 use cck_lab::fit::{fit_cck, fit_dmdc, FitMethod, FitOptions};
 use cck_lab::lqr::{dlqr, paper_q_diag, PAPER_R};
@@ -209,6 +210,8 @@ struct SimulateArgs {
     /// Close the loop with this model's gain (K, or K_stored in the authors' files).
     #[arg(long)]
     model: Option<PathBuf>,
+    #[command(flatten)]
+    control: control::ControlArgs,
 }
 
 #[derive(Clone, Copy)]
@@ -239,6 +242,8 @@ struct EvaluateArgs {
     /// Also write one row per trial: seed,finite,lqr_cost,mse_full,mse_pos.
     #[arg(long)]
     per_trial: Option<PathBuf>,
+    #[command(flatten)]
+    control: control::ControlArgs,
 }
 
 #[derive(Args)]
@@ -509,9 +514,11 @@ fn simulate(a: SimulateArgs) -> Result<(), String> {
         Some(path) => {
             let model = read_model(path)?;
             check_model_tau(&model, a.plant.tau);
-            closed_loop_each(&cfg, &Controller::from_model(&model), a.x0, &mut row)
+            let (end, stats) = control::prepare(&a.control, &model)?.run_each(&cfg, a.x0, &native_clock(), &mut row);
+            control::report(stats.as_ref());
+            end
         }
-        None => match a.input {
+        None => match control::check_open_loop(&a.control).map(|()| a.input)? {
             Input::Zero => open_loop_each(&cfg, a.x0, |_, _| 0.0, &mut row),
             Input::Sine { amp, freq } => open_loop_each(&cfg, a.x0, |_, t| amp * (2.0 * std::f64::consts::PI * freq * t).sin(), &mut row),
         },
@@ -550,6 +557,7 @@ fn evaluate(a: EvaluateArgs) -> Result<(), Failure> {
     let model = read_model(&a.model)?;
     let params = a.plant.params()?;
     check_model_tau(&model, a.plant.tau);
+    let law = control::prepare(&a.control, &model)?;
     let last = a.seed_from as u64 + a.trials as u64 - 1;
     if last > u32::MAX as u64 {
         return Err(format!("--seed-from {} with --trials {} exceeds the largest seed {}", a.seed_from, a.trials, u32::MAX).into());
@@ -567,7 +575,8 @@ fn evaluate(a: EvaluateArgs) -> Result<(), Failure> {
     let stop = interrupt_flag();
     let pb = bar(a.trials as u64, "trials");
     let mut failed = None;
-    let tally = cck_lab::evaluate::stream(&cfg, &model, a.ics, a.seed_from, a.trials as u64, |block| {
+    let clock = native_clock();
+    let (tally, stats) = cck_lab::evaluate::stream_law(&cfg, &model, &law, &clock, a.ics, a.seed_from, a.trials as u64, |block| {
         if let Some((w, path)) = rows.as_mut() {
             let wrote = block.iter().try_for_each(|(seed, m)| writeln!(w, "{seed},{},{},{},{}", u8::from(m.finite), m.lqr_cost, m.mse_full, m.mse_pos)).and_then(|()| w.flush());
             if let Err(e) = wrote {
@@ -592,6 +601,8 @@ fn evaluate(a: EvaluateArgs) -> Result<(), Failure> {
     o.insert("seed_from".into(), a.seed_from.into());
     o.insert("steps".into(), a.steps.into());
     o.insert("model".into(), a.model.display().to_string().into());
+    o.extend(control::json_fields(&law.law, stats.as_ref()).into_iter().map(|(k, v)| (k.to_owned(), v)));
+    control::report(stats.as_ref());
     if interrupted {
         o.insert("interrupted".into(), true.into());
         o.insert("trials_asked".into(), a.trials.into());
