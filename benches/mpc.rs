@@ -1,8 +1,9 @@
 //! One step of the constrained MPC (docs/method.md §16): Model C (M = 9) at H = 30 and the
-//! §IV.B walls model (M = 25) at H = 50, with the bounds active (the QP is solved) and with the
-//! unconstrained plan feasible; and the condensing of each. `cargo bench --bench mpc`.
+//! §IV.B walls model (M = 25) at H = 50, at states of the MPC's own closed loop where a bound is
+//! active (the QP is solved), with the unconstrained plan feasible, and from a start the force
+//! bound cannot meet (softened); and the condensing of each. `cargo bench --bench mpc`.
 
-use cck_lab::closed_loop::{closed_loop, Controller, SimConfig};
+use cck_lab::closed_loop::{closed_loop, policy_loop, Controller, MpcPolicy, SimConfig};
 use cck_lab::model::Model;
 use cck_lab::mpc::{Condensed, Mpc, MpcSettings, StepKind};
 use cck_lab::plant::{Integrator, Params, Scenario, DT};
@@ -15,11 +16,22 @@ fn model(name: &str) -> Model {
     Model::from_json(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
 
-/// ψ of states along an LQR run: a step from each in turn.
-fn states(m: &Model, scenario: Scenario, seed: u32) -> Vec<Vec<f64>> {
-    let cfg = SimConfig { params: Params::scenario(scenario, 2.0), integrator: Integrator::Euler, dt: DT, steps: 120 };
+fn sim(scenario: Scenario) -> SimConfig {
+    SimConfig { params: Params::scenario(scenario, 2.0), integrator: Integrator::Euler, dt: DT, steps: 120 }
+}
+
+/// ψ of the states of a run (the MPC's own with `settings`, else the LQR's): a step from each in turn.
+fn states(m: &Model, scenario: Scenario, seed: u32, settings: Option<MpcSettings>) -> Vec<Vec<f64>> {
+    let cfg = sim(scenario);
     let obs = m.observables();
-    let t = closed_loop(&cfg, &Controller::from_model(m), IcGenerator::for_scenario(scenario).generate(seed));
+    let z0 = IcGenerator::for_scenario(scenario).generate(seed);
+    let t = match settings {
+        Some(s) => {
+            let c = Condensed::new(m, s).unwrap();
+            policy_loop(&cfg, &mut MpcPolicy::new(&obs, &c, || 0.0), z0)
+        }
+        None => closed_loop(&cfg, &Controller::from_model(m), z0),
+    };
     t.z.iter()
         .filter(|z| z.iter().all(|v| v.is_finite()))
         .map(|z| {
@@ -42,15 +54,16 @@ fn steps(c: &mut Criterion) {
         g.bench_function(format!("condense_{name}"), |b| {
             b.iter(|| Condensed::new(black_box(&m), MpcSettings { horizon, u_max: Some(u_max), f_max: Some(2.0) }).unwrap())
         });
-        let psis = states(&m, scenario, 1);
+        let psis = states(&m, scenario, 1, None);
         for (what, settings) in [
             ("u_bound", MpcSettings { horizon, u_max: Some(u_max), f_max: None }),
             ("u_and_f_bounds", MpcSettings { horizon, u_max: Some(u_max), f_max: Some(2.0) }),
         ] {
             let c = Condensed::new(&m, settings).unwrap();
             let mut mpc = Mpc::new(&c);
-            // Only states where a bound is active: the QP is solved at every step measured.
-            let active: Vec<&Vec<f64>> = psis.iter().filter(|p| mpc.step(p).kind != StepKind::Unconstrained).collect();
+            // Only states where a bound is active and can be met: one QP at every step measured.
+            let own = states(&m, scenario, 1, Some(settings));
+            let active: Vec<&Vec<f64>> = own.iter().filter(|p| mpc.step(p).kind == StepKind::Constrained).collect();
             assert!(!active.is_empty(), "{name}: no state activates the bounds");
             let mut i = 0;
             g.bench_function(format!("step_qp_{what}_{name}"), |b| {
@@ -60,6 +73,14 @@ fn steps(c: &mut Criterion) {
                 })
             });
         }
+        // A start 5 N above the force bound: the QP fails, the least-violation LP and the widened QP follow.
+        let c = Condensed::new(&m, MpcSettings { horizon, u_max: Some(u_max), f_max: Some(1.0) }).unwrap();
+        let mut mpc = Mpc::new(&c);
+        let obs = m.observables();
+        let mut psi = vec![0.0; obs.lifted_dim()];
+        obs.lift_into(&[0.02, 0.1, 0.0, 0.0, 6.0], &mut psi);
+        assert_eq!(mpc.step(&psi).kind, StepKind::Softened);
+        g.bench_function(format!("step_softened_{name}"), |b| b.iter(|| black_box(mpc.step(black_box(&psi)).u)));
         let c = Condensed::new(&m, MpcSettings { horizon, u_max: None, f_max: None }).unwrap();
         let mut mpc = Mpc::new(&c);
         let mut i = 0;
