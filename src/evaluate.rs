@@ -152,7 +152,7 @@ fn stream_by(
         seeds.clear();
         seeds.extend((0..n).map(|i| (seed_from as u64 + done + i) as u32));
         let scored = crate::par::map(&seeds, |&seed| (seed, one(ics.generate(seed))));
-        let block: Vec<(u32, TrialMetrics)> = scored.iter().map(|(seed, (m, _))| (*seed, m.clone())).collect();
+        let block: Vec<(u32, TrialMetrics)> = scored.iter().map(|(seed, (m, _))| (*seed, *m)).collect();
         for (_, (m, s)) in &scored {
             tally.add(m);
             if let Some(s) = s {
