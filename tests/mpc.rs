@@ -252,14 +252,17 @@ fn bad_controller_flags_are_refused_naming_the_flag() {
         (&["--f-max", "5"], "--f-max", "not allowed with --controller lqr"),
         (&["--horizon", "20"], "--horizon", "not allowed with --controller lqr"),
     ] {
-        let (code, _, err) = simulate(extra);
+        let (code, out, err) = simulate(extra);
         assert_ne!(code, 0, "{extra:?}");
+        assert!(out.is_empty(), "{extra:?}: output before the error");
         assert!(err.contains(flag) && err.contains(says), "{extra:?}: {err}");
         assert!(!err.contains("panicked"), "{err}");
     }
-    let (code, _, err) = cck(&[&SIM[..], &["10", "--controller", "mpc"]].concat());
-    assert_ne!(code, 0);
-    assert!(err.contains("--model"), "{err}");
+    for extra in [&["--controller", "mpc"][..], &["--u-max", "3"]] {
+        let (code, out, err) = cck(&[&SIM[..], &["10"], extra].concat());
+        assert_ne!(code, 0);
+        assert!(out.is_empty() && err.contains("--model"), "{err}");
+    }
 }
 
 #[test]

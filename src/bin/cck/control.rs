@@ -110,9 +110,10 @@ pub fn prepare(args: &ControlArgs, model: &cck_lab::model::Model) -> Result<cck_
     cck_lab::evaluate::PreparedLaw::new(model, law).map_err(|e| e.to_string())
 }
 
-/// Refuses controller flags on an open-loop run (no --model).
-pub fn check_open_loop(args: &ControlArgs) -> Result<(), String> {
-    if args.law()? != ControlLaw::Lqr {
+/// Checks the flags before any output: each on its own, and that a closed loop is asked for
+/// (`closed`, a --model given) when they need one.
+pub fn check_flags(args: &ControlArgs, closed: bool) -> Result<(), String> {
+    if args.law()? != ControlLaw::Lqr && !closed {
         return Err("--controller mpc and --u-max close the loop: they need --model".into());
     }
     Ok(())

@@ -502,6 +502,7 @@ fn write_row(w: &mut impl Write, row: std::fmt::Arguments) {
 /// samples needs no more memory than one of 10.
 fn simulate(a: SimulateArgs) -> Result<(), String> {
     let params = a.plant.params()?;
+    control::check_flags(&a.control, a.model.is_some())?;
     let cfg = SimConfig { params, integrator: a.plant.integrator, dt: DT, steps: a.steps };
     let stdout = std::io::stdout();
     let mut w = std::io::BufWriter::new(stdout.lock());
@@ -518,7 +519,7 @@ fn simulate(a: SimulateArgs) -> Result<(), String> {
             control::report(stats.as_ref());
             end
         }
-        None => match control::check_open_loop(&a.control).map(|()| a.input)? {
+        None => match a.input {
             Input::Zero => open_loop_each(&cfg, a.x0, |_, _| 0.0, &mut row),
             Input::Sine { amp, freq } => open_loop_each(&cfg, a.x0, |_, t| amp * (2.0 * std::f64::consts::PI * freq * t).sin(), &mut row),
         },
