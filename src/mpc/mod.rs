@@ -29,8 +29,9 @@
 //! (`qp.rs`). If the bounds cannot all be met (|F₀| > F_max with F out of reach in one step),
 //! the force bound is softened by a slack: an LP finds the least violation s* (minimise s subject
 //! to the u bounds and |F_k| ≤ F_max + s), and the QP is solved with |F_k| ≤ F_max + s*: the best
-//! plan among those that violate the bound least, never a panic or a NaN; such steps are counted. Should the solver fail, the clipped unconstrained plan is applied and the
-//! step counted.
+//! plan among those that violate the bound least, never a panic or a NaN; such steps are
+//! counted. Should the solver fail, the clipped unconstrained plan is applied and the step
+//! counted.
 //!
 //! The core keeps no clock: callers time the steps (natively with `std::time::Instant`, in the
 //! page with `performance.now`).
@@ -374,11 +375,14 @@ impl<'a> Mpc<'a> {
             let lp = self.soft.get_or_insert_with(|| qp::Qp::new(c, true));
             if let qp::Outcome::Solved { x, iterations: lp_iterations, .. } = lp.solve(&self.gradient, &self.f_start, 0.0, sigma) {
                 // A margin above s*, so that the widened QP keeps an interior.
-                let slack = x[h].max(0.0) * (1.0 + WIDEN_MARGIN) + WIDEN_MARGIN * f_max;
+                let least = x[h].max(0.0);
+                let slack = least * (1.0 + WIDEN_MARGIN) + WIDEN_MARGIN * f_max;
                 if let qp::Outcome::Solved { x, iterations, kkt } = hard.solve(&self.gradient, &self.f_start, slack, sigma) {
                     self.plan.copy_from_slice(&x[..h]);
                     let iterations = iterations + lp_iterations;
-                    return self.finish(Step { u: self.plan[0], kind: StepKind::Softened, slack, iterations, kkt: Some(kkt) });
+                    // s* within the margin: the bounds could be met, only the first solve failed.
+                    let (kind, slack) = if least <= WIDEN_MARGIN * f_max { (StepKind::Constrained, 0.0) } else { (StepKind::Softened, slack) };
+                    return self.finish(Step { u: self.plan[0], kind, slack, iterations, kkt: Some(kkt) });
                 }
             }
         }
