@@ -28,7 +28,7 @@ fn states(m: &Model, scenario: Scenario, seed: u32, settings: Option<MpcSettings
     let t = match settings {
         Some(s) => {
             let c = Condensed::new(m, s).unwrap();
-            policy_loop(&cfg, &mut MpcPolicy::new(&obs, &c, || 0.0), z0)
+            policy_loop(&cfg, &mut MpcPolicy::new(&obs, c.clone(), || 0.0), z0)
         }
         None => closed_loop(&cfg, &Controller::from_model(m), z0),
     };
@@ -60,7 +60,7 @@ fn steps(c: &mut Criterion) {
             ("u_and_f_bounds", MpcSettings { horizon, u_max: Some(u_max), f_max: Some(2.0) }),
         ] {
             let c = Condensed::new(&m, settings).unwrap();
-            let mut mpc = Mpc::new(&c);
+            let mut mpc = Mpc::new(c.clone());
             // Only states where a bound is active and can be met: one QP at every step measured.
             let own = states(&m, scenario, 1, Some(settings));
             let active: Vec<&Vec<f64>> = own.iter().filter(|p| mpc.step(p).kind == StepKind::Constrained).collect();
@@ -75,14 +75,14 @@ fn steps(c: &mut Criterion) {
         }
         // A start 5 N above the force bound: the QP fails, the least-violation LP and the widened QP follow.
         let c = Condensed::new(&m, MpcSettings { horizon, u_max: Some(u_max), f_max: Some(1.0) }).unwrap();
-        let mut mpc = Mpc::new(&c);
+        let mut mpc = Mpc::new(c.clone());
         let obs = m.observables();
         let mut psi = vec![0.0; obs.lifted_dim()];
         obs.lift_into(&[0.02, 0.1, 0.0, 0.0, 6.0], &mut psi);
         assert_eq!(mpc.step(&psi).kind, StepKind::Softened);
         g.bench_function(format!("step_softened_{name}"), |b| b.iter(|| black_box(mpc.step(black_box(&psi)).u)));
         let c = Condensed::new(&m, MpcSettings { horizon, u_max: None, f_max: None }).unwrap();
-        let mut mpc = Mpc::new(&c);
+        let mut mpc = Mpc::new(c.clone());
         let mut i = 0;
         g.bench_function(format!("step_unconstrained_{name}"), |b| {
             b.iter(|| {

@@ -9,6 +9,7 @@ use crate::mpc::{Condensed, Mpc, MpcError, MpcSettings, MpcStats};
 use crate::observables::Observables;
 use crate::plant::{step, Integrator, Params, State};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// The controller u = −K·ψ(z): no saturation, no observer, no offset correction.
 #[derive(Clone, Debug)]
@@ -81,13 +82,13 @@ impl Policy for ClippedLqr<'_> {
 /// the lift to the command.
 pub struct MpcPolicy<'a, C: Fn() -> f64> {
     pub observables: &'a Observables,
-    pub mpc: Mpc<'a>,
+    pub mpc: Mpc,
     pub stats: MpcStats,
     pub clock: C,
 }
 
 impl<'a, C: Fn() -> f64> MpcPolicy<'a, C> {
-    pub fn new(observables: &'a Observables, condensed: &'a Condensed, clock: C) -> Self {
+    pub fn new(observables: &'a Observables, condensed: impl Into<Arc<Condensed>>, clock: C) -> Self {
         MpcPolicy { observables, mpc: Mpc::new(condensed), stats: MpcStats::default(), clock }
     }
 }

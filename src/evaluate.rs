@@ -13,6 +13,7 @@ use crate::model::Model;
 use crate::mpc::{Condensed, MpcError, MpcStats};
 use crate::plant::State;
 use crate::rng::IcGenerator;
+use std::sync::Arc;
 
 /// One trial of a batch: its seed, initial state, metrics and (optionally) its trajectory.
 #[derive(Clone, Debug)]
@@ -65,14 +66,14 @@ pub fn stream(
 pub struct PreparedLaw {
     pub law: ControlLaw,
     pub lqr: Controller,
-    pub mpc: Option<Condensed>,
+    pub mpc: Option<Arc<Condensed>>,
 }
 
 impl PreparedLaw {
     pub fn new(model: &Model, law: ControlLaw) -> Result<PreparedLaw, MpcError> {
         law.validate()?;
         let mpc = match law {
-            ControlLaw::Mpc(s) => Some(Condensed::new(model, s)?),
+            ControlLaw::Mpc(s) => Some(Arc::new(Condensed::new(model, s)?)),
             _ => None,
         };
         Ok(PreparedLaw { law, lqr: Controller::from_model(model), mpc })
@@ -85,7 +86,7 @@ impl PreparedLaw {
         match (self.law, &self.mpc) {
             (ControlLaw::ClippedLqr { u_max }, _) => (policy_loop_each(cfg, &mut ClippedLqr { lqr: &self.lqr, u_max }, z0, visit), None),
             (ControlLaw::Mpc(_), Some(condensed)) => {
-                let mut p = MpcPolicy::new(&self.lqr.observables, condensed, clock);
+                let mut p = MpcPolicy::new(&self.lqr.observables, condensed.clone(), clock);
                 let end = policy_loop_each(cfg, &mut p, z0, visit);
                 (end, Some(p.stats))
             }
@@ -98,7 +99,7 @@ impl PreparedLaw {
         match (self.law, &self.mpc) {
             (ControlLaw::ClippedLqr { u_max }, _) => (policy_loop(cfg, &mut ClippedLqr { lqr: &self.lqr, u_max }, z0), None),
             (ControlLaw::Mpc(_), Some(condensed)) => {
-                let mut p = MpcPolicy::new(&self.lqr.observables, condensed, clock);
+                let mut p = MpcPolicy::new(&self.lqr.observables, condensed.clone(), clock);
                 let t = policy_loop(cfg, &mut p, z0);
                 (t, Some(p.stats))
             }

@@ -63,7 +63,7 @@ fn with_no_active_bound_the_mpc_is_the_lqr() {
                 // A trained model's K is this DARE's, bit for bit.
                 assert_eq!(c.lqr_gain, m.k);
             }
-            let mut mpc = Mpc::new(&c);
+            let mut mpc = Mpc::new(c.clone());
             let mut worst = 0.0f64;
             for z in lqr_states(m, 0..4, 7) {
                 let mut psi = vec![0.0; obs.lifted_dim()];
@@ -91,7 +91,7 @@ fn every_solve_meets_its_kkt_conditions() {
         let obs = m.observables();
         for settings in [MpcSettings { horizon: 20, u_max: Some(4.0), f_max: None }, MpcSettings { horizon: 30, u_max: Some(10.0), f_max: Some(2.0) }] {
             let c = Condensed::new(m, settings).unwrap();
-            let mut mpc = Mpc::new(&c);
+            let mut mpc = Mpc::new(c.clone());
             let mut z = IcGenerator::for_scenario(s).generate(1);
             let (mut solves, mut worst) = (0, 0.0f64);
             let mut psi = vec![0.0; obs.lifted_dim()];
@@ -121,7 +121,7 @@ fn an_infeasible_start_is_softened_counted_and_survived() {
     let settings = MpcSettings { horizon: 30, u_max: Some(10.0), f_max: Some(1.0) };
     let c = Condensed::new(m, settings).unwrap();
     let obs = m.observables();
-    let mut p = MpcPolicy::new(&obs, &c, || 0.0);
+    let mut p = MpcPolicy::new(&obs, c.clone(), || 0.0);
     let t = policy_loop(&cfg, &mut p, [0.02, 0.1, 0.0, 0.0, 6.0]);
     assert!(t.finite());
     assert!(p.stats.infeasible_steps > 0 && p.stats.max_slack > 0.0, "{:?}", p.stats);
@@ -161,7 +161,7 @@ proptest! {
         let settings = MpcSettings { horizon, u_max: Some(u_max), f_max };
         let c = Condensed::new(m, settings).unwrap();
         let obs = m.observables();
-        let mut p = MpcPolicy::new(&obs, &c, || 0.0);
+        let mut p = MpcPolicy::new(&obs, c.clone(), || 0.0);
         let z0 = IcGenerator::for_scenario(s).generate(seed);
         let t = policy_loop(&cfg, &mut p, z0);
         prop_assert_eq!(p.stats.failed_steps, 0);

@@ -46,6 +46,7 @@ use crate::lqr::{dlqr, mul, LqrError};
 use crate::model::Model;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Index of the filter state F in the lifted state ψ = (x, θ, ẋ, θ̇, F, g₁ … g_M) (§6.2, §14.2).
 pub const F_INDEX: usize = 4;
@@ -270,10 +271,11 @@ pub struct Step {
     pub kkt: Option<Kkt>,
 }
 
-/// The MPC of one run: the condensed QP it shares, its solvers (made on first need and kept,
-/// see `qp.rs`) and its last plan.
-pub struct Mpc<'a> {
-    condensed: &'a Condensed,
+/// The MPC of one run: the condensed QP it shares (an `Arc`, so that the trials of a batch share
+/// one and a page can keep an `Mpc` on its own), its solvers (made on first need and kept, see
+/// `qp.rs`) and its last plan.
+pub struct Mpc {
+    condensed: Arc<Condensed>,
     hard: Option<qp::Qp>,
     soft: Option<qp::Qp>,
     plan: Vec<f64>,
@@ -284,14 +286,16 @@ pub struct Mpc<'a> {
     gradient: Vec<f64>,
 }
 
-impl<'a> Mpc<'a> {
-    pub fn new(condensed: &'a Condensed) -> Mpc<'a> {
+impl Mpc {
+    /// An MPC for a run, from a `Condensed` or an `Arc` of one.
+    pub fn new(condensed: impl Into<Arc<Condensed>>) -> Mpc {
+        let condensed = condensed.into();
         let h = condensed.horizon();
         Mpc { condensed, hard: None, soft: None, plan: vec![0.0; h], free: vec![0.0; h], f_start: vec![0.0; h], gradient: vec![0.0; h] }
     }
 
-    pub fn condensed(&self) -> &'a Condensed {
-        self.condensed
+    pub fn condensed(&self) -> &Condensed {
+        &self.condensed
     }
 
     /// The plan of the last step, u₀ … u_{H−1}.
@@ -318,7 +322,7 @@ impl<'a> Mpc<'a> {
 
     /// U* = −𝐇⁻¹𝐋 z₀ into the plan; 𝐅 z₀ and the gradient term 𝐋 z₀.
     fn prepare(&mut self, psi: &[f64]) {
-        let c = self.condensed;
+        let c = &*self.condensed;
         let n = psi.len();
         assert_eq!(n, c.linear.ncols(), "MPC: ψ has {n} components, the model {}", c.linear.ncols());
         for i in 0..c.horizon() {
@@ -359,7 +363,7 @@ impl<'a> Mpc<'a> {
     }
 
     fn solve_qp(&mut self) -> Step {
-        let c = self.condensed;
+        let c = &*self.condensed;
         let s = c.settings;
         let h = s.horizon;
         // The size of the solution: U*'s, or u_max where U* is beyond it.
