@@ -6,6 +6,7 @@
 //! `cck reproduce`, one file per figure or table).
 
 mod budget;
+mod control;
 mod cmd;
 mod plot;
 mod reference;

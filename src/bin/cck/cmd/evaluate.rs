@@ -31,6 +31,8 @@ pub struct EvaluateArgs {
     /// Also write one row per trial: seed,finite,lqr_cost,mse_full,mse_pos.
     #[arg(long)]
     per_trial: Option<PathBuf>,
+    #[command(flatten)]
+    control: crate::control::ControlArgs,
 }
 
 /// A trial batch in constant memory: the trials run in blocks, each block's rows go to
@@ -40,6 +42,7 @@ pub fn run(a: EvaluateArgs) -> Result<(), Failure> {
     let model = read_model(&a.model)?;
     let cfg = a.plant.sim_config(a.steps)?;
     check_model_tau(&model, a.plant.tau);
+    let law = crate::control::prepare(&a.control, &model)?;
     let last = a.seed_from as u64 + a.trials as u64 - 1;
     if last > u32::MAX as u64 {
         return Err(format!("--seed-from {} with --trials {} exceeds the largest seed {}", a.seed_from, a.trials, u32::MAX).into());
@@ -56,7 +59,8 @@ pub fn run(a: EvaluateArgs) -> Result<(), Failure> {
     let stop = interrupt_flag();
     let pb = bar(a.trials as u64, "trials");
     let mut failed = None;
-    let tally = cck_lab::evaluate::stream(&cfg, &model, a.ics, a.seed_from, a.trials as u64, |block| {
+    let clock = cck_lab::pipeline::native_clock();
+    let (tally, stats) = cck_lab::evaluate::stream_law(&cfg, &model, &law, &clock, a.ics, a.seed_from, a.trials as u64, |block| {
         if let Some((w, path)) = rows.as_mut() {
             let wrote = block.iter().try_for_each(|(seed, m)| writeln!(w, "{seed},{},{},{},{}", u8::from(m.finite), m.lqr_cost, m.mse_full, m.mse_pos)).and_then(|()| w.flush());
             if let Err(e) = wrote {
@@ -81,6 +85,8 @@ pub fn run(a: EvaluateArgs) -> Result<(), Failure> {
     o.insert("seed_from".into(), a.seed_from.into());
     o.insert("steps".into(), a.steps.into());
     o.insert("model".into(), a.model.display().to_string().into());
+    o.extend(crate::control::json_fields(&law.law, stats.as_ref()).into_iter().map(|(k, v)| (k.to_owned(), v)));
+    crate::control::report(stats.as_ref());
     if interrupted {
         o.insert("interrupted".into(), true.into());
         o.insert("trials_asked".into(), a.trials.into());

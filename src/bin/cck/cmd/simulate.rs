@@ -3,7 +3,8 @@
 
 use super::args::{parse_num, parse_state, parse_steps, PlantArgs};
 use super::io::{check_model_tau, read_model};
-use cck_lab::closed_loop::{closed_loop_each, open_loop_each, Controller};
+use cck_lab::closed_loop::open_loop_each;
+use cck_lab::pipeline::native_clock;
 use cck_lab::plant::{time, State, DT};
 use clap::Args;
 use std::io::Write;
@@ -26,6 +27,8 @@ pub struct SimulateArgs {
     /// Close the loop with this model's gain (K, or K_stored in the authors' files).
     #[arg(long)]
     model: Option<PathBuf>,
+    #[command(flatten)]
+    control: crate::control::ControlArgs,
 }
 
 #[derive(Clone, Copy)]
@@ -60,6 +63,7 @@ fn write_row(w: &mut impl Write, row: std::fmt::Arguments) {
 /// samples needs no more memory than one of 10.
 pub fn run(a: SimulateArgs) -> Result<(), String> {
     let cfg = a.plant.sim_config(a.steps)?;
+    crate::control::check_flags(&a.control, a.model.is_some())?;
     let stdout = std::io::stdout();
     let mut w = std::io::BufWriter::new(stdout.lock());
     write_row(&mut w, format_args!("k,t,x,theta,xdot,thetadot,F,u\n"));
@@ -71,7 +75,9 @@ pub fn run(a: SimulateArgs) -> Result<(), String> {
         Some(path) => {
             let model = read_model(path)?;
             check_model_tau(&model, a.plant.tau);
-            closed_loop_each(&cfg, &Controller::from_model(&model), a.x0, &mut row)
+            let (end, stats) = crate::control::prepare(&a.control, &model)?.run_each(&cfg, a.x0, &native_clock(), &mut row);
+            crate::control::report(stats.as_ref());
+            end
         }
         None => match a.input {
             Input::Zero => open_loop_each(&cfg, a.x0, |_, _| 0.0, &mut row),
