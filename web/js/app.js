@@ -85,6 +85,7 @@ export class LabApp {
 
   // The scheduler's state, under the names the browser tests read and set.
   get busy() { return this.scheduler.running; }
+  get debounce() { return this.scheduler.pending; }
   get afterJob() { return this.scheduler.queued; }
   get lastRequest() { return this.scheduler.lastRequest; }
   get waitForJobMs() { return this.scheduler.waitForJobMs; }
