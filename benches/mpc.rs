@@ -3,7 +3,8 @@
 //! active (the QP is solved), with the unconstrained plan feasible, and from a start the force
 //! bound cannot meet (softened); and the condensing of each. `cargo bench --bench mpc`.
 
-use cck_lab::closed_loop::{closed_loop, policy_loop, Controller, MpcPolicy, SimConfig};
+use cck_lab::closed_loop::{closed_loop, policy_loop, Controller, SimConfig};
+use cck_lab::mpc::MpcPolicy;
 use cck_lab::model::Model;
 use cck_lab::mpc::{Condensed, Mpc, MpcSettings, StepKind};
 use cck_lab::plant::{Integrator, Params, Scenario, DT};

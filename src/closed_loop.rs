@@ -1,15 +1,12 @@
 //! Closed-loop simulation of the true nonlinear plant under the Koopman LQR, u = −K·ψ(z)
-//! (docs/method.md §10), or another [`Policy`] (the clipped LQR and the constrained MPC of §16,
-//! chosen by a [`ControlLaw`]), and open-loop runs. A run is visited sample by sample
+//! (docs/method.md §10), or another [`Policy`] (the clipped LQR here, the constrained MPC of §16 in
+//! [`crate::mpc`]), and open-loop runs. A run is visited sample by sample
 //! ([`closed_loop_each`], [`open_loop_each`]), so a caller that needs only its metrics or
 //! prints it as it goes holds no trajectory; [`closed_loop`] and [`open_loop`] keep one.
 
 use crate::model::Model;
-use crate::mpc::{Condensed, Mpc, MpcError, MpcSettings, MpcStats};
 use crate::observables::Observables;
 use crate::plant::{step, Integrator, Params, State};
-use serde::{Deserialize, Serialize};
-use std::sync::Arc;
 
 /// The controller u = −K·ψ(z): no saturation, no observer, no offset correction.
 #[derive(Clone, Debug)]
@@ -76,83 +73,6 @@ impl Policy for ClippedLqr<'_> {
     }
 }
 
-/// The constrained MPC (docs/method.md §16) as a closed-loop policy: lifts z_k, takes one
-/// receding-horizon step and counts it. `clock` gives milliseconds (the caller's: natively
-/// `pipeline::native_clock`, `|| 0.0` where no time is wanted); each step is timed from after
-/// the lift to the command.
-pub struct MpcPolicy<'a, C: Fn() -> f64> {
-    pub observables: &'a Observables,
-    pub mpc: Mpc,
-    pub stats: MpcStats,
-    pub clock: C,
-}
-
-impl<'a, C: Fn() -> f64> MpcPolicy<'a, C> {
-    pub fn new(observables: &'a Observables, condensed: impl Into<Arc<Condensed>>, clock: C) -> Self {
-        MpcPolicy { observables, mpc: Mpc::new(condensed), stats: MpcStats::default(), clock }
-    }
-}
-
-impl<C: Fn() -> f64> Policy for MpcPolicy<'_, C> {
-    fn command(&mut self, z: &State, psi: &mut [f64]) -> f64 {
-        self.observables.lift_into(z, psi);
-        let t0 = (self.clock)();
-        let step = self.mpc.step(psi);
-        let t1 = (self.clock)();
-        self.stats.add(step.kind, step.slack, t1 - t0);
-        step.u
-    }
-    fn lifted_dim(&self) -> usize {
-        self.observables.lifted_dim()
-    }
-}
-
-/// Which controller closes the loop: the paper's LQR, the clipped LQR, or the constrained MPC
-/// (docs/method.md §16).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ControlLaw {
-    Lqr,
-    ClippedLqr { u_max: f64 },
-    Mpc(MpcSettings),
-}
-
-impl ControlLaw {
-    /// "lqr" (clipped or not) or "mpc".
-    pub fn name(&self) -> &'static str {
-        match self {
-            ControlLaw::Lqr | ControlLaw::ClippedLqr { .. } => "lqr",
-            ControlLaw::Mpc(_) => "mpc",
-        }
-    }
-    pub fn u_max(&self) -> Option<f64> {
-        match self {
-            ControlLaw::Lqr => None,
-            ControlLaw::ClippedLqr { u_max } => Some(*u_max),
-            ControlLaw::Mpc(s) => s.u_max,
-        }
-    }
-    pub fn f_max(&self) -> Option<f64> {
-        match self {
-            ControlLaw::Mpc(s) => s.f_max,
-            _ => None,
-        }
-    }
-    pub fn horizon(&self) -> Option<usize> {
-        match self {
-            ControlLaw::Mpc(s) => Some(s.horizon),
-            _ => None,
-        }
-    }
-    /// Checks the law's numbers; the message names the setting and what is allowed.
-    pub fn validate(&self) -> Result<(), MpcError> {
-        match self {
-            ControlLaw::Lqr => Ok(()),
-            ControlLaw::ClippedLqr { u_max } => MpcSettings { u_max: Some(*u_max), ..MpcSettings::default() }.validate(),
-            ControlLaw::Mpc(s) => s.validate(),
-        }
-    }
-}
 
 /// Plant, integrator and horizon of a simulation.
 #[derive(Clone, Copy, Debug)]

@@ -7,7 +7,8 @@
 //! memory and can be stopped between blocks; [`run_batch`] keeps every trial (and, asked,
 //! every trajectory) for callers that need them (figures, tests).
 
-use crate::closed_loop::{closed_loop, closed_loop_each, policy_loop, policy_loop_each, ClippedLqr, ControlLaw, Controller, MpcPolicy, SimConfig, Trajectory};
+use crate::closed_loop::{closed_loop, closed_loop_each, policy_loop, policy_loop_each, ClippedLqr, Controller, SimConfig, Trajectory};
+use crate::mpc::{ControlLaw, MpcPolicy};
 use crate::metrics::{sq_norm_q, trial_metrics, BatchSummary, Running, Tally, TrialMetrics};
 use crate::model::Model;
 use crate::mpc::{Condensed, MpcError, MpcStats};

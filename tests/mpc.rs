@@ -3,7 +3,8 @@
 //! is softened, counted and survived; and the `cck` flags that choose it are checked.
 
 mod common;
-use cck_lab::closed_loop::{closed_loop, policy_loop, ClippedLqr, ControlLaw, Controller, MpcPolicy, SimConfig};
+use cck_lab::closed_loop::{closed_loop, policy_loop, ClippedLqr, Controller, SimConfig};
+use cck_lab::mpc::{ControlLaw, MpcPolicy};
 use cck_lab::evaluate::{stream, stream_law, PreparedLaw};
 use cck_lab::model::Model;
 use cck_lab::mpc::{Condensed, Mpc, MpcSettings, StepKind, F_INDEX};

@@ -9,7 +9,7 @@
 //! An interior-point method restarts from its own central point at every solve, so there is no
 //! warm start of the iterates.
 
-use super::Condensed;
+use super::condensed::Condensed;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,

@@ -2,8 +2,21 @@
 //! the force bound (an infeasible start), how many fell back, and the step times the caller
 //! measured, kept in a histogram so that a batch of any size takes constant memory.
 
-use super::StepKind;
 use serde::Serialize;
+
+/// How a step's plan was found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StepKind {
+    /// The unconstrained minimiser met every bound.
+    Unconstrained,
+    /// The QP with the bounds as given.
+    Constrained,
+    /// The bounds could not all be met: the force bound was softened by a slack.
+    Softened,
+    /// The solver failed: the unconstrained plan, clipped to ±u_max.
+    Fallback,
+}
 
 /// Step times in a histogram of 1 % wide bins from 10⁻⁴ ms to 10⁴ ms (the median to within
 /// 1 %), and the exact largest.

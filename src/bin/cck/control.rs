@@ -1,7 +1,7 @@
 //! The controller flags of `cck simulate` and `cck evaluate` (docs/method.md §16): the paper's
 //! LQR (clipped with `--u-max`) or the constrained MPC.
 
-use cck_lab::closed_loop::ControlLaw;
+use cck_lab::mpc::ControlLaw;
 use cck_lab::mpc::{MpcSettings, MpcStats, DEFAULT_HORIZON, MAX_HORIZON};
 use clap::Args;
 
