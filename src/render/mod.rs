@@ -24,7 +24,12 @@ pub struct Gpu {
     pub pipeline: wgpu::RenderPipeline,
     pub format: wgpu::TextureFormat,
     pub backend: wgpu::Backend,
+    /// MSAA samples per pixel (4 where the format allows it, else 1): an antialiased pole and
+    /// arrows on both backends.
+    pub samples: u32,
     vbuf: Option<(wgpu::Buffer, u64)>,
+    /// The multisampled colour target, resolved into the frame: (view, width, height).
+    msaa: Option<(wgpu::TextureView, u32, u32)>,
 }
 
 /// The backends the lab tries: WebGPU first (if an adapter exists), then WebGL2.
@@ -74,6 +79,15 @@ impl Gpu {
             .await
             .map_err(|e| format!("no graphics device: {e}"))?;
         let format = format_for(&adapter);
+        let samples = if adapter
+            .get_texture_format_features(format)
+            .flags
+            .sample_count_supported(4)
+        {
+            4
+        } else {
+            1
+        };
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("scene.wgsl"),
             source: wgpu::ShaderSource::Wgsl(SHADER.into()),
@@ -99,7 +113,10 @@ impl Gpu {
             },
             primitive: wgpu::PrimitiveState::default(),
             depth_stencil: None,
-            multisample: wgpu::MultisampleState::default(),
+            multisample: wgpu::MultisampleState {
+                count: samples,
+                ..Default::default()
+            },
             fragment: Some(wgpu::FragmentState {
                 module: &module,
                 entry_point: Some("fs_main"),
@@ -119,12 +136,32 @@ impl Gpu {
             pipeline,
             format,
             backend,
+            samples,
             vbuf: None,
+            msaa: None,
         })
     }
 
-    /// Records the scene into `target` (cleared to the sky colour).
-    pub fn draw(&mut self, target: &wgpu::TextureView, verts: &[Vertex]) {
+    /// Records the scene into `target` (`width` × `height`, cleared to the sky colour), through
+    /// the multisampled target where [`Gpu::samples`] > 1.
+    pub fn draw(&mut self, target: &wgpu::TextureView, width: u32, height: u32, verts: &[Vertex]) {
+        if self.samples > 1 && !matches!(&self.msaa, Some((_, w, h)) if *w == width && *h == height) {
+            let tex = self.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("msaa"),
+                size: wgpu::Extent3d {
+                    width,
+                    height,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: self.samples,
+                dimension: wgpu::TextureDimension::D2,
+                format: self.format,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+                view_formats: &[],
+            });
+            self.msaa = Some((tex.create_view(&Default::default()), width, height));
+        }
         let srgb = self.format.is_srgb();
         let conv = |c: [f32; 4]| {
             if srgb {
@@ -157,6 +194,7 @@ impl Gpu {
             self.queue.write_buffer(buf, 0, &bytes);
         }
         let sky = conv(scene::colors::SKY);
+        let msaa = if self.samples > 1 { self.msaa.as_ref().map(|(v, _, _)| v) } else { None };
         let mut enc = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
@@ -164,9 +202,9 @@ impl Gpu {
             let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("scene"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: target,
+                    view: msaa.unwrap_or(target),
                     depth_slice: None,
-                    resolve_target: None,
+                    resolve_target: msaa.map(|_| target),
                     ops: wgpu::Operations {
                         load: wgpu::LoadOp::Clear(wgpu::Color {
                             r: sky[0] as f64,
@@ -174,7 +212,8 @@ impl Gpu {
                             b: sky[2] as f64,
                             a: 1.0,
                         }),
-                        store: wgpu::StoreOp::Store,
+                        // The multisampled samples are not needed once resolved.
+                        store: if msaa.is_some() { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store },
                     },
                 })],
                 depth_stencil_attachment: None,
@@ -220,7 +259,7 @@ where
     });
     let view = tex.create_view(&Default::default());
     let verts = scene::build(state, &View::fit(width, height, state.x));
-    gpu.draw(&view, &verts);
+    gpu.draw(&view, width, height, &verts);
     let row = (width * 4).div_ceil(256) * 256;
     let buf = gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
         label: Some("readback"),

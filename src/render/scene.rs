@@ -1,6 +1,9 @@
-//! The lab's scene as flat-coloured triangles in clip space: ground, walls (compressed while
-//! the pole tip is in contact), cart, pole, tip mass, the force arrows F and u and a fading trail
-//! of the tip. Pure geometry (no GPU): the GPU layer only uploads the vertices.
+//! The lab's scene as flat-coloured triangles in clip space, drawn as the paper's Fig. 1: ground
+//! with a metre ruler, the compliant walls at the height where the pole tip meets them (a pad on
+//! a spring of stiffness k_w that compresses with the penetration, docs/method.md §2), cart, pole,
+//! tip mass, the torsional spring k_t at the pivot, the force arrows F and u and a fading trail of
+//! the tip. Pure geometry (no GPU): the GPU layer only uploads the vertices. [`summary`] says
+//! where things were drawn, for the page's labels and the browser tests.
 
 use crate::plant::{Contact, Params};
 use glam::Vec2;
@@ -28,6 +31,9 @@ pub mod colors {
     pub const ARROW_F: [f32; 4] = [0.98, 0.55, 0.20, 1.0];
     pub const ARROW_U: [f32; 4] = [0.35, 0.85, 0.80, 1.0];
     pub const TRAIL: [f32; 4] = [0.98, 0.76, 0.25, 1.0];
+    pub const SPRING: [f32; 4] = [0.62, 0.68, 0.76, 1.0];
+    pub const MOUNT: [f32; 4] = [0.27, 0.31, 0.38, 1.0];
+    pub const TORSION: [f32; 4] = [0.78, 0.60, 0.98, 1.0];
 }
 
 /// Cart geometry (m): body width and height, wheel radius; the pivot sits on top of the body.
@@ -35,8 +41,15 @@ pub const CART_W: f32 = 0.16;
 pub const CART_H: f32 = 0.07;
 pub const WHEEL_R: f32 = 0.018;
 pub const PIVOT_Y: f32 = 2.0 * WHEEL_R + CART_H;
-pub const WALL_THICK: f32 = 0.06;
-pub const WALL_TOP: f32 = 0.75;
+/// Wall drawing (m): the pad the tip presses (thickness), the spring behind it (rest length),
+/// the fixed mount, and the pad's vertical extent: the tip heights of contacts with |θ| < 60°.
+pub const WALL_THICK: f32 = 0.025;
+pub const WALL_SPRING: f32 = 0.07;
+pub const WALL_MOUNT: f32 = 0.02;
+pub const WALL_Y0: f32 = PIVOT_Y + 0.25;
+pub const WALL_Y1: f32 = PIVOT_Y + 0.56;
+/// The most compression drawn (m): the spring keeps a little length.
+pub const WALL_MAX_COMPRESS: f32 = 0.8 * WALL_SPRING;
 
 /// What one frame shows.
 #[derive(Clone, Debug)]
@@ -52,6 +65,8 @@ pub struct SceneState {
     /// Tip positions, oldest first (m, world).
     pub trail: Vec<[f32; 2]>,
     pub dragging: bool,
+    /// The run left the finite range: the pole is drawn faded, never through the floor.
+    pub diverged: bool,
 }
 
 /// Camera: world point at the canvas centre and pixels per metre.
@@ -234,25 +249,12 @@ pub fn build(s: &SceneState, view: &View) -> Vec<Vertex> {
     } else {
         (0.0, 0.0)
     };
+    let th = drawn_theta(&s.params, th);
     let tip_w = tip(&s.params, x, th);
-    // Walls: the inner face follows the tip while it compresses the wall.
     if s.params.walls_enabled() {
-        let xl = s.params.x_left as f32;
-        let xr = s.params.x_right as f32;
-        let hot = |force: f64| {
-            let k = (force / 1.0).clamp(0.0, 1.0) as f32;
-            let mut c = colors::WALL;
-            for i in 0..3 {
-                c[i] += k * (colors::WALL_HOT[i] - colors::WALL[i]);
-            }
-            c
-        };
-        let face_l = if s.contact.left > 0.0 { tip_w.x.min(xl) } else { xl };
-        let face_r = if s.contact.right > 0.0 { tip_w.x.max(xr) } else { xr };
-        let face_l = face_l.max(xl - 0.9 * WALL_THICK);
-        let face_r = face_r.min(xr + 0.9 * WALL_THICK);
-        m.rect(xl - WALL_THICK, 0.0, face_l, WALL_TOP, hot(s.contact.left));
-        m.rect(face_r, 0.0, xr + WALL_THICK, WALL_TOP, hot(s.contact.right));
+        for w in walls(s, tip_w) {
+            draw_wall(&mut m, &w, top_of(view));
+        }
     }
     // Trail of the tip, fading with age.
     let n = s.trail.len();
@@ -271,12 +273,238 @@ pub fn build(s: &SceneState, view: &View) -> Vec<Vertex> {
     m.disc(Vec2::new(xf - 0.05, WHEEL_R), WHEEL_R, colors::WHEEL);
     m.disc(Vec2::new(xf + 0.05, WHEEL_R), WHEEL_R, colors::WHEEL);
     let pivot = Vec2::new(xf, PIVOT_Y);
-    m.line(pivot, tip_w, 0.014, colors::POLE);
+    if s.params.k_t > 0.0 {
+        torsion_spring(&mut m, pivot, th as f32, px);
+    }
+    let fade = |mut c: [f32; 4]| {
+        if s.diverged {
+            c[3] = 0.45;
+        }
+        c
+    };
+    m.line(pivot, tip_w, 0.014, fade(colors::POLE));
     m.disc(pivot, 0.012, colors::WHEEL);
-    m.disc(tip_w, 0.028, colors::TIP);
+    m.disc(tip_w, 0.028, fade(colors::TIP));
     // Arrows: the filtered force F on the body, the command u below it.
     let w = (3.0 * px).max(0.006);
     m.arrow(Vec2::new(xf, 2.0 * WHEEL_R + 0.65 * CART_H), arrow_len(s.f), w, colors::ARROW_F);
-    m.arrow(Vec2::new(xf, -0.07), arrow_len(s.u), w, colors::ARROW_U);
+    m.arrow(Vec2::new(xf, -0.09), arrow_len(s.u), w, colors::ARROW_U);
     m.out
+}
+
+/// The angle drawn for θ: the pole may swing below the horizontal (the model has no floor), but
+/// it is never drawn through the ground: past the angle where the tip touches it, it lies there.
+pub fn drawn_theta(params: &Params, theta: f64) -> f64 {
+    let l = params.l;
+    let c_min = (-(PIVOT_Y as f64) / l).clamp(-1.0, 1.0);
+    // Wrap to (−π, π] so that a pole that went round many times is drawn where it is.
+    let t = (theta + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    if t.cos() >= c_min {
+        t
+    } else {
+        c_min.acos() * t.signum()
+    }
+}
+
+/// Top of the visible world (m).
+fn top_of(view: &View) -> f32 {
+    view.center.y + 0.5 * view.height_px / view.px_per_m
+}
+
+/// One drawn wall: which side, its rest face x_w, the pad's face now (moved by the penetration),
+/// its vertical extent and the contact force F_C = k_w·max(penetration, 0) (paper eq. 27).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WallDrawn {
+    /// −1 for the left wall, +1 for the right one.
+    pub side: f32,
+    pub rest_x: f32,
+    pub face_x: f32,
+    pub y0: f32,
+    pub y1: f32,
+    pub force: f64,
+}
+
+impl WallDrawn {
+    /// How far the pad is pushed in (m, ≥ 0).
+    pub fn compression(&self) -> f32 {
+        (self.face_x - self.rest_x) * self.side
+    }
+}
+
+/// The two walls as drawn for this frame.
+pub fn walls(s: &SceneState, tip_w: Vec2) -> [WallDrawn; 2] {
+    let xl = s.params.x_left as f32;
+    let xr = s.params.x_right as f32;
+    let face_l = if s.contact.left > 0.0 { tip_w.x.clamp(xl - WALL_MAX_COMPRESS, xl) } else { xl };
+    let face_r = if s.contact.right > 0.0 { tip_w.x.clamp(xr, xr + WALL_MAX_COMPRESS) } else { xr };
+    [
+        WallDrawn { side: -1.0, rest_x: xl, face_x: face_l, y0: WALL_Y0, y1: WALL_Y1, force: s.contact.left },
+        WallDrawn { side: 1.0, rest_x: xr, face_x: face_r, y0: WALL_Y0, y1: WALL_Y1, force: s.contact.right },
+    ]
+}
+
+/// A wall: the mount hanging from above, the spring (a zigzag that shortens as the pad is pushed
+/// in) and the pad, reddening with the contact force.
+fn draw_wall(m: &mut Mesh, w: &WallDrawn, top: f32) {
+    let s = w.side;
+    let back = w.rest_x + s * (WALL_THICK + WALL_SPRING);
+    let hot = {
+        let k = w.force.clamp(0.0, 1.0) as f32;
+        let mut c = colors::WALL;
+        for i in 0..3 {
+            c[i] += k * (colors::WALL_HOT[i] - colors::WALL[i]);
+        }
+        c
+    };
+    let mid = 0.5 * (w.y0 + w.y1);
+    // Mount: a plate behind the spring and a rod up out of the picture.
+    let (mx0, mx1) = (back, back + s * WALL_MOUNT);
+    m.rect(mx0.min(mx1), w.y0 - 0.02, mx0.max(mx1), w.y1 + 0.02, colors::MOUNT);
+    m.rect(back + s * 0.4 * WALL_MOUNT - 0.004, w.y1, back + s * 0.4 * WALL_MOUNT + 0.004, top + 0.1, colors::MOUNT);
+    // Spring from the mount to the pad's back.
+    let pad_back = w.face_x + s * WALL_THICK;
+    let n = 4;
+    let amp = 0.016;
+    let mut prev = Vec2::new(back, mid);
+    for i in 1..=2 * n {
+        let f = i as f32 / (2 * n) as f32;
+        let x = back + (pad_back - back) * f;
+        let y = if i == 2 * n { mid } else if i % 2 == 1 { mid + amp } else { mid - amp };
+        let p = Vec2::new(x, y);
+        m.line(prev, p, 0.004, colors::SPRING);
+        prev = p;
+    }
+    let (px0, px1) = (w.face_x, pad_back);
+    m.rect(px0.min(px1), w.y0, px0.max(px1), w.y1, hot);
+}
+
+/// The torsional spring k_t at the pivot: a coil whose outer end turns with the pole.
+fn torsion_spring(m: &mut Mesh, pivot: Vec2, theta: f32, px: f32) {
+    let turns = 1.75;
+    let n = 48;
+    let (r0, r1) = (0.016, 0.045);
+    let start = std::f32::consts::FRAC_PI_2 + theta; // the pole's direction
+    let mut prev = None;
+    for i in 0..=n {
+        let f = i as f32 / n as f32;
+        let a = start - f * turns * std::f32::consts::TAU;
+        let r = r0 + (r1 - r0) * f;
+        let p = pivot + r * Vec2::new(a.cos(), a.sin());
+        if let Some(q) = prev {
+            m.line(q, p, (2.5 * px).max(0.004), colors::TORSION);
+        }
+        prev = Some(p);
+    }
+}
+
+/// Where the ruler's numbered ticks are: (metres, pixel x), every 0.1 m, 0.2 m or 0.5 m so that
+/// labels stay at least 36 px apart.
+pub fn ruler_labels(view: &View) -> Vec<(f32, f32)> {
+    let step = [0.1f32, 0.2, 0.5, 1.0, 2.0, 5.0]
+        .into_iter()
+        .find(|s| s * view.px_per_m >= 36.0)
+        .unwrap_or(10.0);
+    let left = view.pixel_to_world_x(0.0);
+    let right = view.pixel_to_world_x(view.width_px);
+    let first = (left / step).ceil() as i64;
+    let last = (right / step).floor() as i64;
+    (first..=last.min(first + 200))
+        .map(|i| {
+            let x = i as f32 * step;
+            (x, view.to_pixel(Vec2::new(x, 0.0)).0)
+        })
+        .collect()
+}
+
+/// Where this frame's parts are (world metres and pixels): for the page's labels (ruler numbers,
+/// contact force) and the browser tests (the walls at tip height).
+pub fn summary(s: &SceneState, view: &View) -> serde_json::Value {
+    let (x, th) = if s.x.is_finite() && s.theta.is_finite() { (s.x, s.theta) } else { (0.0, 0.0) };
+    let th = drawn_theta(&s.params, th);
+    let tip_w = tip(&s.params, x, th);
+    let walls: Vec<serde_json::Value> = if s.params.walls_enabled() {
+        walls(s, tip_w)
+            .iter()
+            .map(|w| {
+                let (fx, fy) = view.to_pixel(Vec2::new(w.face_x, 0.5 * (w.y0 + w.y1)));
+                serde_json::json!({
+                    "side": if w.side < 0.0 { "left" } else { "right" },
+                    "rest_x": w.rest_x, "face_x": w.face_x, "y0": w.y0, "y1": w.y1,
+                    "compression": w.compression(), "force": w.force, "face_px": [fx, fy],
+                })
+            })
+            .collect()
+    } else {
+        vec![]
+    };
+    let (tx, ty) = view.to_pixel(tip_w);
+    let (_, gy) = view.to_pixel(Vec2::ZERO);
+    serde_json::json!({
+        "tip": [tip_w.x, tip_w.y], "tip_px": [tx, ty], "pivot_y": PIVOT_Y, "ground_px": gy,
+        "upright_tip_y": PIVOT_Y + s.params.l as f32,
+        "walls": walls, "torsion_spring": s.params.k_t > 0.0, "diverged": s.diverged,
+        "ruler": ruler_labels(view), "px_per_m": view.px_per_m,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::{contact, Scenario};
+    use wasm_bindgen_test::wasm_bindgen_test;
+
+    fn state(scenario: Scenario, x: f64, theta: f64) -> SceneState {
+        let params = Params::scenario(scenario, 2.0);
+        SceneState {
+            params,
+            x,
+            theta,
+            f: 0.0,
+            u: 0.0,
+            contact: contact(&params, &[x, theta, 0.0, 0.0, 0.0]),
+            trail: vec![],
+            dragging: false,
+            diverged: false,
+        }
+    }
+
+    #[wasm_bindgen_test]
+    fn walls_stand_at_tip_height_and_compress_with_the_penetration() {
+        // Tip 3 cm past the left wall (x_left = −0.2 m): θ with x − l·sin θ = −0.23.
+        let th = (0.23f64 / 0.5).asin();
+        let s = state(Scenario::Walls, 0.0, th);
+        let tip_w = tip(&s.params, s.x, s.theta);
+        let [l, r] = walls(&s, tip_w);
+        assert!(l.y0 <= tip_w.y && tip_w.y <= l.y1, "tip y {} outside the pad {}..{}", tip_w.y, l.y0, l.y1);
+        assert!(l.y0 > PIVOT_Y, "the pad reaches down to the cart");
+        assert!((l.compression() - 0.03).abs() < 1e-4, "compression {}", l.compression());
+        assert!((l.force - 0.3).abs() < 1e-6, "F_C = k_w·0.03 = 0.3 N, got {}", l.force);
+        assert_eq!(r.compression(), 0.0);
+        let v = summary(&s, &View::fit(800, 450, s.x));
+        assert_eq!(v["walls"].as_array().unwrap().len(), 2);
+        assert!(!v["torsion_spring"].as_bool().unwrap());
+        assert!(summary(&state(Scenario::WallsSpring, 0.0, 0.0), &View::fit(800, 450, 0.0))["torsion_spring"].as_bool().unwrap());
+    }
+
+    #[wasm_bindgen_test]
+    fn a_fallen_pole_is_never_drawn_through_the_floor() {
+        let p = Params::scenario(Scenario::Canonical, 2.0);
+        for th in [0.0, 1.0, 1.7, 2.5, 3.1, -2.9, 40.0, -1e3] {
+            let d = drawn_theta(&p, th);
+            let y = tip(&p, 0.0, d).y;
+            assert!(y >= -1e-5, "θ = {th}: tip drawn at y = {y}");
+        }
+        assert_eq!(drawn_theta(&p, 0.3), 0.3);
+    }
+
+    #[wasm_bindgen_test]
+    fn ruler_labels_are_spaced_and_in_view() {
+        let v = View::fit(390, 220, 0.0);
+        let r = ruler_labels(&v);
+        assert!(r.len() >= 3, "{r:?}");
+        for w in r.windows(2) {
+            assert!(w[1].1 - w[0].1 >= 36.0, "{r:?}");
+        }
+        assert!(r.iter().all(|&(_, px)| (0.0..=390.0).contains(&px)));
+    }
 }

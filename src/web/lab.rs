@@ -45,6 +45,8 @@ pub struct Lab {
     diverged_why: String,
     drag: Option<f64>,
     seed: u32,
+    /// Times (s) at which a new controller took over, within the history: the plots mark them.
+    changes: VecDeque<f64>,
 }
 
 /// Bounds past which a run counts as diverged: far beyond anything the plant does physically
@@ -100,6 +102,7 @@ impl Lab {
             diverged_why: String::new(),
             drag: None,
             seed: 0,
+            changes: VecDeque::new(),
         };
         lab.reset(0);
         Ok(lab)
@@ -115,6 +118,7 @@ impl Lab {
         self.diverged_at = None;
         self.history.clear();
         self.trail.clear();
+        self.changes.clear();
         self.record();
     }
 
@@ -143,6 +147,18 @@ impl Lab {
         self.a = Some(model.a_matrix());
         self.ctrl = Some(ctrl);
         self.model = Some(model);
+        // The running cost J is the new controller's own (its Q and R): it starts again at 0.
+        self.cost = 0.0;
+        let t = self.t();
+        let t0 = self.history.front().map_or(t, |h| h[0]);
+        while self.changes.front().is_some_and(|&c| c < t0) {
+            self.changes.pop_front();
+        }
+        self.changes.push_back(t);
+        // A sample at the change with J = 0, so that J restarts there in the plots and state().
+        if !self.history.is_empty() {
+            self.record();
+        }
         Ok(())
     }
 
@@ -244,7 +260,7 @@ impl Lab {
         }
         self.history
             .push_back([self.t(), x, th, xd, thd, f, self.u, self.cost, c.left - c.right]);
-        let tip = scene::tip(&self.params, x, th);
+        let tip = scene::tip(&self.params, x, scene::drawn_theta(&self.params, th));
         if self.trail.len() == TRAIL {
             self.trail.pop_front();
         }
@@ -268,6 +284,13 @@ impl Lab {
             v.extend_from_slice(h);
         }
         v
+    }
+
+    /// Times (s) at which a new controller took over since the reset, within the last 10 s of
+    /// history (the running cost J restarts at each).
+    pub fn controller_changes(&self) -> Vec<f64> {
+        let t0 = self.history.front().map_or(0.0, |h| h[0]);
+        self.changes.iter().copied().filter(|&c| c >= t0).collect()
     }
 
     /// Time at which the run diverged, or NaN while it is finite.
@@ -377,6 +400,7 @@ impl Lab {
             contact: contact(&self.params, &self.z),
             trail: self.trail.iter().copied().collect(),
             dragging: self.drag.is_some(),
+            diverged: self.diverged_at.is_some(),
         }
     }
 

@@ -127,7 +127,7 @@ impl Renderer {
             }
         };
         let target = frame.texture.create_view(&Default::default());
-        self.gpu.draw(&target, &verts);
+        self.gpu.draw(&target, w, h, &verts);
         self.gpu.queue.present(frame);
         self.shown = Some((w, h, verts));
         true
@@ -138,6 +138,17 @@ impl Renderer {
     /// or height, even to the same value).
     pub fn invalidate(&mut self) {
         self.shown = None;
+    }
+
+    /// Where the last drawn frame put its parts, as JSON ([`scene::summary`]): the walls' faces
+    /// and heights, the tip, the ruler's numbered ticks (pixels of the drawing buffer).
+    pub fn scene_summary(&self, lab: &Lab) -> String {
+        scene::summary(&lab.scene_state(), &self.view).to_string()
+    }
+
+    /// MSAA samples per pixel of the picture (4, or 1 where the format does not allow it).
+    pub fn samples(&self) -> u32 {
+        self.gpu.samples
     }
 
     /// Pixel x (drawing-buffer pixels) → world x (m), for dragging.

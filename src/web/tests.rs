@@ -165,6 +165,7 @@ async fn check_render(force_webgl: bool) {
         contact: contact(&params, &z),
         trail: vec![],
         dragging: false,
+        diverged: false,
     };
     let (w, h) = (320u32, 180u32);
     let (px, view, backend) = render_offscreen_for_test(&state, w, h, force_webgl).await.unwrap();
@@ -188,8 +189,10 @@ async fn check_render(force_webgl: bool) {
     near(at(0.05, 2.0 * scene::WHEEL_R + 0.5 * scene::CART_H), colors::CART, "cart");
     near(at(0.05, scene::PIVOT_Y + 0.25), colors::POLE, "pole");
     near(at(0.05, scene::PIVOT_Y + 0.5), colors::TIP, "tip");
-    near(at(-0.2 - 0.5 * scene::WALL_THICK, 0.4), colors::WALL, "left wall");
-    near(at(0.2 + 0.5 * scene::WALL_THICK, 0.4), colors::WALL, "right wall");
+    let pad_y = 0.5 * (scene::WALL_Y0 + scene::WALL_Y1);
+    near(at(-0.2 - 0.5 * scene::WALL_THICK, pad_y), colors::WALL, "left wall pad");
+    near(at(0.2 + 0.5 * scene::WALL_THICK, pad_y), colors::WALL, "right wall pad");
+    near(at(-0.2 - 0.5 * scene::WALL_THICK, 0.2), colors::SKY, "below the left pad (the walls stand at tip height)");
     near(at(0.0, 0.4), colors::SKY, "between the walls");
 }
 

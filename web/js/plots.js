@@ -22,75 +22,124 @@ function niceRange(lo, hi) {
 
 function fmtTick(v) {
   const a = Math.abs(v);
-  if (a !== 0 && (a >= 1e4 || a < 1e-2)) return v.toExponential(0);
-  return String(Number(v.toPrecision(3)));
+  if (a !== 0 && (a >= 1e4 || a < 1e-3)) return v.toExponential(0).replace('-', '−');
+  return String(Number(v.toPrecision(3))).replace('-', '−');
 }
 
-function frame(ctx, w, h, title, lo, hi) {
+// Round tick values (1, 2, 5 × 10^k) covering [lo, hi], about `n` of them.
+export function niceTicks(lo, hi, n = 4) {
+  if (!(hi > lo) || !Number.isFinite(lo) || !Number.isFinite(hi)) return [];
+  const raw = (hi - lo) / Math.max(1, n);
+  const p = Math.pow(10, Math.floor(Math.log10(raw)));
+  const step = [1, 2, 5, 10].map((m) => m * p).find((s) => s >= raw) ?? 10 * p;
+  const out = [];
+  for (let v = Math.ceil(lo / step) * step; v <= hi + step * 1e-9 && out.length < 20; v += step) out.push(Math.abs(v) < step * 1e-9 ? 0 : v);
+  return out;
+}
+
+const FONT = '11px system-ui, sans-serif';
+const AXIS = '#6f7f97', GRID = '#1f2838', TEXT = '#9fb0c8', MARK = '#c6a0ff';
+
+function background(ctx, w, h) {
   ctx.clearRect(0, 0, w, h);
   ctx.fillStyle = '#0f1522';
   ctx.fillRect(0, 0, w, h);
   ctx.strokeStyle = '#2a3446';
   ctx.lineWidth = 1;
   ctx.strokeRect(0.5, 0.5, w - 1, h - 1);
-  ctx.fillStyle = '#9fb0c8';
-  ctx.font = '11px system-ui, sans-serif';
-  ctx.fillText(title, 8, 14);
-  ctx.fillStyle = '#6f7f97';
-  ctx.textAlign = 'right';
-  ctx.fillText(fmtTick(hi), w - 6, 28);
-  ctx.fillText(fmtTick(lo), w - 6, h - 6);
-  ctx.textAlign = 'left';
 }
 
-// Time series of columns `cols` of the flattened history (`stride` values a sample: the core's
-// STRIDE), over the last `span` seconds.
-export function drawSeries(canvas, hist, stride, cols, labels, title, opts = {}) {
+// Says what a plot canvas shows, for screen readers and the tests: its aria-label and its
+// series with their units (data-series="x θ", data-units="m rad").
+function describe(canvas, label, series, axes = 'y t') {
+  if (canvas.getAttribute('aria-label') !== label) canvas.setAttribute('aria-label', label);
+  canvas.setAttribute('role', 'img');
+  canvas.setAttribute('data-series', series.map((p) => p.name).join(' '));
+  canvas.setAttribute('data-units', series.map((p) => p.unit || '1').join(' '));
+  canvas.setAttribute('data-axes', axes);
+}
+
+// Stacked panels over a shared time axis, one quantity each on its own scale: `panels` lists
+// {col, name, unit, color, title, zero} (col: a column of the flattened history, `stride`
+// values a sample: the core's STRIDE). Tick labels on both axes, the unit in each title,
+// dashed lines at `opts.marks` (times at which the controller changed), the last 10 s.
+export function drawPanels(canvas, hist, stride, panels, opts = {}) {
+  describe(canvas, opts.label ?? panels.map((p) => p.title).join(', '), panels);
   const { ctx, w, h } = setup(canvas);
+  background(ctx, w, h);
+  ctx.font = FONT;
   const n = Math.floor(hist.length / stride);
-  let lo = Infinity, hi = -Infinity;
-  for (let i = 0; i < n; i++) for (const c of cols) {
-    const v = hist[i * stride + c];
-    if (Number.isFinite(v)) { if (v < lo) lo = v; if (v > hi) hi = v; }
+  const left = 46, right = w - 8, bottom = h - 20, top = 4, gap = 6;
+  const ph = (bottom - top - gap * (panels.length - 1)) / panels.length;
+  const t1 = n ? hist[(n - 1) * stride] : 0;
+  const t0 = n ? Math.max(hist[0], t1 - (opts.span ?? 10)) : 0;
+  const span = Math.max(1e-9, t1 - t0);
+  const X = (t) => left + (right - left) * (t - t0) / span;
+  // Time axis: ticks and the title with its unit.
+  ctx.fillStyle = AXIS; ctx.textAlign = 'center';
+  const tt = niceTicks(t0, t1, Math.max(2, Math.floor((right - left) / 60)));
+  for (const t of tt) {
+    const x = X(t);
+    ctx.strokeStyle = GRID; ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, bottom); ctx.stroke();
+    ctx.fillText(fmtTick(t), x, bottom + 12);
   }
-  if (opts.zero) { lo = Math.min(lo, 0); hi = Math.max(hi, 0); }
-  const nonneg = opts.zero && lo >= 0;
-  [lo, hi] = niceRange(lo, hi);
-  if (nonneg) lo = 0;
-  frame(ctx, w, h, title, lo, hi);
-  if (n < 2) return;
-  const t1 = hist[(n - 1) * stride];
-  const t0 = Math.max(hist[0], t1 - (opts.span ?? 10));
-  const X = (t) => 6 + (w - 12) * (t - t0) / Math.max(1e-9, t1 - t0);
-  const Y = (v) => h - 8 - (h - 26) * (v - lo) / (hi - lo);
-  if (lo < 0 && hi > 0) {
-    ctx.strokeStyle = '#263043'; ctx.beginPath(); ctx.moveTo(6, Y(0)); ctx.lineTo(w - 6, Y(0)); ctx.stroke();
-  }
-  cols.forEach((c, k) => {
-    ctx.strokeStyle = opts.colors?.[k] ?? SERIES_COLORS[k % SERIES_COLORS.length];
-    ctx.lineWidth = 1.4;
+  ctx.textAlign = 'right'; ctx.fillText('t (s)', right, bottom + 12);
+  panels.forEach((p, k) => {
+    const y0 = top + k * (ph + gap), y1 = y0 + ph;
+    let lo = Infinity, hi = -Infinity;
+    for (let i = 0; i < n; i++) {
+      const t = hist[i * stride], v = hist[i * stride + p.col];
+      if (t >= t0 && Number.isFinite(v)) { if (v < lo) lo = v; if (v > hi) hi = v; }
+    }
+    if (p.zero) { lo = Math.min(lo, 0); hi = Math.max(hi, 0); }
+    const nonneg = p.zero && lo >= 0;
+    [lo, hi] = niceRange(lo, hi);
+    if (nonneg) lo = 0;
+    const inner0 = y0 + 16; // room for the title
+    const Y = (v) => y1 - 2 - (y1 - 2 - inner0) * (v - lo) / (hi - lo);
+    ctx.strokeStyle = '#2a3446'; ctx.strokeRect(left + 0.5, y0 + 0.5, right - left, ph);
+    ctx.textAlign = 'right';
+    for (const v of niceTicks(lo, hi, Math.max(2, Math.floor((y1 - inner0) / 28)))) {
+      const y = Y(v);
+      if (y < inner0 - 2 || y > y1) continue;
+      ctx.strokeStyle = v === 0 ? '#34405a' : GRID;
+      ctx.beginPath(); ctx.moveTo(left, y); ctx.lineTo(right, y); ctx.stroke();
+      ctx.fillStyle = AXIS; ctx.fillText(fmtTick(v), left - 4, y + 4);
+    }
+    ctx.textAlign = 'left';
+    ctx.fillStyle = p.color;
+    ctx.fillText(p.unit ? `${p.title} (${p.unit})` : p.title, left + 6, y0 + 12);
+    if (n < 2) return;
+    ctx.save(); ctx.beginPath(); ctx.rect(left, inner0 - 2, right - left, y1 - inner0 + 2); ctx.clip();
+    ctx.strokeStyle = p.color; ctx.lineWidth = 1.4;
     ctx.beginPath();
     let pen = false;
     for (let i = 0; i < n; i++) {
-      const t = hist[i * stride], v = hist[i * stride + c];
+      const t = hist[i * stride], v = hist[i * stride + p.col];
       if (t < t0 || !Number.isFinite(v)) { pen = false; continue; }
       if (pen) ctx.lineTo(X(t), Y(v)); else { ctx.moveTo(X(t), Y(v)); pen = true; }
     }
     ctx.stroke();
+    ctx.restore();
   });
-  ctx.font = '11px system-ui, sans-serif';
-  if (labels.length > 1) {
-    let lx = 8 + ctx.measureText(title).width + 10;
-    labels.forEach((l, k) => {
-      ctx.fillStyle = opts.colors?.[k] ?? SERIES_COLORS[k % SERIES_COLORS.length];
-      ctx.fillText(l, lx, 14);
-      lx += ctx.measureText(l).width + 8;
-    });
+  // Where the controller changed: a dashed line through every panel, labelled once.
+  const marks = (opts.marks ?? []).filter((t) => t >= t0 && t <= t1);
+  canvas.setAttribute('data-marks', marks.map((t) => t.toFixed(2)).join(' '));
+  ctx.setLineDash([4, 3]); ctx.strokeStyle = MARK; ctx.lineWidth = 1;
+  for (const t of marks) { const x = X(t); ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, bottom); ctx.stroke(); }
+  ctx.setLineDash([]);
+  if (marks.length) {
+    const x = X(marks[marks.length - 1]);
+    ctx.fillStyle = MARK; ctx.textAlign = x > right - 70 ? 'right' : 'left';
+    ctx.fillText('new K', x + (x > right - 70 ? -3 : 3), bottom - 4);
+    ctx.textAlign = 'left';
   }
 }
 
 // Eigenvalues: A split as Fig. 7 (pre-filter pole, observable block, rest) and A − BK.
 export function drawEigen(canvas, info) {
+  describe(canvas, 'eigenvalues of A and of A − BK in the complex plane against the unit circle, with a zoom near 1',
+    [{ name: 'Re', unit: '1' }, { name: 'Im', unit: '1' }], 'Re Im');
   const { ctx, w, h } = setup(canvas);
   ctx.clearRect(0, 0, w, h);
   ctx.fillStyle = '#0f1522'; ctx.fillRect(0, 0, w, h);
@@ -142,41 +191,75 @@ export function drawEigen(canvas, info) {
   zdot(info.prefilter, '#ff9a3c');
   for (const z of info.eig_cl) zdot(z, '#ff6b8a', 'x');
   ctx.restore();
-  ctx.fillStyle = '#6f7f97'; ctx.fillText('zoom near 1', zx + 3, zy + zs + 11);
+  // The zoom's title inside its box, on its own strip (never over the dots or the legend).
+  ctx.fillStyle = 'rgba(11, 17, 28, 0.9)'; ctx.fillRect(zx + 1, zy + 1, zs - 2, 13);
+  ctx.fillStyle = '#8c9ab0'; ctx.fillText('zoom near 1', zx + 4, zy + 11);
+  ctx.fillStyle = AXIS; ctx.textAlign = 'right';
+  ctx.fillText('Re', cx + r * s - 2, cy - 4);
+  ctx.textAlign = 'left'; ctx.fillText('Im', cx + 4, Math.max(26, cy - r * s + 10));
   const legend = [['#ff9a3c', 'pre-filter pole 1−Δt/T'], ['#7ee0a8', 'observable block'], ['#5fa8ff', 'rest of A'], ['#ff6b8a', '× A − BK']];
-  legend.forEach(([c, l], i) => { ctx.fillStyle = c; ctx.fillText(l, 8, h - 8 - 13 * (legend.length - 1 - i)); });
+  const lw = Math.max(...legend.map(([, l]) => ctx.measureText(l).width)) + 8;
+  const ly = h - 8 - 13 * legend.length;
+  ctx.fillStyle = 'rgba(15, 21, 34, 0.85)'; ctx.fillRect(4, ly, lw, 13 * legend.length + 4);
+  legend.forEach(([c, l], i) => { ctx.fillStyle = c; ctx.fillText(l, 8, ly + 11 + 13 * i); });
 }
 
 // Prediction: the model's own closed-loop forecast (dashed) against the true plant (solid),
-// `steps` samples `dt` s apart from t0.
+// `steps` samples `dt` s apart from t0: x (m) and θ (rad) each in its own panel, the time axis
+// in seconds ahead of t0, the legend on its own line above the panels.
 export function drawPrediction(canvas, pred, steps, t0, dt) {
+  const series = [{ col: 0, name: 'x', unit: 'm', color: SERIES_COLORS[0] }, { col: 1, name: 'θ', unit: 'rad', color: SERIES_COLORS[1] }];
+  describe(canvas, `forecast of x in metres and θ in radians for the next ${Number((steps * dt).toFixed(6))} s: the Koopman model (dashed) against the true plant (solid)`, series);
   const { ctx, w, h } = setup(canvas);
-  const cols = [0, 1];
-  const names = ['x', 'θ'];
-  let lo = Infinity, hi = -Infinity;
-  for (let k = 0; k < 2 * steps; k++) for (const c of cols) {
-    const v = pred[k * 5 + c];
-    if (Number.isFinite(v) && Math.abs(v) < 1e3) { lo = Math.min(lo, v); hi = Math.max(hi, v); }
+  background(ctx, w, h);
+  ctx.font = FONT;
+  const left = 46, right = w - 8, bottom = h - 20, gap = 6;
+  ctx.fillStyle = TEXT; ctx.textAlign = 'left';
+  ctx.fillText(`forecast from t = ${t0.toFixed(1)} s`, 8, 13);
+  ctx.fillText('— plant   - - Koopman model', 8, 27);
+  const top = 34;
+  const ph = (bottom - top - gap) / 2;
+  const span = Math.max(1e-9, (steps - 1) * dt);
+  const X = (k) => left + (right - left) * k * dt / span;
+  ctx.fillStyle = AXIS; ctx.textAlign = 'center';
+  for (const t of niceTicks(0, span, Math.max(2, Math.floor((right - left) / 60)))) {
+    const x = left + (right - left) * t / span;
+    ctx.strokeStyle = GRID; ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, bottom); ctx.stroke();
+    ctx.fillText(fmtTick(t), x, bottom + 12);
   }
-  [lo, hi] = niceRange(lo, hi);
-  frame(ctx, w, h, `forecast, next ${Number((steps * dt).toFixed(6))} s (from t = ${t0.toFixed(1)})`, lo, hi);
-  const X = (k) => 6 + (w - 12) * k / Math.max(1, steps - 1);
-  const Y = (v) => h - 8 - (h - 26) * (v - lo) / (hi - lo);
-  for (const [block, dash] of [[1, []], [0, [5, 4]]]) {
-    cols.forEach((c, j) => {
-      ctx.strokeStyle = SERIES_COLORS[j]; ctx.setLineDash(dash); ctx.lineWidth = 1.5;
+  ctx.textAlign = 'right'; ctx.fillText('t − now (s)', right, bottom + 12);
+  series.forEach((p, j) => {
+    const y0 = top + j * (ph + gap), y1 = y0 + ph;
+    let lo = Infinity, hi = -Infinity;
+    for (let k = 0; k < 2 * steps; k++) {
+      const v = pred[k * 5 + p.col];
+      if (Number.isFinite(v) && Math.abs(v) < 1e3) { lo = Math.min(lo, v); hi = Math.max(hi, v); }
+    }
+    [lo, hi] = niceRange(lo, hi);
+    const inner0 = y0 + 15;
+    const Y = (v) => y1 - 2 - (y1 - 2 - inner0) * (v - lo) / (hi - lo);
+    ctx.strokeStyle = '#2a3446'; ctx.strokeRect(left + 0.5, y0 + 0.5, right - left, ph);
+    ctx.textAlign = 'right';
+    for (const v of niceTicks(lo, hi, Math.max(2, Math.floor((y1 - inner0) / 26)))) {
+      const y = Y(v);
+      if (y < inner0 - 2 || y > y1) continue;
+      ctx.strokeStyle = GRID; ctx.beginPath(); ctx.moveTo(left, y); ctx.lineTo(right, y); ctx.stroke();
+      ctx.fillStyle = AXIS; ctx.fillText(fmtTick(v), left - 4, y + 4);
+    }
+    ctx.textAlign = 'left'; ctx.fillStyle = p.color;
+    ctx.fillText(`${p.name} (${p.unit})`, left + 6, y0 + 12);
+    ctx.save(); ctx.beginPath(); ctx.rect(left, inner0 - 2, right - left, y1 - inner0 + 2); ctx.clip();
+    for (const [block, dash] of [[1, []], [0, [5, 4]]]) {
+      ctx.strokeStyle = p.color; ctx.setLineDash(dash); ctx.lineWidth = 1.5;
       ctx.beginPath(); let pen = false;
       for (let k = 0; k < steps; k++) {
-        const v = pred[(block * steps + k) * 5 + c];
+        const v = pred[(block * steps + k) * 5 + p.col];
         if (!Number.isFinite(v) || Math.abs(v) >= 1e3) { pen = false; continue; }
         if (pen) ctx.lineTo(X(k), Y(v)); else { ctx.moveTo(X(k), Y(v)); pen = true; }
       }
       ctx.stroke();
-    });
-  }
-  ctx.setLineDash([]);
-  ctx.font = '11px system-ui, sans-serif';
-  ctx.fillStyle = SERIES_COLORS[0]; ctx.fillText('x', 8, 28);
-  ctx.fillStyle = SERIES_COLORS[1]; ctx.fillText('θ', 20, 28);
-  ctx.fillStyle = '#9fb0c8'; ctx.fillText('— plant   - - Koopman model', 34, 28);
+    }
+    ctx.setLineDash([]);
+    ctx.restore();
+  });
 }

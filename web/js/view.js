@@ -3,18 +3,94 @@
 // plots; the pointer drags the cart, the keys play, step, reset and kick; a lost graphics device
 // is replaced. Methods of LabApp (app.js), on the state it holds.
 import { create_renderer, last_panic } from '../pkg/cck_lab.js';
-import { drawSeries, drawEigen, drawPrediction } from './plots.js';
+import { drawPanels, drawEigen, drawPrediction } from './plots.js';
 import { simCanvas } from './controls.js';
+import { el } from './dom.js';
 
 // Samples of the model's forecast in the prediction plot (2 s).
 const PRED_STEPS = 200;
 
 // Sets an element's text only when it changes (a same-text assignment still repaints).
+// Returns whether it changed.
 export function setText(e, text) {
-  if (e.textContent !== text) e.textContent = text;
+  if (e.textContent === text) return false;
+  e.textContent = text;
+  return true;
 }
 
+// The scene's colours (src/render/scene.rs `colors`), for the legend.
+const COLOR_F = '#fa8c33', COLOR_U = '#59d9cc', COLOR_WALL_HOT = '#ed544d', COLOR_TORSION = '#c799fa';
+const fmtN = (v) => (Math.abs(v) >= 1e3 ? v.toExponential(2) : v.toFixed(2));
+
 export const viewMethods = {
+  // The labels over the picture that a flat-shaded scene cannot draw: the ruler's metre numbers,
+  // the legend of the arrows (with units and values), the wall contact force while the tip
+  // presses, and "diverged". Positioned from the renderer's scene_summary (drawing-buffer px).
+  buildOverlay() {
+    const abs = 'position:absolute;pointer-events:none;';
+    const o = el('div', { class: 'cck-scene-overlay', 'data-testid': 'scene-overlay', 'aria-hidden': 'true' });
+    o.style.cssText = `${abs}inset:0;overflow:hidden;font:11px ui-monospace,"DejaVu Sans Mono",monospace;color:#c7d3e6;`;
+    this.rulerEl = el('div', { 'data-testid': 'scene-ruler' });
+    this.rulerEl.style.cssText = `${abs}left:0;right:0;top:0;height:0;`;
+    const sw = (c) => { const e = el('span'); e.style.cssText = `display:inline-block;width:16px;height:3px;margin-right:5px;vertical-align:middle;background:${c};`; return e; };
+    this.legendF = el('span'); this.legendU = el('span');
+    const row = (...c) => { const r = el('div', {}, ...c); r.style.whiteSpace = 'nowrap'; return r; };
+    this.legendWall = row(sw(COLOR_WALL_HOT), el('span', { text: 'wall pad on spring k_w, red while pressed' }));
+    this.legendSpring = row(sw(COLOR_TORSION), el('span', { text: 'torsional spring k_t at the pivot' }));
+    this.legend = el('div', { class: 'cck-scene-legend', 'data-testid': 'scene-legend' },
+      row(sw(COLOR_F), this.legendF), row(sw(COLOR_U), this.legendU), this.legendWall, this.legendSpring);
+    this.legend.style.cssText = `${abs}top:8px;right:10px;background:rgba(10,14,22,0.6);padding:3px 8px;border-radius:4px;line-height:1.5;`;
+    this.contactEl = el('div', { 'data-testid': 'contact-force', hidden: true });
+    this.contactEl.style.cssText = `${abs}color:#ffd0c8;background:rgba(60,16,14,0.75);padding:1px 5px;border-radius:3px;transform:translate(-50%,-130%);white-space:nowrap;`;
+    this.divergedEl = el('div', { 'data-testid': 'scene-diverged', hidden: true, text: 'diverged' });
+    this.divergedEl.style.cssText = `${abs}left:50%;top:38%;transform:translate(-50%,-50%);font-size:20px;color:#ff8f80;letter-spacing:0.1em;`;
+    o.append(this.rulerEl, this.legend, this.contactEl, this.divergedEl);
+    this.overlay = o;
+    this.canvas.after(o); // under the banners and the help, which follow in the stage
+    this.hudT.setAttribute('data-testid', 'sim-time');
+  },
+
+  updateOverlay(lab, st) {
+    if (!this.overlay) this.buildOverlay();
+    const f = st[5] ?? 0, u = st[6] ?? 0, fw = st[8] ?? 0;
+    setText(this.legendF, `F filtered force on the cart: ${fmtN(f)} N`);
+    setText(this.legendU, `u command (below the track): ${fmtN(u)} N`);
+    const sc = lab.scenario();
+    this.legendWall.hidden = sc === 'canonical';
+    this.legendSpring.hidden = sc !== 'walls-spring';
+    if (!this.renderer) return;
+    let s;
+    try { s = JSON.parse(this.renderer.scene_summary(lab)); } catch (_) { return; }
+    this.sceneSummary = s;
+    const dpr = window.devicePixelRatio || 1;
+    const key = `${s.ruler.map((r) => r[0].toFixed(2) + '@' + Math.round(r[1])).join(',')}|${Math.round(s.ground_px)}`;
+    if (key !== this.rulerKey) {
+      this.rulerKey = key;
+      const step = s.ruler.length > 1 ? s.ruler[1][0] - s.ruler[0][0] : 1;
+      const digits = step < 0.99 ? 1 : 0;
+      const top = (s.ground_px + 0.034 * s.px_per_m) / dpr;
+      const spans = s.ruler.map(([m, px], i) => {
+        const last = i === s.ruler.length - 1;
+        const e = el('span', { text: `${(Math.abs(m) < 1e-6 ? 0 : m).toFixed(digits).replace('-', '−')}${last ? ' m' : ''}` });
+        // The last label (with the unit) ends at its tick, so that it stays inside the picture.
+        e.style.cssText = `position:absolute;left:${(px / dpr).toFixed(1)}px;top:${top.toFixed(1)}px;transform:translateX(${last ? '-85%' : '-50%'});color:#8c9ab0;font-size:10px;white-space:nowrap;`;
+        return e;
+      });
+      this.rulerEl.replaceChildren(...spans);
+      this.rulerEl.setAttribute('data-labels', s.ruler.map((r) => r[0].toFixed(2)).join(' '));
+    }
+    const pressed = s.walls.find((w) => w.force > 0);
+    this.contactEl.hidden = !pressed;
+    if (pressed) {
+      setText(this.contactEl, `wall pushes the tip: ${Math.abs(fw).toFixed(2)} N`);
+      this.contactEl.style.left = `${(s.tip_px[0] / dpr).toFixed(1)}px`;
+      this.contactEl.style.top = `${(s.tip_px[1] / dpr).toFixed(1)}px`;
+      this.contactEl.setAttribute('data-force', Math.abs(fw).toFixed(4));
+    }
+    this.divergedEl.hidden = !s.diverged;
+  },
+
+
   resizeCanvas() {
     const dpr = window.devicePixelRatio || 1;
     const r = this.canvas.getBoundingClientRect();
@@ -222,20 +298,24 @@ export const viewMethods = {
       } else if (!Number.isFinite(div) && this.divergedShown) {
         this.hideDivergence(); // the state was set anew
       }
+      let drawn = false;
       if (this.renderer && !this.recovering) {
         const lost = this.renderer.lost();
         if (lost) this.recoverRenderer(lost);
         else {
           // draw() skips a frame whose picture is the one shown (paused, or settled): false.
-          try { if (this.renderer.draw(lab, this.canvas.width, this.canvas.height)) this.framesDrawn++; } catch (e) { console.warn('draw', e); }
+          try { if (this.renderer.draw(lab, this.canvas.width, this.canvas.height)) { this.framesDrawn++; drawn = true; } } catch (e) { console.warn('draw', e); }
         }
       }
       const st = lab.state();
       const sim = this.rtfWin.reduce((a, r) => a + r[1], 0), wall = this.rtfWin.reduce((a, r) => a + r[2], 0);
       // Text and plots change only when what they show does: an unchanged page then presents
       // no frames (in software compositing each one costs most of a core).
-      setText(this.hudT, `t = ${(st[0] ?? 0).toFixed(2)} s`);
-      setText(this.hudRtf, `${wall > 0 ? (sim / wall).toFixed(2) : '0.00'}× real time`);
+      const tNow = st[0] ?? 0;
+      if (setText(this.hudT, `t = ${tNow.toFixed(2)} s`)) this.hudT.setAttribute('data-t', tNow.toFixed(2));
+      // A paused run says so (the window's real-time factor would decay toward 0 meanwhile).
+      setText(this.hudRtf, this.divergedShown ? 'diverged' : !this.playing ? 'paused' : `${wall > 0 ? (sim / wall).toFixed(2) : '0.00'}× real time`);
+      if (drawn || !this.overlay) this.updateOverlay(lab, st);
       this.plotCounter = (this.plotCounter ?? 0) + 1;
       // (A new model comes with a new status version; a resize clears the key.)
       const plotKey = `${this.version}|${st.join(',')}`;
@@ -250,10 +330,21 @@ export const viewMethods = {
 
   drawPlots(lab, st) {
     const hist = lab.history();
-    drawSeries(this.plotStates, hist, this.core.STRIDE, [1, 2, 3, 4, 5], ['x', 'θ', 'ẋ', 'θ̇', 'F'], 'plant states and F');
+    const S = this.core.STRIDE;
+    const marks = lab.controller_changes();
+    // One quantity a panel, each on its own scale and unit: F and u (N) do not flatten x and θ.
+    drawPanels(this.plotStates, hist, S, [
+      { col: 1, name: 'x', unit: 'm', color: '#5fa8ff', title: 'cart position x' },
+      { col: 2, name: 'θ', unit: 'rad', color: '#ffcf5c', title: 'pole angle θ' },
+    ], { marks, label: 'cart position x in metres and pole angle θ in radians over the last 10 s of simulated time' });
     if (this.mode !== 'full') return;
-    drawSeries(this.plotU, hist, this.core.STRIDE, [6], ['u'], 'command u (N)', { colors: ['#5fd6cc'], zero: true });
-    drawSeries(this.plotJ, hist, this.core.STRIDE, [7], ['J'], 'running LQR cost J', { colors: ['#c6a0ff'], zero: true });
+    drawPanels(this.plotU, hist, S, [
+      { col: 5, name: 'F', unit: 'N', color: COLOR_F, title: 'filtered force F' },
+      { col: 6, name: 'u', unit: 'N', color: COLOR_U, title: 'command u' },
+    ], { marks, label: 'filtered force F and command u in newtons over the last 10 s' });
+    drawPanels(this.plotJ, hist, S, [
+      { col: 7, name: 'J', unit: '', color: '#c6a0ff', title: 'running LQR cost J (restarts with each controller)', zero: true },
+    ], { marks, label: 'running LQR cost J of the current controller over the last 10 s; it restarts when the controller changes' });
     if (this.info !== this.drawnInfo) { drawEigen(this.plotEig, this.info); this.drawnInfo = this.info; }
     const t = st[0] ?? 0;
     if (this.predT < 0 || t - this.predT >= 0.5 || t < this.predT) {

@@ -189,6 +189,7 @@ pub fn e2e(b: &Browser) -> Result<(), String> {
     let (url, artifacts) = serve_web()?;
     for backend in ["webgpu", "webgl2"] {
         node_script(b, "e2e.mjs", &url, &artifacts, backend)?;
+        node_script(b, "scene.mjs", &url, &artifacts, backend)?;
     }
     for script in ["reliability.mjs", "search.mjs"] {
         node_script(b, script, &url, &artifacts, "webgpu")?;

@@ -1,0 +1,153 @@
+// Browser test of what the scene and the plots explain (headless Chromium via playwright-core,
+// as e2e.mjs): the simulated time, the legend of the arrows, the walls drawn at tip height with
+// their compression and the contact force, the torsional spring, a fallen or diverged pole kept
+// above the floor, "paused" in the HUD, MSAA, and plots with axes, units, labels and controller
+// markers. `cargo xtask test` runs it with BACKEND=webgpu and BACKEND=webgl2.
+// Env: BASE_URL, CHROMIUM, ARTIFACTS (screenshots), BACKEND; DOCS_SHOTS=1 also writes the lab's
+// screenshots at 1360, 640 and 390 px to docs/lab-WIDTH.png.
+import { chromium } from 'playwright-core';
+import { mkdtempSync, rmSync, mkdirSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { chromiumArgs } from './common.mjs';
+
+const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
+const BACKEND = process.env.BACKEND ?? 'webgpu';
+const EXPECT = BACKEND === 'webgpu' ? 'WebGPU' : 'WebGL2';
+const ART = process.env.ARTIFACTS ?? 'tests/artifacts';
+const LONG = 240_000;
+mkdirSync(ART, { recursive: true });
+
+function log(...a) { console.log(`[scene ${BACKEND}]`, ...a); }
+function check(ok, what) { if (!ok) throw new Error(what); }
+
+const version = (page) => page.getAttribute('[data-testid=model-status]', 'data-model-version').then(Number);
+async function waitVersionAbove(page, v, what) {
+  await page.waitForFunction((v) => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) > v, v, { timeout: LONG, polling: 200 })
+    .catch((e) => { throw new Error(`${what}: data-model-version did not advance past ${v}: ${e.message}`); });
+}
+// The scene's geometry as the renderer drew it (Renderer.scene_summary), after a frame.
+async function summary(page) {
+  await page.waitForTimeout(150);
+  return page.evaluate(() => { const a = document.querySelector('cck-lab').app; return JSON.parse(a.renderer.scene_summary(a.lab)); });
+}
+
+async function main() {
+  const dir = mkdtempSync(join(tmpdir(), 'cck-scene-'));
+  const ctx = await chromium.launchPersistentContext(dir, { executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium', headless: true, args: chromiumArgs(BACKEND), viewport: { width: 1360, height: 900 } });
+  const errors = [];
+  try {
+    const page = ctx.pages()[0] ?? await ctx.newPage();
+    page.on('console', (m) => { if (m.type() === 'error') errors.push(`console: ${m.text()}`); });
+    page.on('pageerror', (e) => errors.push(`pageerror: ${e.message}`));
+    await page.goto(`${BASE}index.html?scenario=walls-spring&N=10000`, { waitUntil: 'load' });
+    await page.waitForFunction(() => ['WebGPU', 'WebGL2', 'none'].includes(document.querySelector('[data-testid=backend]')?.textContent), null, { timeout: LONG });
+    const backend = await page.textContent('[data-testid=backend]');
+    check(backend === EXPECT, `backend is ${backend}, expected ${EXPECT}`);
+    await waitVersionAbove(page, 0, 'first retrain');
+
+    // The simulated time advances while playing; data-t is in seconds.
+    const t0 = Number(await page.getAttribute('[data-testid=sim-time]', 'data-t'));
+    await page.waitForFunction((t0) => Number(document.querySelector('[data-testid=sim-time]')?.getAttribute('data-t')) > t0 + 0.3, t0, { timeout: LONG });
+    const t1 = Number(await page.getAttribute('[data-testid=sim-time]', 'data-t'));
+    log(`sim-time ${t0} → ${t1} s`);
+
+    // MSAA on this backend.
+    const samples = await page.evaluate(() => document.querySelector('cck-lab').app.renderer.samples());
+    log('MSAA samples', samples);
+    check(samples === 4, `the picture is not antialiased: ${samples} sample(s) a pixel`);
+
+    // The legend names both arrows with their units.
+    const legend = await page.locator('[data-testid=scene-legend]');
+    check(await legend.isVisible(), 'no legend over the scene');
+    const lt = await legend.textContent();
+    log('legend', lt);
+    const num = '-?\\d+\\.\\d+(e[+-]\\d+)? N';
+    check(new RegExp(`F filtered force.*${num}`).test(lt) && new RegExp(`u command.*${num}`).test(lt) && /torsional spring/.test(lt), `legend lacks F, u (N) or the spring: ${lt}`);
+
+    // Pause: the HUD says so instead of a decaying real-time factor.
+    await page.evaluate(() => document.querySelector('cck-lab').app.setPlaying(false));
+    await page.waitForTimeout(1200);
+    const hud = await page.textContent('.cck-hud');
+    log('HUD after pause', hud);
+    check(/paused/.test(hud) && !/× real time/.test(hud), `HUD after pause: ${hud}`);
+
+    // The tip 3 cm into the left wall (x_left = −0.2 m): the pad at tip height is pushed in
+    // 3 cm, the contact force k_w·0.03 = 0.3 N is shown next to the tip.
+    await page.evaluate(() => document.querySelector('cck-lab').app.lab.set_state([0, Math.asin(0.23 / 0.5), 0, 0, 0]));
+    const s = await summary(page);
+    log('walls', JSON.stringify(s.walls), 'tip', s.tip);
+    check(s.walls.length === 2, `walls drawn: ${s.walls.length}`);
+    const [wl, wr] = s.walls;
+    check(wl.y0 <= s.tip[1] && s.tip[1] <= wl.y1, `left wall drawn at y ${wl.y0}..${wl.y1} m, the tip is at ${s.tip[1]} m`);
+    check(wl.y0 > s.pivot_y && wr.y0 > s.pivot_y, `a wall reaches down to the cart (y0 ${wl.y0}, pivot ${s.pivot_y})`);
+    check(Math.abs(wl.compression - 0.03) < 1e-3 && Math.abs(wl.force - 0.3) < 1e-3 && wr.compression === 0, `compression ${wl.compression} m, force ${wl.force} N`);
+    check(s.torsion_spring === true, 'the torsional spring is not drawn in walls-spring');
+    const cf = page.locator('[data-testid=contact-force]');
+    check(await cf.isVisible(), 'contact force not shown while the tip presses');
+    const force = Number(await cf.getAttribute('data-force'));
+    log('contact force', await cf.textContent());
+    check(Math.abs(force - 0.3) < 1e-3, `contact force shows ${force} N, want 0.3 N`);
+    const ruler = (await page.getAttribute('[data-testid=scene-ruler]', 'data-labels')).split(' ').map(Number);
+    log('ruler', ruler);
+    check(ruler.length >= 3 && ruler.includes(0), `ruler labels: ${ruler}`);
+    await page.locator('.cck-stage').screenshot({ path: join(ART, `scene-contact-${BACKEND}.png`) });
+
+    // A pole hanging down (θ = 3 rad) is drawn lying on the ground, not through it.
+    await page.evaluate(() => document.querySelector('cck-lab').app.lab.set_state([0, 3, 0, 0, 0]));
+    const down = await summary(page);
+    check(down.tip[1] >= -1e-4, `fallen pole drawn through the floor: tip y ${down.tip[1]}`);
+    check(await cf.isHidden(), 'contact force shown without contact');
+    // A diverged run: the scene says so.
+    await page.evaluate(() => { const lab = document.querySelector('cck-lab').app.lab; lab.set_state([2e4, 1, 0, 0, 0]); lab.advance(1); });
+    await page.waitForSelector('[data-testid=scene-diverged]', { state: 'visible', timeout: LONG });
+    const dv = await summary(page);
+    check(dv.diverged && dv.tip[1] >= -1e-4, `diverged: ${JSON.stringify({ d: dv.diverged, tip: dv.tip })}`);
+    check(/diverged/.test(await page.textContent('.cck-hud')), 'the HUD does not say diverged');
+    await page.evaluate(() => document.querySelector('cck-lab').app.reset());
+    await page.waitForSelector('[data-testid=scene-diverged]', { state: 'hidden', timeout: LONG });
+    log('fallen and diverged poles stay above the floor');
+
+    // Plots: every plot canvas is labelled and lists its series and units.
+    await page.waitForTimeout(500);
+    const plots = await page.$$eval('canvas.cck-plot', (cs) => cs.map((c) => ({ label: c.getAttribute('aria-label'), series: c.getAttribute('data-series'), units: c.getAttribute('data-units'), axes: c.getAttribute('data-axes') })));
+    log('plots', JSON.stringify(plots));
+    check(plots.length >= 5 && plots.every((p) => p.label && p.series && p.units && p.axes), `unlabelled plots: ${JSON.stringify(plots)}`);
+    const units = plots.map((p) => `${p.series}:${p.units}`);
+    for (const want of ['x θ:m rad', 'F u:N N']) check(units.includes(want), `no plot with ${want}: ${units}`);
+
+    // A new controller: J restarts at 0 and the plots mark the change.
+    const j0 = await page.evaluate(async () => {
+      const a = document.querySelector('cck-lab').app; a.setPlaying(true);
+      await new Promise((r) => setTimeout(r, 1000)); a.setPlaying(false); return a.lab.state()[7];
+    });
+    const v0 = await version(page);
+    await page.locator('[data-testid=preset]').selectOption('C');
+    await waitVersionAbove(page, v0, 'preset C');
+    const after = await page.evaluate(() => { const a = document.querySelector('cck-lab').app; return { j: a.lab.state()[7], t: a.lab.state()[0], changes: a.lab.controller_changes() }; });
+    log(`J before ${j0}, after the new controller ${after.j}; changes at ${after.changes}`);
+    check(j0 > 0 && after.j === 0, `J did not restart: ${j0} → ${after.j}`);
+    check(after.changes.some((c) => Math.abs(c - after.t) < 1e-9), `no controller change at t = ${after.t}: ${after.changes}`);
+    await page.evaluate(() => document.querySelector('cck-lab').app.setPlaying(true));
+    await page.waitForFunction(() => document.querySelector('canvas.cck-plot')?.getAttribute('data-marks')?.length > 0, null, { timeout: LONG });
+    log('marks', await page.getAttribute('canvas.cck-plot', 'data-marks'));
+
+    // Screenshots of the lab at three widths.
+    await page.locator('[data-testid=preset]').selectOption('');
+    await page.waitForTimeout(800);
+    for (const width of [1360, 640, 390]) {
+      await page.setViewportSize({ width, height: width < 700 ? 1400 : 1000 });
+      await page.waitForTimeout(1200);
+      const path = process.env.DOCS_SHOTS === '1' && BACKEND === 'webgpu' ? join('docs', `lab-${width}.png`) : join(ART, `lab-${width}-${BACKEND}.png`);
+      await page.screenshot({ path, fullPage: true });
+      log('screenshot', path);
+    }
+    check(errors.length === 0, `console errors:\n${errors.join('\n')}`);
+    log('ok');
+  } finally {
+    await ctx.close();
+    rmSync(dir, { recursive: true, force: true });
+  }
+}
+
+main().catch((e) => { console.error(`[scene ${BACKEND}] FAILED: ${e.stack ?? e}`); process.exit(1); });
