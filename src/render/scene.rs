@@ -397,15 +397,19 @@ fn torsion_spring(m: &mut Mesh, pivot: Vec2, theta: f32, px: f32) {
     }
 }
 
-/// Where the ruler's numbered ticks are: (metres, pixel x), every 0.1 m, 0.2 m or 0.5 m so that
-/// labels stay at least 36 px apart.
+/// Where the ruler's numbered ticks are: (metres, pixel x), every 0.1 m, 0.2 m, 0.5 m, … so
+/// that labels stay apart: at least 36 px, more where the numbers are long (a cart far away).
 pub fn ruler_labels(view: &View) -> Vec<(f32, f32)> {
-    let step = [0.1f32, 0.2, 0.5, 1.0, 2.0, 5.0]
-        .into_iter()
-        .find(|s| s * view.px_per_m >= 36.0)
-        .unwrap_or(10.0);
     let left = view.pixel_to_world_x(0.0);
     let right = view.pixel_to_world_x(view.width_px);
+    // Characters of the longest label ("−4872.5 m": sign and unit included), about 7 px each
+    // at the page's 10 px font.
+    let chars = format!("{:.1}", left.abs().max(right.abs())).len() as f32 + 3.0;
+    let min_px = (7.0 * chars + 8.0).max(36.0);
+    let step = [0.1f32, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0]
+        .into_iter()
+        .find(|s| s * view.px_per_m >= min_px)
+        .unwrap_or(100.0);
     let first = (left / step).ceil() as i64;
     let last = (right / step).floor() as i64;
     (first..=last.min(first + 200))
@@ -505,6 +509,9 @@ mod tests {
         for w in r.windows(2) {
             assert!(w[1].1 - w[0].1 >= 36.0, "{r:?}");
         }
+        // Far away, the longer numbers are spaced further apart.
+        let far = ruler_labels(&View::fit(800, 450, -4872.0));
+        assert!(far.windows(2).all(|w| w[1].1 - w[0].1 >= 7.0 * 9.0), "{far:?}");
         assert!(r.iter().all(|&(_, px)| (0.0..=390.0).contains(&px)));
     }
 }

@@ -133,13 +133,20 @@ async function main() {
     log('marks', await page.getAttribute('canvas.cck-plot', 'data-marks'));
 
     // Screenshots of the lab at three widths.
-    await page.locator('[data-testid=preset]').selectOption('');
-    await page.waitForTimeout(800);
+    // Screenshots of the lab at its defaults, three seconds into the seeded run.
+    await page.close();
+    const shot = await ctx.newPage();
+    shot.on('console', (m) => { if (m.type() === 'error') errors.push(`console: ${m.text()}`); });
+    shot.on('pageerror', (e) => errors.push(`pageerror: ${e.message}`));
+    await shot.goto(`${BASE}index.html`, { waitUntil: 'load' });
+    await waitVersionAbove(shot, 0, 'the default controller');
+    await shot.evaluate(() => document.querySelector('cck-lab').app.reset());
+    await shot.waitForTimeout(3000);
     for (const width of [1360, 640, 390]) {
-      await page.setViewportSize({ width, height: width < 700 ? 1400 : 1000 });
-      await page.waitForTimeout(1200);
+      await shot.setViewportSize({ width, height: width < 700 ? 1400 : 1000 });
+      await shot.waitForTimeout(1200);
       const path = process.env.DOCS_SHOTS === '1' && BACKEND === 'webgpu' ? join('docs', `lab-${width}.png`) : join(ART, `lab-${width}-${BACKEND}.png`);
-      await page.screenshot({ path, fullPage: true });
+      await shot.screenshot({ path, fullPage: true });
       log('screenshot', path);
     }
     check(errors.length === 0, `console errors:\n${errors.join('\n')}`);

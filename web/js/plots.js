@@ -77,11 +77,11 @@ export function drawPanels(canvas, hist, stride, panels, opts = {}) {
   const X = (t) => left + (right - left) * (t - t0) / span;
   // Time axis: ticks and the title with its unit.
   ctx.fillStyle = AXIS; ctx.textAlign = 'center';
-  const tt = niceTicks(t0, t1, Math.max(2, Math.floor((right - left) / 60)));
+  const tt = niceTicks(t0, t1, Math.max(3, Math.floor((right - left) / 45)));
   for (const t of tt) {
     const x = X(t);
     ctx.strokeStyle = GRID; ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, bottom); ctx.stroke();
-    ctx.fillText(fmtTick(t), x, bottom + 12);
+    if (x < right - 34) ctx.fillText(fmtTick(t), x, bottom + 12); // the axis title holds the right end
   }
   ctx.textAlign = 'right'; ctx.fillText('t (s)', right, bottom + 12);
   panels.forEach((p, k) => {
@@ -99,7 +99,7 @@ export function drawPanels(canvas, hist, stride, panels, opts = {}) {
     const Y = (v) => y1 - 2 - (y1 - 2 - inner0) * (v - lo) / (hi - lo);
     ctx.strokeStyle = '#2a3446'; ctx.strokeRect(left + 0.5, y0 + 0.5, right - left, ph);
     ctx.textAlign = 'right';
-    for (const v of niceTicks(lo, hi, Math.max(2, Math.floor((y1 - inner0) / 28)))) {
+    for (const v of niceTicks(lo, hi, Math.max(3, Math.floor((y1 - inner0) / 22)))) {
       const y = Y(v);
       if (y < inner0 - 2 || y > y1) continue;
       ctx.strokeStyle = v === 0 ? '#34405a' : GRID;
@@ -194,9 +194,9 @@ export function drawEigen(canvas, info) {
   // The zoom's title inside its box, on its own strip (never over the dots or the legend).
   ctx.fillStyle = 'rgba(11, 17, 28, 0.9)'; ctx.fillRect(zx + 1, zy + 1, zs - 2, 13);
   ctx.fillStyle = '#8c9ab0'; ctx.fillText('zoom near 1', zx + 4, zy + 11);
-  ctx.fillStyle = AXIS; ctx.textAlign = 'right';
-  ctx.fillText('Re', cx + r * s - 2, cy - 4);
-  ctx.textAlign = 'left'; ctx.fillText('Im', cx + 4, Math.max(26, cy - r * s + 10));
+  // Axis names past the ends of the axes, clear of the dots near 1.
+  ctx.fillStyle = AXIS; ctx.textAlign = 'left';
+  ctx.fillText('Re', Math.min(w - 16, cx + r * s + 2), cy + 12); ctx.fillText('Im', cx + 4, Math.max(26, cy - r * s + 10));
   const legend = [['#ff9a3c', 'pre-filter pole 1−Δt/T'], ['#7ee0a8', 'observable block'], ['#5fa8ff', 'rest of A'], ['#ff6b8a', '× A − BK']];
   const lw = Math.max(...legend.map(([, l]) => ctx.measureText(l).width)) + 8;
   const ly = h - 8 - 13 * legend.length;
@@ -222,10 +222,10 @@ export function drawPrediction(canvas, pred, steps, t0, dt) {
   const span = Math.max(1e-9, (steps - 1) * dt);
   const X = (k) => left + (right - left) * k * dt / span;
   ctx.fillStyle = AXIS; ctx.textAlign = 'center';
-  for (const t of niceTicks(0, span, Math.max(2, Math.floor((right - left) / 60)))) {
+  for (const t of niceTicks(0, span, Math.max(3, Math.floor((right - left) / 45)))) {
     const x = left + (right - left) * t / span;
     ctx.strokeStyle = GRID; ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, bottom); ctx.stroke();
-    ctx.fillText(fmtTick(t), x, bottom + 12);
+    if (x < right - 70) ctx.fillText(fmtTick(t), x, bottom + 12);
   }
   ctx.textAlign = 'right'; ctx.fillText('t − now (s)', right, bottom + 12);
   series.forEach((p, j) => {
@@ -240,7 +240,7 @@ export function drawPrediction(canvas, pred, steps, t0, dt) {
     const Y = (v) => y1 - 2 - (y1 - 2 - inner0) * (v - lo) / (hi - lo);
     ctx.strokeStyle = '#2a3446'; ctx.strokeRect(left + 0.5, y0 + 0.5, right - left, ph);
     ctx.textAlign = 'right';
-    for (const v of niceTicks(lo, hi, Math.max(2, Math.floor((y1 - inner0) / 26)))) {
+    for (const v of niceTicks(lo, hi, Math.max(3, Math.floor((y1 - inner0) / 22)))) {
       const y = Y(v);
       if (y < inner0 - 2 || y > y1) continue;
       ctx.strokeStyle = GRID; ctx.beginPath(); ctx.moveTo(left, y); ctx.lineTo(right, y); ctx.stroke();

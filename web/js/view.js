@@ -53,8 +53,16 @@ export const viewMethods = {
   updateOverlay(lab, st) {
     if (!this.overlay) this.buildOverlay();
     const f = st[5] ?? 0, u = st[6] ?? 0, fw = st[8] ?? 0;
-    setText(this.legendF, `F filtered force on the cart: ${fmtN(f)} N`);
-    setText(this.legendU, `u command (below the track): ${fmtN(u)} N`);
+    // Narrow pictures get the short legend, so that it leaves the scene visible.
+    const narrow = this.canvas.clientWidth < 760;
+    if (narrow !== this.legendNarrow) {
+      this.legendNarrow = narrow;
+      this.legendWall.lastChild.textContent = narrow ? 'wall (red: pressed)' : 'wall pad on spring k_w, red while pressed';
+      this.legendSpring.lastChild.textContent = narrow ? 'spring k_t' : 'torsional spring k_t at the pivot';
+      this.legend.style.fontSize = narrow ? '10px' : '';
+    }
+    setText(this.legendF, narrow ? `F ${fmtN(f)} N` : `F filtered force on the cart: ${fmtN(f)} N`);
+    setText(this.legendU, narrow ? `u ${fmtN(u)} N` : `u command (below the track): ${fmtN(u)} N`);
     const sc = lab.scenario();
     this.legendWall.hidden = sc === 'canonical';
     this.legendSpring.hidden = sc !== 'walls-spring';
@@ -79,12 +87,18 @@ export const viewMethods = {
       this.rulerEl.replaceChildren(...spans);
       this.rulerEl.setAttribute('data-labels', s.ruler.map((r) => r[0].toFixed(2)).join(' '));
     }
-    const pressed = s.walls.find((w) => w.force > 0);
+    // The contact force at the tip while it presses a wall (and the tip is in the picture).
+    const cw = this.canvas.clientWidth, ch = this.canvas.clientHeight;
+    const [tx, ty] = [s.tip_px[0] / dpr, s.tip_px[1] / dpr];
+    const pressed = s.walls.find((w) => w.force > 0) && tx >= 0 && tx <= cw && ty >= 0 && ty <= ch;
     this.contactEl.hidden = !pressed;
     if (pressed) {
-      setText(this.contactEl, `wall pushes the tip: ${Math.abs(fw).toFixed(2)} N`);
-      this.contactEl.style.left = `${(s.tip_px[0] / dpr).toFixed(1)}px`;
-      this.contactEl.style.top = `${(s.tip_px[1] / dpr).toFixed(1)}px`;
+      setText(this.contactEl, `wall pushes the tip: ${fmtN(Math.abs(fw))} N`);
+      // Centred over the tip, or anchored to the side that keeps it inside the picture.
+      const shift = tx < 110 ? '0%' : tx > cw - 110 ? '-100%' : '-50%';
+      this.contactEl.style.transform = `translate(${shift},-130%)`;
+      this.contactEl.style.left = `${tx.toFixed(1)}px`;
+      this.contactEl.style.top = `${Math.max(40, ty).toFixed(1)}px`;
       this.contactEl.setAttribute('data-force', Math.abs(fw).toFixed(4));
     }
     this.divergedEl.hidden = !s.diverged;
@@ -343,7 +357,7 @@ export const viewMethods = {
       { col: 6, name: 'u', unit: 'N', color: COLOR_U, title: 'command u' },
     ], { marks, label: 'filtered force F and command u in newtons over the last 10 s' });
     drawPanels(this.plotJ, hist, S, [
-      { col: 7, name: 'J', unit: '', color: '#c6a0ff', title: 'running LQR cost J (restarts with each controller)', zero: true },
+      { col: 7, name: 'J', unit: '', color: '#c6a0ff', title: 'LQR cost J of this controller', zero: true },
     ], { marks, label: 'running LQR cost J of the current controller over the last 10 s; it restarts when the controller changes' });
     if (this.info !== this.drawnInfo) { drawEigen(this.plotEig, this.info); this.drawnInfo = this.info; }
     const t = st[0] ?? 0;
