@@ -298,7 +298,8 @@ pub fn drawn_theta(params: &Params, theta: f64) -> f64 {
     let l = params.l;
     let c_min = (-(PIVOT_Y as f64) / l).clamp(-1.0, 1.0);
     // Wrap to (−π, π] so that a pole that went round many times is drawn where it is.
-    let t = (theta + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    use std::f64::consts::{PI, TAU};
+    let t = if theta.abs() <= PI { theta } else { (theta + PI).rem_euclid(TAU) - PI };
     if t.cos() >= c_min {
         t
     } else {

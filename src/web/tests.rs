@@ -167,7 +167,8 @@ async fn check_render(force_webgl: bool) {
         dragging: false,
         diverged: false,
     };
-    let (w, h) = (320u32, 180u32);
+    // Large enough that the pole (1.4 cm) covers whole pixels: MSAA blends its edges.
+    let (w, h) = (640u32, 360u32);
     let (px, view, backend) = render_offscreen_for_test(&state, w, h, force_webgl).await.unwrap();
     console_log!("offscreen render on {backend}");
     if force_webgl {
