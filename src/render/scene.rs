@@ -448,6 +448,7 @@ pub fn summary(s: &SceneState, view: &View) -> serde_json::Value {
         "tip": [tip_w.x, tip_w.y], "tip_px": [tx, ty], "pivot_y": PIVOT_Y, "ground_px": gy,
         "upright_tip_y": PIVOT_Y + s.params.l as f32,
         "walls": walls, "torsion_spring": s.params.k_t > 0.0, "diverged": s.diverged,
+        "trail_points": s.trail.len(),
         "ruler": ruler_labels(view), "px_per_m": view.px_per_m,
     })
 }

@@ -20,6 +20,8 @@ pub struct Renderer {
     /// paused or settled lab then costs no drawing (on a machine without a GPU the browser
     /// composites in software, and each presented frame took most of a core).
     shown: Option<(u32, u32, Vec<scene::Vertex>)>,
+    /// Whether the tip's fading trail is drawn (off where the page asks for reduced motion).
+    trail: bool,
 }
 
 /// Creates a renderer on a canvas: WebGPU where an adapter exists, else WebGL2 (or WebGL2 only
@@ -82,6 +84,7 @@ pub async fn create_renderer(
         config,
         lost,
         shown: None,
+        trail: true,
     })
 }
 
@@ -107,7 +110,7 @@ impl Renderer {
         }
         let max = self.gpu.device.limits().max_texture_dimension_2d;
         let (w, h) = (width.clamp(1, max), height.clamp(1, max));
-        let state = lab.scene_state();
+        let state = self.state_of(lab);
         self.view = View::fit(w, h, state.x);
         let verts = scene::build(&state, &self.view);
         if matches!(&self.shown, Some((sw, sh, v)) if *sw == w && *sh == h && *v == verts) {
@@ -143,7 +146,13 @@ impl Renderer {
     /// Where the last drawn frame put its parts, as JSON ([`scene::summary`]): the walls' faces
     /// and heights, the tip, the ruler's numbered ticks (pixels of the drawing buffer).
     pub fn scene_summary(&self, lab: &Lab) -> String {
-        scene::summary(&lab.scene_state(), &self.view).to_string()
+        scene::summary(&self.state_of(lab), &self.view).to_string()
+    }
+
+    /// Draws the tip's fading trail or not (the page turns it off under
+    /// `prefers-reduced-motion: reduce`).
+    pub fn set_trail(&mut self, on: bool) {
+        self.trail = on;
     }
 
     /// MSAA samples per pixel of the picture (4, or 1 where the format does not allow it).
@@ -164,6 +173,16 @@ impl Renderer {
             .to_pixel(glam::Vec2::new(x - 0.5 * scene::CART_W - 0.03, scene::PIVOT_Y + 0.03));
         let (x1, y1) = self.view.to_pixel(glam::Vec2::new(x + 0.5 * scene::CART_W + 0.03, -0.02));
         vec![x0 as f64, y0 as f64, x1 as f64, y1 as f64]
+    }
+}
+
+impl Renderer {
+    fn state_of(&self, lab: &Lab) -> SceneState {
+        let mut s = lab.scene_state();
+        if !self.trail {
+            s.trail.clear();
+        }
+        s
     }
 }
 

@@ -108,6 +108,16 @@ async function main() {
     await page.waitForSelector('[data-testid=scene-diverged]', { state: 'hidden', timeout: LONG });
     log('fallen and diverged poles stay above the floor');
 
+    // The tip's trail, and none where the reader asks for reduced motion.
+    await page.evaluate(() => document.querySelector('cck-lab').app.setPlaying(true));
+    await page.waitForTimeout(600);
+    const withTrail = (await summary(page)).trail_points;
+    await page.emulateMedia({ reducedMotion: 'reduce' });
+    const reduced = (await summary(page)).trail_points;
+    await page.emulateMedia({ reducedMotion: 'no-preference' });
+    log(`trail points ${withTrail}, with reduced motion ${reduced}`);
+    check(withTrail > 10 && reduced === 0, `trail: ${withTrail} points, ${reduced} under reduced motion`);
+
     // Plots: every plot canvas is labelled and lists its series and units.
     await page.waitForTimeout(500);
     const plots = await page.$$eval('canvas.cck-plot', (cs) => cs.map((c) => ({ label: c.getAttribute('aria-label'), series: c.getAttribute('data-series'), units: c.getAttribute('data-units'), axes: c.getAttribute('data-axes') })));

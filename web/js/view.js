@@ -317,6 +317,13 @@ export const viewMethods = {
         const lost = this.renderer.lost();
         if (lost) this.recoverRenderer(lost);
         else {
+          // No moving trail for readers who ask for reduced motion (read each frame: it may change).
+          this.reducedMotion ??= window.matchMedia?.('(prefers-reduced-motion: reduce)');
+          const trail = !this.reducedMotion?.matches;
+          if (this.trailFor !== this.renderer || this.trailOn !== trail) {
+            this.renderer.set_trail(trail);
+            this.trailFor = this.renderer; this.trailOn = trail;
+          }
           // draw() skips a frame whose picture is the one shown (paused, or settled): false.
           try { if (this.renderer.draw(lab, this.canvas.width, this.canvas.height)) { this.framesDrawn++; drawn = true; } } catch (e) { console.warn('draw', e); }
         }
