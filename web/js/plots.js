@@ -52,11 +52,16 @@ function background(ctx, w, h) {
 // Says what a plot canvas shows, for screen readers and the tests: its aria-label and its
 // series with their units (data-series="x θ", data-units="m rad").
 function describe(canvas, label, series, axes = 'y t') {
-  if (canvas.getAttribute('aria-label') !== label) canvas.setAttribute('aria-label', label);
-  canvas.setAttribute('role', 'img');
-  canvas.setAttribute('data-series', series.map((p) => p.name).join(' '));
-  canvas.setAttribute('data-units', series.map((p) => p.unit || '1').join(' '));
-  canvas.setAttribute('data-axes', axes);
+  setAttr(canvas, 'aria-label', label);
+  setAttr(canvas, 'role', 'img');
+  setAttr(canvas, 'data-series', series.map((p) => p.name).join(' '));
+  setAttr(canvas, 'data-units', series.map((p) => p.unit || '1').join(' '));
+  setAttr(canvas, 'data-axes', axes);
+}
+
+// Sets an attribute only when it changes (an unchanged page then does no style work).
+function setAttr(e, name, value) {
+  if (e.getAttribute(name) !== value) e.setAttribute(name, value);
 }
 
 // Stacked panels over a shared time axis, one quantity each on its own scale: `panels` lists
@@ -124,7 +129,7 @@ export function drawPanels(canvas, hist, stride, panels, opts = {}) {
   });
   // Where the controller changed: a dashed line through every panel, labelled once.
   const marks = (opts.marks ?? []).filter((t) => t >= t0 && t <= t1);
-  canvas.setAttribute('data-marks', marks.map((t) => t.toFixed(2)).join(' '));
+  setAttr(canvas, 'data-marks', marks.map((t) => t.toFixed(2)).join(' '));
   ctx.setLineDash([4, 3]); ctx.strokeStyle = MARK; ctx.lineWidth = 1;
   for (const t of marks) { const x = X(t); ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, bottom); ctx.stroke(); }
   ctx.setLineDash([]);

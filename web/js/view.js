@@ -99,7 +99,7 @@ export const viewMethods = {
       this.contactEl.style.transform = `translate(${shift},-130%)`;
       this.contactEl.style.left = `${tx.toFixed(1)}px`;
       this.contactEl.style.top = `${Math.max(40, ty).toFixed(1)}px`;
-      this.contactEl.setAttribute('data-force', Math.abs(fw).toFixed(4));
+      if (this.contactEl.getAttribute('data-force') !== Math.abs(fw).toFixed(4)) this.contactEl.setAttribute('data-force', Math.abs(fw).toFixed(4));
     }
     this.divergedEl.hidden = !s.diverged;
   },
