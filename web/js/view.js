@@ -262,4 +262,22 @@ export const viewMethods = {
       drawPrediction(this.plotPred, this.pred, PRED_STEPS, t, this.core.DT);
     }
   },
+
+  // Scrolled out of view (cck-lab.js's IntersectionObserver): the run pauses and the render loop
+  // parks (the next frame stops instead of drawing); back in view, both resume as they were.
+  setVisible(visible) {
+    if (visible === !this.offscreen) return;
+    this.offscreen = !visible;
+    this.root.toggleAttribute('data-offscreen', this.offscreen);
+    if (this.offscreen) {
+      this.offscreenPlaying = this.playing;
+      if (this.playing) this.setPlaying(false);
+      this.frame = () => { this.framePark = true; };
+      return;
+    }
+    delete this.frame;
+    this.lastFrame = performance.now();
+    if (this.offscreenPlaying) this.setPlaying(true);
+    if (this.framePark) { this.framePark = false; requestAnimationFrame((t) => this.frame(t)); }
+  },
 };

@@ -190,7 +190,7 @@ pub fn e2e(b: &Browser) -> Result<(), String> {
     for backend in ["webgpu", "webgl2"] {
         node_script(b, "e2e.mjs", &url, &artifacts, backend)?;
     }
-    for script in ["reliability.mjs", "search.mjs"] {
+    for script in ["reliability.mjs", "search.mjs", "shell.mjs"] {
         node_script(b, script, &url, &artifacts, "webgpu")?;
     }
     Ok(())
