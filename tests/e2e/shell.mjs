@@ -1,16 +1,19 @@
 // The page's shell in headless Chromium: layout at a phone's and a documentation column's width,
 // the lab's styles kept inside the element, themes, focus, tooltips, the embed page's keys, and
 // labs that pause out of view. `cargo xtask test` serves web/ and runs it (BACKEND=webgpu).
-// Env: BASE_URL (http://127.0.0.1:PORT/), CHROMIUM, BACKEND.
+// It leaves screenshots of the lab at 1360, 640 and 390 px in ARTIFACTS (docs/ holds copies).
+// Env: BASE_URL (http://127.0.0.1:PORT/), CHROMIUM, BACKEND, ARTIFACTS.
 import { chromium } from 'playwright-core';
-import { mkdtempSync, rmSync } from 'node:fs';
+import { mkdtempSync, rmSync, mkdirSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { chromiumArgs } from './common.mjs';
 
 const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
 const BACKEND = process.env.BACKEND ?? 'webgpu';
+const ART = process.env.ARTIFACTS ?? 'tests/artifacts';
 const LONG = 240_000;
+mkdirSync(ART, { recursive: true });
 
 function log(...a) { console.log(`[shell ${BACKEND}]`, ...a); }
 function check(ok, what) { if (!ok) throw new Error(what); log('ok:', what); }
@@ -69,9 +72,16 @@ async function main() {
     page.on('request', (q) => { if (q.url().endsWith('.wasm')) wasmFetches++; });
 
     // A phone: the full lab at 390 px.
-    await page.goto(`${BASE}index.html?N=10000`, { waitUntil: 'load' });
+    await page.goto(`${BASE}index.html`, { waitUntil: 'load' });
     await waitTrained(page);
     await checkFits(page, 'index.html at 390 px');
+    await page.emulateMedia({ colorScheme: 'dark' }); // the screenshots in the dark theme, as the scene
+    for (const [w, h] of [[1360, 960], [640, 960], [390, 844]]) {
+      await page.setViewportSize({ width: w, height: h });
+      await page.waitForTimeout(1500);
+      await page.screenshot({ path: join(ART, `lab-${w}.png`) });
+    }
+    await page.emulateMedia({ colorScheme: null });
     // The help opens on-screen and inside the stage (which clips what overflows it).
     await page.locator('body').press('h');
     const help = await page.evaluate(() => {
