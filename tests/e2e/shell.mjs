@@ -178,12 +178,13 @@ async function main() {
     await page.setViewportSize({ width: 800, height: 800 });
     await page.goto(`${BASE}shell-scroll.html`, { waitUntil: 'load' });
     await waitTrained(page);
-    const steps = () => page.evaluate(() => [...document.querySelectorAll('cck-lab')].map((l) => ({ steps: l.app.reliability().simSteps, off: l.hasAttribute('data-offscreen'), t: l.app.lab.t() })));
+    const steps = () => page.evaluate(() => [...document.querySelectorAll('cck-lab')].map((l) => ({ steps: l.app.reliability().simSteps, frames: l.app.reliability().framesDrawn, off: l.hasAttribute('data-offscreen'), t: l.app.lab.t() })));
     await page.waitForTimeout(500);
     const a0 = await steps(); await page.waitForTimeout(1500); const a1 = await steps();
     log('at the top', JSON.stringify(a0), JSON.stringify(a1));
     check(!a1[0].off && a1[0].steps > a0[0].steps, 'the lab in view runs');
     check(a1[2].off && a1[2].steps === a0[2].steps && a1[1].steps === a0[1].steps, 'the labs out of view are paused (their simulated time stands still)');
+    check(a1[2].frames >= 1 && a1[2].frames === a0[2].frames && a1[1].frames === a0[1].frames, `the labs out of view drew their first picture, then stopped drawing (frames ${a0[2].frames} → ${a1[2].frames})`);
     await page.evaluate(() => document.querySelectorAll('cck-lab')[2].scrollIntoView());
     await page.waitForTimeout(500);
     const b0 = await steps(); await page.waitForTimeout(1500); const b1 = await steps();

@@ -264,7 +264,8 @@ export const viewMethods = {
   },
 
   // Scrolled out of view (cck-lab.js's IntersectionObserver): the run pauses and the render loop
-  // parks (the next frame stops instead of drawing); back in view, both resume as they were.
+  // parks (the next frame stops instead of drawing; a lab that has not drawn yet draws its first
+  // picture first); back in view, both resume as they were.
   setVisible(visible) {
     if (visible === !this.offscreen) return;
     this.offscreen = !visible;
@@ -272,7 +273,7 @@ export const viewMethods = {
     if (this.offscreen) {
       this.offscreenPlaying = this.playing;
       if (this.playing) this.setPlaying(false);
-      this.frame = () => { this.framePark = true; };
+      this.frame = (t) => { if (this.framesDrawn === 0 && this.backendEl.textContent !== 'none') viewMethods.frame.call(this, t); else this.framePark = true; };
       return;
     }
     delete this.frame;
