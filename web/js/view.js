@@ -374,4 +374,23 @@ export const viewMethods = {
       drawPrediction(this.plotPred, this.pred, PRED_STEPS, t, this.core.DT);
     }
   },
+
+  // Scrolled out of view (cck-lab.js's IntersectionObserver): the run pauses and the render loop
+  // parks (the next frame stops instead of drawing; a lab that has not drawn yet draws its first
+  // picture first); back in view, both resume as they were.
+  setVisible(visible) {
+    if (visible === !this.offscreen) return;
+    this.offscreen = !visible;
+    this.root.toggleAttribute('data-offscreen', this.offscreen);
+    if (this.offscreen) {
+      this.offscreenPlaying = this.playing;
+      if (this.playing) this.setPlaying(false);
+      this.frame = (t) => { if (this.framesDrawn === 0 && this.backendEl.textContent !== 'none') viewMethods.frame.call(this, t); else this.framePark = true; };
+      return;
+    }
+    delete this.frame;
+    this.lastFrame = performance.now();
+    if (this.offscreenPlaying) this.setPlaying(true);
+    if (this.framePark) { this.framePark = false; requestAnimationFrame((t) => this.frame(t)); }
+  },
 };
