@@ -4,7 +4,8 @@
 // above the floor, "paused" in the HUD, MSAA, and plots with axes, units, labels and controller
 // markers. `cargo xtask test` runs it with BACKEND=webgpu and BACKEND=webgl2.
 // Env: BASE_URL, CHROMIUM, ARTIFACTS (screenshots), BACKEND; DOCS_SHOTS=1 also writes the lab's
-// screenshots at 1360, 640 and 390 px to docs/lab-WIDTH.png.
+// screenshots at 1360, 640 and 390 px to docs/screenshot.png, docs/screenshot-640.png and
+// docs/screenshot-390.png (the README's).
 import { chromium } from 'playwright-core';
 import { mkdtempSync, rmSync, mkdirSync } from 'node:fs';
 import { tmpdir } from 'node:os';
@@ -155,7 +156,7 @@ async function main() {
     for (const width of [1360, 640, 390]) {
       await shot.setViewportSize({ width, height: width < 700 ? 1400 : 1000 });
       await shot.waitForTimeout(1200);
-      const path = process.env.DOCS_SHOTS === '1' && BACKEND === 'webgpu' ? join('docs', `lab-${width}.png`) : join(ART, `lab-${width}-${BACKEND}.png`);
+      const path = process.env.DOCS_SHOTS === '1' && BACKEND === 'webgpu' ? join('docs', width === 1360 ? 'screenshot.png' : `screenshot-${width}.png`) : join(ART, `lab-${width}-${BACKEND}.png`);
       await shot.screenshot({ path, fullPage: true });
       log('screenshot', path);
     }

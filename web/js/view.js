@@ -60,6 +60,8 @@ export const viewMethods = {
       this.legendWall.lastChild.textContent = narrow ? 'wall (red: pressed)' : 'wall pad on spring k_w, red while pressed';
       this.legendSpring.lastChild.textContent = narrow ? 'spring k_t' : 'torsional spring k_t at the pivot';
       this.legend.style.fontSize = narrow ? '10px' : '';
+      // Below the HUD, which takes the whole top line of a narrow picture.
+      this.legend.style.top = narrow ? '34px' : '8px';
     }
     setText(this.legendF, narrow ? `F ${fmtN(f)} N` : `F filtered force on the cart: ${fmtN(f)} N`);
     setText(this.legendU, narrow ? `u ${fmtN(u)} N` : `u command (below the track): ${fmtN(u)} N`);
