@@ -43,7 +43,8 @@ for (let r = 0; r < reps; r++) {
   }
 }
 const stat = (b, key) => {
-  const v = times[b].map((t) => t[key]).sort((x, y) => x - y);
+  // Builds from before the wire said "centres" report `centers_ms`.
+  const v = times[b].map((t) => t[key] ?? t[key.replace('centres', 'centers')]).sort((x, y) => x - y);
   return `${v[v.length >> 1].toFixed(2)} (min ${v[0].toFixed(2)})`;
 };
 for (const b of [0, 1]) {
