@@ -253,6 +253,8 @@ pub struct Trained {
     pub kmeans_iterations: usize,
     /// What the user should know although the retrain succeeded, each with its remedy.
     pub warnings: Vec<String>,
+    /// The controller on the true plant right after its DARE ([`super::worker::health`]).
+    pub health: Health,
     /// The stages taken over from the worker's last retrain.
     pub reused: Reused,
     /// Who ran the k-means with this worker: `"helper"` (split), `"alone"` (the split failed,
@@ -275,6 +277,23 @@ pub struct Trained {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub helper: Option<HelperTimes>,
 }
+
+/// Closed-loop health (docs/method.md §10–§11): the controller run on the true plant (the
+/// lab's: the scenario at the model's T, Euler) from `trials` starts of the scenario's IC
+/// generator (seeds 0…trials−1), each over the search's horizon; `held` of them end with a
+/// full-state MSE < 1 (§11's criterion), `finite` stay finite. `ms` is the time it took.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Health {
+    pub trials: usize,
+    pub held: usize,
+    pub finite: usize,
+    /// The length of each trial (s).
+    pub seconds: f64,
+    pub ms: f64,
+}
+
+/// Starts of a [`Health`] check.
+pub const HEALTH_TRIALS: usize = 20;
 
 /// worker.js: how a helper's side of a split went (ms): how late its request arrived, how long
 /// it took, how long it waited at the swaps.

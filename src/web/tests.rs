@@ -475,3 +475,32 @@ fn a_setting_beyond_the_workers_memory_is_refused_with_its_need() {
         other => panic!("expected a memory refusal, got {:?}", other.map(|t| t.model.m())),
     }
 }
+
+/// Each retrained controller is checked on the true plant (docs/method.md §10–§11): at the
+/// paper's settings it holds most starts; at ε = 0.1 and at T = 0.02, where the DARE is solved
+/// ("LQR ok") but the live run diverges, it holds few. A loaded model gets the same check.
+#[wasm_bindgen_test]
+fn a_trained_reply_carries_the_closed_loop_health() {
+    let cfg = |tau: f64, eps: f64| format!(r#"{{"scenario":"walls-spring","tau":{tau},"observables":9,"dilation":{eps},"samples":50000,"seed":1,"method":"cck"}}"#);
+    let trials = crate::web::protocol::HEALTH_TRIALS as u64;
+    let paper = request(60, &cfg(2.0, 1.1));
+    assert_eq!(paper["type"], "trained", "{paper}");
+    let h = &paper["health"];
+    assert_eq!((h["trials"].as_u64(), h["seconds"].as_f64()), (Some(trials), Some(6.0)), "{h}");
+    assert!(h["held"].as_u64().unwrap() >= trials * 3 / 4, "{h}");
+    for (tau, eps) in [(2.0, 0.1), (0.02, 1.1)] {
+        let v = request(61, &cfg(tau, eps));
+        assert_eq!(v["type"], "trained", "T = {tau}, ε = {eps}: the DARE is solved: {v}");
+        assert!(v["health"]["held"].as_u64().unwrap() <= trials / 4, "T = {tau}, ε = {eps}: {}", v["health"]);
+    }
+    let clock = js_sys::Function::new_no_args("return performance.now()");
+    let loaded: Value = serde_json::from_str(&crate::web::worker::closed_loop_health(paper["model"].as_str().unwrap(), "walls-spring", &clock)).unwrap();
+    assert_eq!((loaded["trials"].as_u64(), loaded["held"].as_u64()), (h["trials"].as_u64(), h["held"].as_u64()));
+    let ms = (0..5).map(|_| {
+        let v: Value = serde_json::from_str(&crate::web::worker::closed_loop_health(paper["model"].as_str().unwrap(), "walls-spring", &clock)).unwrap();
+        v["ms"].as_f64().unwrap()
+    });
+    console_log!("closed-loop health at the paper's settings: best of 5 {} ms", ms.fold(f64::INFINITY, f64::min));
+    let bad: Value = serde_json::from_str(&crate::web::worker::closed_loop_health("{", "walls-spring", &clock)).unwrap();
+    assert!(bad["error"].is_string(), "{bad}");
+}

@@ -2,9 +2,11 @@
 //! between requests (the last data and centres, a split retrain waiting for its fit, fit parts
 //! in transit) and the one function that answers a request.
 
-use super::protocol::{FailedStage, Reply, Request, Reused, SplitBy, Times, WebConfig, MAX_TRIALS};
+use super::protocol::{FailedStage, Health, Reply, Request, Reused, SplitBy, Times, WebConfig, HEALTH_TRIALS, MAX_TRIALS};
 use crate::fit::{FitMethod, StreamQr};
 use crate::kmeans::{KMeansResult, Partner, Split};
+use crate::model::Model;
+use crate::plant::{Integrator, Params, Scenario, DT};
 use crate::pipeline::{Prepared, Reuse, Stage, TrainConfig, TrainError, Trained};
 use std::cell::RefCell;
 use wasm_bindgen::prelude::*;
@@ -185,7 +187,7 @@ pub fn handle(req: Request, clock: &dyn Fn() -> f64, progress: &mut dyn FnMut(&s
                         PENDING.with(|p| *p.borrow_mut() = Some(Pending { id, cfg, prep, local: Vec::new(), split: lo, chunks }));
                         Reply::FitSplit { id, centres, lo, hi: chunks, kmeans_split }
                     }
-                    Err(e) => trained_reply(id, Err(e), None),
+                    Err(e) => trained_reply(id, Err(e), None, cfg.scenario, clock),
                 };
             }
             // The worker keeps the last retrain's data and centres: a slider that moves only ε
@@ -203,8 +205,8 @@ pub fn handle(req: Request, clock: &dyn Fn() -> f64, progress: &mut dyn FnMut(&s
                 crate::pipeline::finish(&cfg, prep, pairs, qr, clock, &mut prog).map(|t| (t, kmeans_split))
             });
             match result {
-                Ok((t, split)) => trained_reply(id, Ok(t), split),
-                Err(e) => trained_reply(id, Err(e), None),
+                Ok((t, split)) => trained_reply(id, Ok(t), split, cfg.scenario, clock),
+                Err(e) => trained_reply(id, Err(e), None, cfg.scenario, clock),
             }
         }
     }
@@ -267,7 +269,7 @@ fn fit_finish(id: u64, clock: &dyn Fn() -> f64, progress: &mut dyn FnMut(&str)) 
         let qr = crate::fit::merge_parts(&job.prep.obs, with_u, parts);
         let mut prog = |s: Stage| progress(stage_name(s));
         let split = job.prep.kmeans_split.clone();
-        trained_reply(id, crate::pipeline::finish(&job.cfg, job.prep, pairs, qr, clock, &mut prog), split)
+        trained_reply(id, crate::pipeline::finish(&job.cfg, job.prep, pairs, qr, clock, &mut prog), split, job.cfg.scenario, clock)
     })
     .unwrap_or_else(|r| r)
 }
@@ -299,9 +301,10 @@ fn split_by(split: &Option<Result<(), String>>) -> Option<SplitBy> {
 }
 
 /// The `trained`, `failed` or `cancelled` answer to a retrain.
-fn trained_reply(id: u64, result: Result<Trained, TrainError>, kmeans_split: Option<Result<(), String>>) -> Reply {
+fn trained_reply(id: u64, result: Result<Trained, TrainError>, kmeans_split: Option<Result<(), String>>, scenario: Scenario, clock: &dyn Fn() -> f64) -> Reply {
     match result {
         Ok(t) => Reply::Trained(Box::new(super::protocol::Trained {
+            health: health(&t.model, scenario, clock),
             id,
             model: t.model.to_json(),
             times: Times {
@@ -353,6 +356,42 @@ impl Partner for JsPartner<'_> {
             },
             Err(e) => Err(format!("the k-means swap failed: {}", e.as_string().unwrap_or_else(|| format!("{e:?}")))),
         }
+    }
+}
+
+/// Samples of a [`health`] trial: 6 s, the walls scenario's t_f (docs/method.md §10), for every
+/// scenario. The 12 s of the canonical and walls-spring batches would double the check's time
+/// (6.6 ms at 6 s, best of 5, at the paper's settings in headless Chromium on a shared 2-core
+/// Xeon); a loop that has not settled
+/// to MSE < 1 within 6 s is not one to call healthy.
+pub const HEALTH_STEPS: usize = 600;
+
+/// The closed-loop health of `model` on the lab's plant for `scenario` ([`Health`]): the
+/// scenario's IC generator, [`HEALTH_STEPS`] samples, the MSE < 1 criterion of §11, through the
+/// batch runner of `cck evaluate`.
+pub fn health(model: &Model, scenario: Scenario, clock: &dyn Fn() -> f64) -> Health {
+    let t0 = clock();
+    let steps = HEALTH_STEPS;
+    let sim = crate::closed_loop::SimConfig { params: Params::scenario(scenario, model.tau), integrator: Integrator::Euler, dt: DT, steps };
+    let ics = crate::rng::IcGenerator::for_scenario(scenario);
+    let s = crate::evaluate::stream(&sim, model, ics, 0, HEALTH_TRIALS as u64, |_| true).summary();
+    let held = (s.frac_mse_below_1 * s.trials as f64).round() as usize;
+    Health { trials: s.trials, held, finite: s.finite, seconds: steps as f64 * DT, ms: clock() - t0 }
+}
+
+/// [`health`] for a model the page loads itself (a preset, an imported file): the model JSON
+/// and the scenario it runs in; answers the [`Health`] as JSON, or `{"error": …}`.
+#[wasm_bindgen]
+pub fn closed_loop_health(model_json: &str, scenario: &str, clock: &js_sys::Function) -> String {
+    let run = || -> Result<Health, String> {
+        let model = Model::from_json(model_json).map_err(|e| e.to_string())?;
+        let scenario: Scenario = scenario.parse()?;
+        let clock_fn = || clock.call0(&JsValue::NULL).ok().and_then(|v| v.as_f64()).unwrap_or(0.0);
+        Ok(health(&model, scenario, &clock_fn))
+    };
+    match run() {
+        Ok(h) => serde_json::to_string(&h).expect("a health serialises"),
+        Err(e) => serde_json::json!({ "error": e }).to_string(),
     }
 }
 

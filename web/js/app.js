@@ -15,7 +15,7 @@ import { RetrainScheduler, MAX_WAIT_MS, WAIT_FOR_JOB_MS } from './scheduler.js';
 import { buildLab } from './controls.js';
 import { viewMethods, setText } from './view.js';
 import { modelMethods, URL_SYNC_MS } from './models.js';
-import { describe, explain } from './messages.js';
+import { describe, explain, healthLevel, healthText, healthTitle } from './messages.js';
 import { installTestHooks } from './test-hooks.js';
 
 // The progress line tells of a wait (queued, the stage running) only once it has lasted this
@@ -45,7 +45,11 @@ export class LabApp {
     this.version = 0;
     this.jobId = 0;
     this.worker = null;
-    this.lastGood = null; // description of the running controller
+    this.lastGood = null; // description of the last good controller (DARE solved, health not 'few')
+    this.lastGoodModel = null; // its model JSON and health, run again when a later one fails
+    this.lastGoodHealth = null;
+    this.running = null; // description of the running controller, good or not
+    this.healthNow = null; // the running controller's closed-loop health (src/web/protocol.rs Health)
     this.failedMsg = '';
     this.frameTimes = [];
     this.workTimes = [];
@@ -113,6 +117,8 @@ export class LabApp {
       this.root.setAttribute('data-warnings', this.warnings.join('; '));
       this.note(this.warnings.join('; '));
     }
+    // A live divergence (view.js marks it on the root) turns the health red at once.
+    new MutationObserver(() => this.renderHealth()).observe(this.root, { attributes: true, attributeFilter: ['data-diverged'] });
     new ResizeObserver(() => { this.resizeCanvas(); this.drawnInfo = undefined; this.predT = -1; this.plotKey = undefined; }).observe(this.root);
     document.addEventListener('visibilitychange', () => this.onVisibility());
     // A change whose settings are still on their way to the address bar is written on leaving.
@@ -230,7 +236,7 @@ export class LabApp {
     if (this.scheduler.next()) return; // a newer request was waiting for this job: it runs instead
     if (!job.retried) {
       this.jobs.retried++;
-      const keep = this.lastGood ? ` — still running the last good controller (${this.lastGood})` : ' — no controller yet: the cart runs open loop';
+      const keep = this.keepText();
       this.setStatus(`${describe(job.cfg)} · the retrain worker ${what}; restarted it and retrying once${keep}`, true);
       this.startJob(job.cfg, true);
     } else {
@@ -266,7 +272,7 @@ export class LabApp {
       try {
         this.lab.set_model_json(m.model);
         const t = m.times;
-        this.lastGood = describe(cfg);
+        this.adopt(describe(cfg), m.model, m.health);
         this.failedMsg = '';
         this.trainMs = t.total_ms;
         const warn = Array.isArray(m.warnings) && m.warnings.length ? ` · note: ${m.warnings.join('; ')}` : '';
@@ -285,8 +291,62 @@ export class LabApp {
     this.scheduler.next();
   }
 
+  // A controller now runs: it becomes the last good one unless it holds few starts (a solved
+  // DARE says nothing about the true plant).
+  adopt(desc, model, health) {
+    this.running = desc;
+    if (health && healthLevel(health) !== 'few') {
+      this.lastGood = desc;
+      this.lastGoodModel = model;
+      this.lastGoodHealth = health;
+    }
+    this.showHealth(health);
+  }
+
+  // What keeps running after a failed retrain: the last good controller (run again if a poor
+  // one replaced it), else the poor one, said as such, else nothing.
+  keepText() {
+    if (this.lastGood && this.running !== this.lastGood && this.lastGoodModel) {
+      try {
+        this.lab.set_model_json(this.lastGoodModel);
+        this.running = this.lastGood;
+        this.showHealth(this.lastGoodHealth);
+        this.modelChanged();
+        if (this.divergedShown) this.reset(); // the poor controller's lost run starts again
+      } catch (_) { /* the running controller stays */ }
+    }
+    if (this.lastGood && this.running === this.lastGood) return ` — still running the last good controller (${this.lastGood})`;
+    if (this.running && this.healthNow) return ` — still running ${this.running}, which ${healthText(this.healthNow).replace(/^holds/, 'holds only')}`;
+    return ' — no controller yet: the cart runs open loop';
+  }
+
+  // The running controller's health next to the DARE's verdict; `null` hides it.
+  showHealth(h) {
+    this.healthNow = h ?? null;
+    this.renderHealth();
+  }
+
+  renderHealth() {
+    const e = this.healthEl;
+    if (!e) return;
+    const h = this.healthNow;
+    e.hidden = !h;
+    if (!h) { e.textContent = ''; e.setAttribute('data-trials', '0'); e.setAttribute('data-held', '0'); e.removeAttribute('data-level'); return; }
+    const div = this.root.getAttribute('data-diverged');
+    const level = div !== null ? 'few' : healthLevel(h);
+    e.textContent = `${healthText(h)}${div !== null ? ` · this run diverged at t = ${div} s` : ''}`;
+    e.title = healthTitle(h);
+    e.setAttribute('data-trials', String(h.trials));
+    e.setAttribute('data-held', String(h.held));
+    e.setAttribute('data-level', level);
+    if (div !== null) e.setAttribute('data-live', 'diverged'); else e.removeAttribute('data-live');
+    e.className = `cck-health cck-health-${level}`;
+    // The theme's colours where style.css defines them, these otherwise.
+    e.style.color = `var(--cck-health-${level}, ${{ ok: '#2e9d4a', some: '#c98a00', few: '#d23c3c' }[level]})`;
+  }
+
   fail(cfg, stage, message) {
-    const keep = this.lastGood ? ` — still running the last good controller (${this.lastGood})` : ' — no controller yet: the cart runs open loop';
+    const keep = this.keepText();
     this.setStatus(`${describe(cfg)} · ${explain(stage, message)}${keep}`, true);
     this.settled();
     this.progress.textContent = '';

@@ -44,6 +44,8 @@ export function buildLab(app) {
 
   app.status = el('div', { class: 'cck-status', 'data-testid': 'model-status', 'data-model-version': '0', role: 'status', text: 'starting…' });
   app.progress = el('div', { class: 'cck-progress' });
+  // The running controller on the true plant (app.renderHealth), next to the DARE's verdict.
+  app.healthEl = el('div', { class: 'cck-health', 'data-testid': 'closed-loop-health', 'data-trials': '0', 'data-held': '0', hidden: true });
 
   const sliders = el('div', { class: 'cck-sliders' });
   app.inputs = {};
@@ -125,9 +127,9 @@ export function buildLab(app) {
         btn('import model…', 'load a model file (this project\'s or the authors\' JSON); you can also drop it on the page', () => app.fileIn.click()),
         btn('copy link', 'copy a link to this configuration', () => app.copyLink()),
         app.fileIn),
-      app.status, app.progress);
+      app.status, app.healthEl, app.progress);
   } else {
-    controls.append(sliders, transport, app.status, app.progress);
+    controls.append(sliders, transport, app.status, app.healthEl, app.progress);
   }
 
   const plots = el('div', { class: 'cck-plots' });

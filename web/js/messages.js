@@ -18,3 +18,22 @@ export function explain(stage, message) {
   }[stage] ?? 'The retrain failed';
   return `${why}: ${message}`;
 }
+
+// The closed-loop health's level (docs/method.md §11: starts that end with MSE < 1): 'ok' when
+// it holds at least three starts in four, 'some' when more than one in four, 'few' below.
+export function healthLevel(h) {
+  if (!h || !(h.trials > 0)) return 'few';
+  if (4 * h.held >= 3 * h.trials) return 'ok';
+  if (4 * h.held > h.trials) return 'some';
+  return 'few';
+}
+
+// "holds 19 of 20 starts (MSE < 1)", with what a start is in its title.
+export function healthText(h) {
+  return `holds ${h.held} of ${h.trials} starts (MSE < 1)`;
+}
+
+export function healthTitle(h) {
+  return `the controller run on the true plant from ${h.trials} seeded starts of this scenario, ${fmt(h.seconds)} s each: ` +
+    `${h.held} end with a full-state MSE below 1 (docs/method.md §11), ${h.finite} stay finite; checked in ${Math.round(h.ms)} ms`;
+}

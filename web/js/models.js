@@ -44,7 +44,14 @@ export const modelMethods = {
     if (this.methodSel) this.methodSel.value = info.method;
     this.cfg.scale = !!info.scaled;
     if (this.scaleIn) this.scaleIn.checked = this.cfg.scale;
-    this.lastGood = describe(this.cfg);
+    // The stored K on the true plant, as the worker checks a retrained one.
+    let health = null;
+    const check = this.core.exports.closed_loop_health;
+    if (typeof check === 'function') {
+      const h = JSON.parse(check(text, this.cfg.scenario, () => performance.now()));
+      if (!h.error) health = h;
+    }
+    this.adopt(describe(this.cfg), text, health);
     this.setStatus(`${describe(this.cfg)} · loaded ${source} · LQR ok (stored K)`, false);
     this.settled();
     this.progress.textContent = '';

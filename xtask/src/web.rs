@@ -184,13 +184,13 @@ fn serve_web() -> Result<(String, PathBuf), String> {
 
 /// The end-to-end test: serves web/ on a free port and drives real headless Chromium with
 /// playwright-core, once with WebGPU and once with WebGL2; then the focused browser tests, once
-/// each (WebGPU): the page under stress and the search panel.
+/// each (WebGPU): the page under stress, the search panel and what the lab tells (truth.mjs).
 pub fn e2e(b: &Browser) -> Result<(), String> {
     let (url, artifacts) = serve_web()?;
     for backend in ["webgpu", "webgl2"] {
         node_script(b, "e2e.mjs", &url, &artifacts, backend)?;
     }
-    for script in ["reliability.mjs", "search.mjs"] {
+    for script in ["reliability.mjs", "search.mjs", "truth.mjs"] {
         node_script(b, script, &url, &artifacts, "webgpu")?;
     }
     Ok(())
