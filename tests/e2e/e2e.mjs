@@ -70,14 +70,14 @@ async function main() {
       await page.waitForFunction((src) => new RegExp(src).test(document.querySelector('[data-testid=model-status]').textContent), expect.source, { timeout: LONG });
       log(id, '→', await statusText(page));
     }
-    // The slider's extreme: T at the minimum cannot be trained; the page says why and keeps the last controller.
+    // The slider's extreme: T's minimum is above Δt = 0.01 s, a value the pipeline accepts.
     {
       const v0 = await version(page);
       await page.locator('[data-testid=slider-tau]').fill('0.01');
       await waitVersionAbove(page, v0, 'T minimum');
       const s = await statusText(page);
       log('T minimum →', s);
-      if (!/not allowed/.test(s) || !/last good controller/.test(s)) throw new Error(`T at the minimum: unexpected status ${s}`);
+      if (/not allowed/.test(s) || !/T=0\.05 s/.test(s)) throw new Error(`T at the minimum: unexpected status ${s}`);
     }
     // Drag the cart with the mouse: the cart follows the pointer.
     const box = await page.locator('[data-testid=sim-canvas]').boundingBox();
@@ -119,7 +119,8 @@ async function main() {
       const note = await p3.getAttribute('cck-lab', 'data-warnings');
       log('bad URL →', note);
       if (!/T=abc is not a number/.test(note) || !/scenario=moon is unknown/.test(note)) throw new Error(`bad URL: unexpected note ${note}`);
-      if (!/M=60\b/.test(await statusText(p3))) throw new Error(`bad URL: M not clamped: ${await statusText(p3)}`);
+      // Out of range falls back to the default (a clamp may land on a value that does not train).
+      if (!/M=9999 is outside 1…60; using the default 9/.test(note) || !/M=9\b/.test(await statusText(p3))) throw new Error(`bad URL: M did not fall back to the default: ${note} / ${await statusText(p3)}`);
       await p3.close();
     }
     // A model without a stabilizing LQR solution: the page says so and why.

@@ -532,7 +532,7 @@ async function main() {
         const t = setInterval(() => { const w = e.getAttribute('data-warnings'); if (w) { clearInterval(t); resolve(w); } }, 50);
       }));
       log('bad attributes →', warned);
-      check(/tau=abc is not a number; using 2/.test(warned) && /observables=0 is outside 1…60; using 1/.test(warned), `bad attributes: unexpected warnings ${warned}`);
+      check(/tau=abc is not a number; using the default 2/.test(warned) && /observables=0 is outside 1…60; using the default 9/.test(warned), `bad attributes: unexpected warnings ${warned}`);
       const q = await newPage();
       await q.goto(`${BASE}index.html?tau=abc&observables=0&N=2000`, { waitUntil: 'load' });
       await q.waitForFunction(() => document.querySelector('cck-lab')?.getAttribute('data-warnings'), null, { timeout: LONG });

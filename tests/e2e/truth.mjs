@@ -78,6 +78,28 @@ async function main() {
     const running = await page.evaluate(() => { const a = document.querySelector('cck-lab').app; return JSON.parse(a.lab.model_info()).epsilon; });
     check(running === 1.1, `the lab runs the last good controller again (ε = ${running})`);
 
+    // Bad URL values fall back to the defaults with a notice, and the page trains.
+    const p2 = await ctx.newPage();
+    p2.on('pageerror', (e) => errors.push(`pageerror: ${e.message}`));
+    await p2.goto(`${BASE}index.html?T=-5&M=abc&eps=0`, { waitUntil: 'load' });
+    await waitVersionAbove(p2, 0, 'first retrain from a bad URL');
+    const warned = await p2.getAttribute('cck-lab', 'data-warnings');
+    log('bad URL →', warned);
+    check(/T=-5 is outside 0\.05…10; using the default 2/.test(warned) && /M=abc is not a number; using the default 9/.test(warned) && /eps=0 is outside 0\.1…20; using the default 1\.1/.test(warned), 'bad URL values are named, with the defaults used');
+    s = await statusText(p2);
+    check(/^T=2 s · M=9 · ε=1\.1 .*LQR ok/.test(s), `a bad URL trains the defaults: ${s}`);
+    const tauMin = Number(await p2.getAttribute('[data-testid=slider-tau]', 'min'));
+    check(tauMin > 0.01, `T's slider starts above Δt (${tauMin} s)`);
+    // A value outside the range is refused at once; the other sliders keep training.
+    await p2.evaluate(() => document.querySelector('cck-lab').app.onSetting('tau', 0.01));
+    const kept = await p2.evaluate(() => ({ tau: document.querySelector('cck-lab').app.cfg.tau, slider: document.querySelector('[data-testid=slider-tau]').value }));
+    check(kept.tau === 2 && kept.slider === '2', `T = 0.01 is refused, T stays 2 (${JSON.stringify(kept)})`);
+    s = await setSlider(p2, 'slider-dilation', 1.5);
+    check(/^T=2 s · M=9 · ε=1\.5 .*LQR ok/.test(s), `ε trains after a refused T: ${s}`);
+    s = await setSlider(p2, 'slider-tau', 0.01);
+    check(/^T=0\.05 s .*LQR ok/.test(s), `T's slider at its minimum trains: ${s}`);
+    await p2.close();
+
     if (errors.length) throw new Error(`page errors:\n${errors.join('\n')}`);
     log('PASS');
   } finally {

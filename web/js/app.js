@@ -7,7 +7,7 @@
 //   plots.js     the plots' drawing             messages.js   the words for the user
 //   protocol.js  the worker messages            test-hooks.js hooks of the core's test build
 import { Lab, create_renderer } from '../pkg/cck_lab.js';
-import { parseConfig, trainConfig, fmt } from './config.js';
+import { parseConfig, trainConfig, fmt, LIMITS } from './config.js';
 import { el } from './dom.js';
 import { startWorker } from './wasm.js';
 import * as msg from './protocol.js';
@@ -131,6 +131,15 @@ export class LabApp {
 
   // ---------- settings and retraining ----------
   onSetting(key, value) {
+    // A value outside the trainable range is refused here, the control back on the running
+    // value: the other settings keep training (a rejected T must not fail every later retrain).
+    const lim = LIMITS[key];
+    if (lim && !(Number.isFinite(value) && value >= lim.min && value <= lim.max)) {
+      this.note(`${key === 'tau' ? 'T' : key} = ${value} cannot be trained: use ${lim.min}…${lim.max}; keeping ${fmt(this.cfg[key])}`);
+      const i = this.inputs?.[key];
+      if (i) { i.input.value = this.cfg[key]; if (i.out) i.out.textContent = fmt(this.cfg[key]); }
+      return;
+    }
     this.cfg[key] = value;
     if (this.cfg.preset) { this.cfg.preset = ''; if (this.presetSel) this.presetSel.value = ''; }
     this.syncUrl();

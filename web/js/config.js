@@ -16,8 +16,10 @@ export const DEFAULTS = Object.freeze({
   kmeans: 0,
 });
 
+// Only trainable values are offered: T must be larger than Δt = 0.01 s (docs/method.md §2: at
+// T ≤ Δt the discretised pre-filter is not a stable low-pass), so T's range starts at 0.05 s.
 export const LIMITS = Object.freeze({
-  tau: { min: 0.01, max: 10, step: 0.01 },
+  tau: { min: 0.05, max: 10, step: 0.01 },
   observables: { min: 1, max: 60, step: 1 },
   dilation: { min: 0.1, max: 20, step: 0.1 },
   samples: { min: 100, max: 500000, step: 100 },
@@ -52,10 +54,13 @@ const KEYS = {
   kmeans: ['kmeans', 'kmeans_sample'],
 };
 
-function num(name, key, raw, lim, integer, warnings) {
+// A numeric setting from its text, or undefined (the caller keeps the default, `fallback`) with
+// a warning. A value outside the limits falls back to the default rather than to the nearest
+// limit: a clamp can land on a value that does not train, or is far from what was meant.
+function num(key, raw, lim, integer, fallback, warnings) {
   const v = Number(raw);
-  if (raw === '' || !Number.isFinite(v)) {
-    warnings.push(`${key}=${raw} is not a number; using ${DEFAULTS[name]}`);
+  if (raw.trim() === '' || !Number.isFinite(v)) {
+    warnings.push(`${key}=${raw} is not a number; using the default ${fallback}`);
     return undefined;
   }
   if (integer && !Number.isInteger(v)) {
@@ -63,9 +68,8 @@ function num(name, key, raw, lim, integer, warnings) {
   }
   const r = (integer ? Math.round(v) : v) + 0; // + 0 turns -0 into 0
   if (r < lim.min || r > lim.max) {
-    const c = Math.min(lim.max, Math.max(lim.min, r));
-    warnings.push(`${key}=${raw} is outside ${lim.min}…${lim.max}; using ${c}`);
-    return c;
+    warnings.push(`${key}=${raw} is outside ${lim.min}…${lim.max}; using the default ${fallback}`);
+    return undefined;
   }
   return r;
 }
@@ -111,7 +115,7 @@ export function parseConfig(get, { presets = [], base = DEFAULTS } = {}) {
                               ['samples', true], ['kmeans', true], ['seed', true], ['speed', false]]) {
     const r = raw(k);
     if (r === null) continue;
-    const v = num(k, usedKey, r, LIMITS[k], integer, warnings);
+    const v = num(usedKey, r, LIMITS[k], integer, config[k], warnings);
     if (v !== undefined) config[k] = v;
   }
   return { config, warnings };
