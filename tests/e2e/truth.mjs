@@ -78,6 +78,58 @@ async function main() {
     const running = await page.evaluate(() => { const a = document.querySelector('cck-lab').app; return JSON.parse(a.lab.model_info()).epsilon; });
     check(running === 1.1, `the lab runs the last good controller again (ε = ${running})`);
 
+    // Presets restart from the same seeded start, and say so; the URL holds T as shown.
+    await page.evaluate(() => document.querySelector('cck-lab').app.setPlaying(false));
+    const menuText = () => page.evaluate(() => { const s = document.querySelector('[data-testid=preset]'); return s.selectedOptions[0]?.textContent ?? ''; });
+    const loadPreset = async (id) => {
+      const v0 = await version(page);
+      await page.selectOption('[data-testid=preset]', id);
+      await waitVersionAbove(page, v0, `preset ${id}`);
+      const r = await page.evaluate(() => { const a = document.querySelector('cck-lab').app; return { t: a.lab.t(), z: Array.from(a.lab.state()).slice(0, 5), status: a.status.textContent }; });
+      log(`preset ${id} →`, r.status);
+      return r;
+    };
+    const c = await loadPreset('C');
+    await page.evaluate(() => document.querySelector('cck-lab').app.lab.advance(150));
+    const d = await loadPreset('D');
+    check(/restarted from the seeded start \(seed 1\)/.test(d.status), 'a preset says it restarted from the seeded start');
+    check(c.t === 0 && d.t === 0 && JSON.stringify(c.z) === JSON.stringify(d.z), `presets C and D start from the same state (${c.z} / ${d.z})`);
+    await page.waitForFunction(() => /preset=D/.test(location.search), null, { timeout: LONG });
+    const search = await page.evaluate(() => location.search);
+    check(!/\d\.\d{4,}/.test(search), `the URL's numbers are as the controls show them: ${search}`);
+    // An import: the controller menu names the file, not "trained here"; a slider then trains here.
+    const modelText = await page.evaluate(() => document.querySelector('cck-lab').app.lab.model_json());
+    {
+      const v0 = await version(page);
+      await page.locator('input[type=file]').setInputFiles({ name: 'mine.json', mimeType: 'application/json', buffer: Buffer.from(modelText) });
+      await waitVersionAbove(page, v0, 'import');
+      const menu = await menuText();
+      check(/^imported: mine\.json$/.test(menu), `after an import the controller menu names the file: "${menu}"`);
+      check(/restarted from the seeded start/.test(await statusText(page)), 'an import restarts from the seeded start');
+    }
+    await setSlider(page, 'slider-dilation', 1.2);
+    check(/^trained here/.test(await menuText()), `a slider after an import trains here: "${await menuText()}"`);
+    // A search cell: its controller restarts from the seeded start and the lab scrolls into view.
+    {
+      const v0 = await version(page);
+      const [before, inView] = await page.evaluate(async (model) => {
+        const a = document.querySelector('cck-lab').app;
+        const shown = () => { const r = a.root.querySelector('.cck-stage').getBoundingClientRect(); return r.bottom > 0 && r.top < innerHeight; };
+        a.search.root.open = true;
+        document.body.style.paddingBottom = '3000px'; // room to scroll the lab away at any layout
+        window.scrollTo(0, document.documentElement.scrollHeight);
+        await new Promise((r) => requestAnimationFrame(r));
+        const was = shown();
+        a.search.grid = { samples: 50000, seed: 1, ms: [9], eps: [1.1], trials: 20 };
+        a.search.choose({ state: 'done', m: 9, e: 1.1, i: 0, j: 0, model, row: { loss: 0.5, metrics: null }, ms: 1, worker: 0 });
+        await new Promise((r) => setTimeout(r, 1500)); // the smooth scroll
+        return [was, shown()];
+      }, modelText);
+      await waitVersionAbove(page, v0, 'search cell');
+      check(!before && inView, `choosing a search cell scrolls the lab into view (in view before: ${before}, after: ${inView})`);
+      check(/restarted from the seeded start/.test(await statusText(page)) && /^search cell: M=9, ε=1\.1$/.test(await menuText()), `a search cell restarts from the seeded start and names itself: ${await statusText(page)} / ${await menuText()}`);
+    }
+
     // Bad URL values fall back to the defaults with a notice, and the page trains.
     const p2 = await ctx.newPage();
     p2.on('pageerror', (e) => errors.push(`pageerror: ${e.message}`));

@@ -125,7 +125,7 @@ export class LabApp {
     window.addEventListener('pagehide', () => { if (this.urlTimer) this.writeUrl(); });
     this.lastFrame = performance.now();
     requestAnimationFrame((t) => this.frame(t));
-    if (this.cfg.preset) await this.onPreset(this.cfg.preset, true);
+    if (this.cfg.preset) await this.onPreset(this.cfg.preset);
     else this.scheduleRetrain(0);
   }
 
@@ -141,7 +141,10 @@ export class LabApp {
       return;
     }
     this.cfg[key] = value;
-    if (this.cfg.preset) { this.cfg.preset = ''; if (this.presetSel) this.presetSel.value = ''; }
+    // The sliders' controller from now on: the menu says "trained here" (after a preset, an
+    // import or a search cell alike).
+    this.cfg.preset = '';
+    if (this.presetSel) this.presetSel.value = '';
     this.syncUrl();
     this.scheduleRetrain();
   }

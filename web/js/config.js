@@ -126,8 +126,10 @@ export function toQuery(config) {
   const q = new URLSearchParams();
   const short = { scenario: 'scenario', tau: 'T', observables: 'M', dilation: 'eps', samples: 'N',
                   kmeans: 'kmeans', seed: 'seed', method: 'method', preset: 'preset', speed: 'speed' };
+  // Numbers as the controls show them (fmt): a preset's stored T = 1.9999999999999543 is T=2.
+  const shown = (k, v) => (typeof v === 'number' && !Number.isInteger(v) ? fmt(v) : String(v));
   for (const [k, key] of Object.entries(short)) {
-    if (config[k] !== DEFAULTS[k] && config[k] !== '' && config[k] !== undefined) q.set(key, String(config[k]));
+    if (config[k] !== DEFAULTS[k] && config[k] !== '' && config[k] !== undefined && shown(k, config[k]) !== shown(k, DEFAULTS[k])) q.set(key, shown(k, config[k]));
   }
   if (config.scale) q.set('scale', '1');
   return q.toString();

@@ -10,9 +10,11 @@ import { describe } from './messages.js';
 // Event by event, a 3 s drag would call history.replaceState 180 times, near Chromium's limit
 // of 200 in 10 s, and each call is work in the browser process beside the retrain.
 export const URL_SYNC_MS = 250;
+// The controller menu's value while a model that is not a preset runs (showLoaded).
+const LOADED = 'loaded-model';
 
 export const modelMethods = {
-  async onPreset(id, initial = false) {
+  async onPreset(id) {
     this.cfg.preset = id;
     this.syncUrl();
     if (!id) { this.scheduleRetrain(0); return; }
@@ -26,13 +28,15 @@ export const modelMethods = {
       if (this.scenarioSel) this.scenarioSel.value = p.scenario;
       this.lab.set_scenario(p.scenario);
       this.loadModelText(text, p.label);
-      if (initial) this.lab.reset(this.cfg.seed);
     } catch (e) {
       this.setStatus(`preset ${id}: ${e?.message ?? e}${this.lastGood ? ` — still running ${this.lastGood}` : ''}`, true);
     }
   },
 
-  loadModelText(text, source) {
+  // Loads a model file's text (a preset, an imported file, a search cell: `source` names it)
+  // and restarts the run from the seeded start, so that controllers are compared from the same
+  // initial state. `menu`: the controller menu's line for a model that is not a preset.
+  loadModelText(text, source, menu = '') {
     this.lab.set_model_json(text); // throws with a readable message
     const info = JSON.parse(this.lab.model_info());
     for (const [key, v] of [['tau', info.tau], ['observables', info.m], ['dilation', info.epsilon]]) {
@@ -52,7 +56,9 @@ export const modelMethods = {
       if (!h.error) health = h;
     }
     this.adopt(describe(this.cfg), text, health);
-    this.setStatus(`${describe(this.cfg)} · loaded ${source} · LQR ok (stored K)`, false);
+    this.showLoaded(menu);
+    this.reset();
+    this.setStatus(`${describe(this.cfg)} · loaded ${source} · LQR ok (stored K) · restarted from the seeded start (seed ${this.cfg.seed})`, false);
     this.settled();
     this.progress.textContent = '';
     this.modelChanged();
@@ -65,11 +71,26 @@ export const modelMethods = {
       this.cancelRetrains();
       this.cfg.preset = '';
       if (this.presetSel) this.presetSel.value = '';
-      this.loadModelText(text, `"${file.name}"`);
+      this.loadModelText(text, `"${file.name}"`, `imported: ${file.name}`);
       this.syncUrl();
     } catch (e) {
       this.setStatus(`import of "${file.name}" failed: ${e?.message ?? e}${this.lastGood ? ` — still running the last good controller (${this.lastGood})` : ''}`, true);
     }
+  },
+
+  // The controller menu for a loaded model that is not a preset (an import, a search cell): a
+  // line that names it, not "trained here"; '' shows the preset or the sliders' line.
+  showLoaded(menu) {
+    const sel = this.presetSel;
+    if (!sel) return;
+    if (!this.loadedOpt) {
+      this.loadedOpt = el('option', { value: LOADED, disabled: true, hidden: true });
+      sel.append(this.loadedOpt);
+    }
+    this.loadedOpt.textContent = menu;
+    this.loadedOpt.hidden = !menu;
+    if (menu) sel.value = LOADED;
+    else if (sel.value === LOADED) sel.value = this.cfg.preset ?? '';
   },
 
   exportModel() {

@@ -432,7 +432,10 @@ export class SearchPanel {
         app.cfg[k] = v;
         if (app.inputs?.[k]) app.inputs[k].input.value = v;
       }
-      app.loadModelText(c.model, `search cell (N=${g.samples}, seed ${g.seed}, loss ${fmt(c.row.loss, 4)})`);
+      app.loadModelText(c.model, `search cell (N=${g.samples}, seed ${g.seed}, loss ${fmt(c.row.loss, 4)})`, `search cell: M=${c.m}, ε=${fmt(c.e)}`);
+      // The lab, with the cell's controller restarted, in view (the search sits below it).
+      const still = globalThis.matchMedia?.('(prefers-reduced-motion: reduce)').matches;
+      app.root.querySelector('.cck-stage')?.scrollIntoView?.({ block: 'nearest', behavior: still ? 'auto' : 'smooth' });
       app.syncUrl?.();
       this.selected = c;
       this.detail.textContent = `running in the lab: ${this.describeCell(c).replace(' · click to run it', '')}`;

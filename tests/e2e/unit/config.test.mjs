@@ -48,3 +48,9 @@ test('the query string round-trips the settings', () => {
   assert.deepEqual(parse(toQuery(cfg)).config, cfg);
   assert.equal(toQuery(DEFAULTS), '');
 });
+
+test('numbers in the URL are rounded to what the controls show', () => {
+  assert.equal(toQuery({ ...DEFAULTS, tau: 1.9999999999999543, preset: 'D' }), 'preset=D');
+  assert.equal(toQuery({ ...DEFAULTS, tau: 0.30000000000000004, dilation: 6.000000000000001 }), 'T=0.3&eps=6');
+  assert.equal(toQuery({ ...DEFAULTS, dilation: 1.25, samples: 12345 }), 'eps=1.25&N=12345');
+});
