@@ -78,6 +78,39 @@ async function main() {
     const running = await page.evaluate(() => { const a = document.querySelector('cck-lab').app; return JSON.parse(a.lab.model_info()).epsilon; });
     check(running === 1.1, `the lab runs the last good controller again (ε = ${running})`);
 
+    // At ε = 20, the slider's end, the remedies do not say "a larger ε".
+    s = await setSlider(page, 'slider-dilation', 20);
+    check(/fewer observables/.test(s) && !/larger ε/.test(s), `no remedy points past ε's limit: ${s}`);
+
+    // A model file that is not JSON: plain words, with the remedy.
+    {
+      const v0 = await version(page);
+      await page.locator('input[type=file]').setInputFiles({ name: 'typo.json', mimeType: 'application/json', buffer: Buffer.from('{bad json') });
+      await waitVersionAbove(page, v0, 'import of a file that is not JSON');
+      s = await statusText(page);
+      log('not JSON →', s);
+      check(/this file is not a model: it is not valid JSON \(line 1, column 2\); load a model exported from this lab/.test(s) && !/expected ident/.test(s), 'a bad import says in plain words what is wrong');
+    }
+
+    // "link copied" is a success, styled as one.
+    await ctx.grantPermissions(['clipboard-read', 'clipboard-write'], { origin: new URL(BASE).origin });
+    await page.click('button:has-text("copy link")');
+    await page.waitForFunction(() => /link copied/.test(document.querySelector('.cck-banner:not([hidden])')?.textContent ?? ''), null, { timeout: LONG });
+    const kind = await page.evaluate(() => { const b = [...document.querySelectorAll('.cck-banner')].find((e) => /link copied/.test(e.textContent)); return [b.classList.contains('msg-ok'), b.getAttribute('data-kind')]; });
+    check(kind[0] && kind[1] === 'ok', `"link copied" has the success class msg-ok (${kind})`);
+
+    // A search whose cell diverges: the loss cap is explained where it shows.
+    await page.evaluate(() => { document.querySelector('[data-testid=search-panel]').open = true; });
+    await page.fill('[data-testid=search-m]', '9');
+    await page.fill('[data-testid=search-eps]', '0.1, 1.1');
+    await page.fill('[data-testid=search-n]', '50000');
+    await page.fill('[data-testid=search-trials]', '10');
+    await page.click('[data-testid=search-start]');
+    await page.waitForFunction(() => { const p = document.querySelector('[data-testid=search-panel]'); return p.getAttribute('data-state') !== 'running' && Number(p.getAttribute('data-cells-done')) === 2; }, null, { timeout: LONG, polling: 100 });
+    const cap = await page.evaluate(() => { const e = document.querySelector('[data-testid=search-loss-cap]'); return { hidden: e.hidden, text: e.textContent }; });
+    log('loss cap →', cap.text);
+    check(!cap.hidden && /^loss 5\d{4} is the cap: one of the cell's three loss trials diverged/.test(cap.text), 'the loss cap is explained beside the heatmap');
+
     // Presets restart from the same seeded start, and say so; the URL holds T as shown.
     await page.evaluate(() => document.querySelector('cck-lab').app.setPlaying(false));
     const menuText = () => page.evaluate(() => { const s = document.querySelector('[data-testid=preset]'); return s.selectedOptions[0]?.textContent ?? ''; });
@@ -112,7 +145,7 @@ async function main() {
     // A search cell: its controller restarts from the seeded start and the lab scrolls into view.
     {
       const v0 = await version(page);
-      const [before, inView] = await page.evaluate(async (model) => {
+      const [before, inView] = await page.evaluate(async () => {
         const a = document.querySelector('cck-lab').app;
         const shown = () => { const r = a.root.querySelector('.cck-stage').getBoundingClientRect(); return r.bottom > 0 && r.top < innerHeight; };
         a.search.root.open = true;
@@ -120,11 +153,10 @@ async function main() {
         window.scrollTo(0, document.documentElement.scrollHeight);
         await new Promise((r) => requestAnimationFrame(r));
         const was = shown();
-        a.search.grid = { samples: 50000, seed: 1, ms: [9], eps: [1.1], trials: 20 };
-        a.search.choose({ state: 'done', m: 9, e: 1.1, i: 0, j: 0, model, row: { loss: 0.5, metrics: null }, ms: 1, worker: 0 });
+        a.search.choose(a.search.cells.find((c) => c.e === 1.1));
         await new Promise((r) => setTimeout(r, 1500)); // the smooth scroll
         return [was, shown()];
-      }, modelText);
+      });
       await waitVersionAbove(page, v0, 'search cell');
       check(!before && inView, `choosing a search cell scrolls the lab into view (in view before: ${before}, after: ${inView})`);
       check(/restarted from the seeded start/.test(await statusText(page)) && /^search cell: M=9, ε=1\.1$/.test(await menuText()), `a search cell restarts from the seeded start and names itself: ${await statusText(page)} / ${await menuText()}`);

@@ -15,7 +15,7 @@ import { RetrainScheduler, MAX_WAIT_MS, WAIT_FOR_JOB_MS } from './scheduler.js';
 import { buildLab } from './controls.js';
 import { viewMethods, setText } from './view.js';
 import { modelMethods, URL_SYNC_MS } from './models.js';
-import { describe, explain, healthLevel, healthText, healthTitle } from './messages.js';
+import { describe, explain, fitRemedies, healthLevel, healthText, healthTitle } from './messages.js';
 import { installTestHooks } from './test-hooks.js';
 
 // The progress line tells of a wait (queued, the stage running) only once it has lasted this
@@ -287,7 +287,7 @@ export class LabApp {
         this.adopt(describe(cfg), m.model, m.health);
         this.failedMsg = '';
         this.trainMs = t.total_ms;
-        const warn = Array.isArray(m.warnings) && m.warnings.length ? ` · note: ${m.warnings.join('; ')}` : '';
+        const warn = Array.isArray(m.warnings) && m.warnings.length ? ` · note: ${m.warnings.map((w) => this.remedied(cfg, w)).join('; ')}` : '';
         this.setStatus(`${describe(cfg)} · trained in ${Math.round(t.total_ms)} ms · LQR ok${warn}`, false);
         this.status.setAttribute('data-warnings', String(m.warnings?.length ?? 0));
         const ms = (v, kept) => (kept ? 'kept' : `${Math.round(v)} ms`);
@@ -357,9 +357,21 @@ export class LabApp {
     e.style.color = `var(--cck-health-${level}, ${{ ok: '#2e9d4a', some: '#c98a00', few: '#d23c3c' }[level]})`;
   }
 
+  // Whether the search has scored larger ε at this setting's M (same scenario, T, method) and
+  // every one failed: then "a larger ε" is no remedy.
+  largerEpsFails(cfg) {
+    const g = this.search?.grid;
+    if (!g || g.scenario !== cfg.scenario || g.tau !== cfg.tau || g.method !== cfg.method) return false;
+    const larger = (this.search.cells ?? []).filter((c) => c.m === cfg.observables && c.e > cfg.dilation && c.state === 'done');
+    return larger.length > 0 && larger.every((c) => !c.row?.lqr_ok);
+  }
+
+  // The core's message with the remedies that fit this setting (messages.js fitRemedies).
+  remedied(cfg, text) { return fitRemedies(text, cfg, { largerEpsFails: this.largerEpsFails(cfg) }); }
+
   fail(cfg, stage, message) {
     const keep = this.keepText();
-    this.setStatus(`${describe(cfg)} · ${explain(stage, message)}${keep}`, true);
+    this.setStatus(`${describe(cfg)} · ${explain(stage, this.remedied(cfg, message))}${keep}`, true);
     this.settled();
     this.progress.textContent = '';
     this.modelChanged(false);
@@ -376,8 +388,12 @@ export class LabApp {
     this.staleBadge.textContent = stale ? `last good controller: ${this.lastGood}` : '';
   }
 
-  note(text) {
+  // A short notice on the stage; kind 'ok' (a success, "link copied") is styled as one (class
+  // msg-ok), anything else as a warning.
+  note(text, kind = '') {
     this.banner.textContent = text;
+    this.banner.classList.toggle('msg-ok', kind === 'ok');
+    this.banner.setAttribute('data-kind', kind === 'ok' ? 'ok' : 'warning');
     this.banner.hidden = false;
     clearTimeout(this.noteTimer);
     this.noteTimer = setTimeout(() => { this.banner.hidden = true; }, 6000);

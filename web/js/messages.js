@@ -1,9 +1,41 @@
 // The lab's words for the user: a setting in one line, and why a retrain failed. No DOM.
-import { fmt } from './config.js';
+import { fmt, LIMITS } from './config.js';
 
 export function describe(cfg) {
   const sub = cfg.kmeans > 0 && cfg.kmeans < cfg.samples ? ` · k-means on ${cfg.kmeans} of ${cfg.samples} samples` : '';
   return `T=${fmt(cfg.tau)} s · M=${cfg.observables} · ε=${fmt(cfg.dilation)}${cfg.scale ? ' · scaled states' : ''}${sub}`;
+}
+
+// The core's remedies ("try fewer observables, a larger ε or another seed") as they fit the
+// setting: no remedy that points past a limit (a larger ε at ε = 20, fewer observables at
+// M = 1, more samples at the page's largest N) or against what the search has shown
+// (`largerEpsFails`: every larger ε scored at this M failed). `cfg`: the lab's settings.
+export function fitRemedies(message, cfg, { largerEpsFails = false } = {}) {
+  if (!cfg) return message;
+  return message.replace(/(try|use) (fewer observables(?:, a larger ε)?(?:,? (?:or )?(?:a larger ε|another seed|more samples))*)$/, (_, verb, list) => {
+    const offered = [
+      ['fewer observables', cfg.observables > LIMITS.observables.min],
+      ['a larger ε', cfg.dilation < LIMITS.dilation.max && !largerEpsFails],
+      ['more samples', cfg.samples < LIMITS.samples.max],
+      ['another seed', true],
+    ].filter(([r, ok]) => ok && list.includes(r)).map(([r]) => r);
+    if (!offered.length) offered.push('another seed');
+    const words = offered.length > 1 ? `${offered.slice(0, -1).join(', ')} or ${offered[offered.length - 1]}` : offered[0];
+    return `${verb} ${words}`;
+  });
+}
+
+// A model file the core could not read, in plain words with the remedy (`message`: the core's,
+// e.g. "not valid JSON: expected ident at line 1 column 2").
+export function plainModelError(message) {
+  const remedy = 'load a model exported from this lab or written by `cck train --out`, or one of the authors\' model files';
+  const json = /^not valid JSON: (.*?)(?: at line (\d+) column (\d+))?$/.exec(message);
+  if (json) {
+    const at = json[2] ? ` (line ${json[2]}, column ${json[3]})` : '';
+    const why = /EOF while parsing/.test(json[1]) ? 'it is not valid JSON: it ends too early' : 'it is not valid JSON';
+    return `this file is not a model: ${why}${at}; ${remedy}`;
+  }
+  return `this file is not a model the lab can read: ${message}; ${remedy}`;
 }
 
 // Student-readable explanation of a failed retrain.

@@ -3,7 +3,7 @@
 // in the address bar and in a copied link. Methods of LabApp (app.js).
 import { toQuery, fmt } from './config.js';
 import { el } from './dom.js';
-import { describe } from './messages.js';
+import { describe, plainModelError } from './messages.js';
 
 // The settings reach the address bar this long after a change (a drag writes them a few times a
 // second; the last change's are always written, and a page left meanwhile writes them at once).
@@ -29,7 +29,7 @@ export const modelMethods = {
       this.lab.set_scenario(p.scenario);
       this.loadModelText(text, p.label);
     } catch (e) {
-      this.setStatus(`preset ${id}: ${e?.message ?? e}${this.lastGood ? ` — still running ${this.lastGood}` : ''}`, true);
+      this.setStatus(`preset ${id}: ${e?.message ?? e}${this.keepText()}`, true);
     }
   },
 
@@ -37,7 +37,11 @@ export const modelMethods = {
   // and restarts the run from the seeded start, so that controllers are compared from the same
   // initial state. `menu`: the controller menu's line for a model that is not a preset.
   loadModelText(text, source, menu = '') {
-    this.lab.set_model_json(text); // throws with a readable message
+    try {
+      this.lab.set_model_json(text);
+    } catch (e) {
+      throw new Error(plainModelError(e?.message ?? String(e)));
+    }
     const info = JSON.parse(this.lab.model_info());
     for (const [key, v] of [['tau', info.tau], ['observables', info.m], ['dilation', info.epsilon]]) {
       this.cfg[key] = v;
@@ -74,7 +78,7 @@ export const modelMethods = {
       this.loadModelText(text, `"${file.name}"`, `imported: ${file.name}`);
       this.syncUrl();
     } catch (e) {
-      this.setStatus(`import of "${file.name}" failed: ${e?.message ?? e}${this.lastGood ? ` — still running the last good controller (${this.lastGood})` : ''}`, true);
+      this.setStatus(`import of "${file.name}" failed: ${e?.message ?? e}${this.keepText()}`, true);
     }
   },
 
@@ -102,7 +106,7 @@ export const modelMethods = {
 
   copyLink() {
     const url = `${location.origin}${location.pathname}?${toQuery(this.cfg)}`;
-    navigator.clipboard?.writeText(url).then(() => this.note('link copied'), () => this.note(url));
+    navigator.clipboard?.writeText(url).then(() => this.note('link copied', 'ok'), () => this.note(`copy this link: ${url}`));
   },
 
   // The address bar follows the settings URL_SYNC_MS after a change, not event by event.

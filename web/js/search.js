@@ -83,6 +83,9 @@ function colour(t) {
 
 // The authors' loss of a failed candidate (search::FAILED_LOSS).
 const FAILED_LOSS = 1000;
+// A cell whose loss trials diverged: each mean |state| is FAILED_LOSS, so its loss is the cap,
+// FAILED_LOSS × ‖weights‖ (58 300 with walls, 53 900 canonical; src/search.rs loss_weights).
+const capped = (row) => Array.isArray(row?.mean_abs) && row.mean_abs.every((v) => v === FAILED_LOSS);
 const label = (list, id) => list.find(([k]) => k === id)?.[1] ?? id;
 const pct = (v) => (Number.isFinite(v) ? `${Math.round(100 * v)} %` : '—');
 
@@ -130,6 +133,8 @@ export class SearchPanel {
     this.statusEl = el('div', { class: 'cck-search-status', 'data-testid': 'search-status', role: 'status', text: 'idle' });
     this.canvasLoss = el('canvas', { class: 'cck-heatmap', 'data-testid': 'search-heatmap-loss', tabindex: '0', 'aria-label': 'heatmap of the loss over M and ε; click a cell to load its model' });
     this.canvasSuccess = el('canvas', { class: 'cck-heatmap', 'data-testid': 'search-heatmap-success', tabindex: '0', 'aria-label': 'heatmap of the success rate over M and ε; click a cell to load its model' });
+    // What the loss cap means, shown while a cell has it (draw).
+    this.capNote = el('div', { class: 'cck-search-cap', 'data-testid': 'search-loss-cap', hidden: true });
     this.detail = el('div', { class: 'cck-search-detail', 'data-testid': 'search-detail', text: 'Hover over a cell for its numbers; click it (or Enter) to run its controller in the lab.' });
 
     const form = el('div', { class: 'cck-search-form' },
@@ -144,7 +149,7 @@ export class SearchPanel {
       el('p', { class: 'cck-search-intro', text: `Every cell trains the whole pipeline at (M, ε) for the lab's current T, scenario and fit, then scores it as the command-line search (cck search) does: the authors' loss (three closed-loop trials, weighted mean |x|, |θ|, |ẋ|, |θ̇|; lower is better) and the success rate over the evaluation trials. The paper's protocol evaluates 1000 trials; the page defaults to ${SEARCH_DEFAULTS.trials} for speed (a rate is then good to about ±5 %). The cells run in ${poolSize()} Web Workers.` }),
       form,
       el('div', { class: 'cck-row' }, this.startBtn, this.stopBtn, this.forLine),
-      this.errors, this.statusEl, maps, this.detail);
+      this.errors, this.statusEl, maps, this.capNote, this.detail);
     this.summary = el('summary', { text: 'Search over (M, ε): heatmaps of the loss and the success rate' });
     this.root = el('details', { class: 'cck-search', 'data-testid': 'search-panel', 'data-state': 'idle', 'data-cells-done': '0', 'data-cells-total': '0', 'data-cells-failed': '0', 'data-workers': String(poolSize()), 'data-workers-used': '0' },
       this.summary, this.body);
@@ -387,7 +392,8 @@ export class SearchPanel {
     if (c.state === 'failed') return `${at}: failed — ${c.error}`;
     const r = c.row, mt = r.metrics;
     const rates = mt ? ` · MSE < 1 in ${pct(mt.frac_mse_below_1)}, settled in ${pct(mt.frac_settled)}, all three §IV.B thresholds in ${pct(mt.frac_all_three)} of ${mt.trials} trials` : '';
-    return `${at}: loss ${fmt(r.loss, 4)}${rates} · ${Math.round(c.ms)} ms in worker ${c.worker + 1} · click to run it`;
+    const cap = capped(r) ? ` (the loss cap: a loss trial diverged, so each mean |state| counts as ${FAILED_LOSS}, the authors' failure value)` : '';
+    return `${at}: loss ${fmt(r.loss, 4)}${cap}${rates} · ${Math.round(c.ms)} ms in worker ${c.worker + 1} · click to run it`;
   }
 
   bindCanvas(canvas) {
@@ -457,6 +463,10 @@ export class SearchPanel {
     let lo = Math.log10(Math.min(...losses)), hi = Math.log10(Math.max(...losses));
     if (!losses.length) { lo = 0; hi = 3; }
     if (hi - lo < 1e-6) { lo -= 0.5; hi += 0.5; }
+    const cap = done.find((c) => capped(c.row));
+    this.capNote.hidden = !cap;
+    this.capNote.textContent = cap ? `loss ${fmt(cap.row.loss, 3)} is the cap: one of the cell's three loss trials diverged, so each of its mean |x|, |θ|, |ẋ|, |θ̇| counts as ${FAILED_LOSS} (the authors' failure value) and the loss is ${FAILED_LOSS} × ‖weights‖; the success rate still counts the evaluation trials that hold.` : '';
+    this.canvasLoss.setAttribute('aria-description', this.capNote.textContent);
     const key = this.successSel.value;
     // Loss: lower is better, so the bright end of the map is the smallest loss.
     this.heatmap(this.canvasLoss, `the authors' loss (log scale; lower is better)${g ? '' : ' — start a search'}`,
