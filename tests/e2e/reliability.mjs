@@ -104,7 +104,7 @@ async function app(page, fn, arg) {
 
 // Until the page has no retrain running, waiting or pending.
 function idle(page) {
-  return page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.debounce && !a.afterJob; }, null, { timeout: LONG, polling: 100 });
+  return page.waitForFunction(() => { const a = document.querySelector('cck-lab').app; return !a.busy && !a.afterJob && !a.reliability().pending; }, null, { timeout: LONG, polling: 100 });
 }
 
 async function main() {
@@ -201,7 +201,8 @@ async function main() {
       const lost = seen.find((x) => /retrying once/.test(x.text));
       log('worker terminated →', lost?.text);
       log('retried →', s2);
-      check(lost && /stopped answering/.test(lost.text) && /still running the last good controller \(T=2 s · M=9/.test(lost.text), `worker terminated: the user was not told: ${JSON.stringify(seen)}`);
+      check(lost && /stopped answering/.test(lost.text) && /still running (the last good controller \()?T=2 s · M=9\b/.test(lost.text), `worker terminated: the user was not told: ${JSON.stringify(seen)}`);
+      // (At N = 2000 the controllers hold few starts: the status names the running one as such.)
       // Detected after about 4 s (the watchdog), while the old controller ran on.
       check(lost.m === 9 && lost.playing && lost.t > t1 + 2, `the last good controller did not keep running while the worker was dead: ${JSON.stringify(lost)} (t before ${t1})`);
       const r = await app(page, (a) => { delete a.onWorkerMessage; return a.reliability(); });
@@ -215,7 +216,7 @@ async function main() {
       const s = await waitStatus(page, v0, /M=6\b.*LQR ok/, 'retry after crash');
       const seen = await page.evaluate(() => window.__statusLog);
       log('worker crashed →', seen.map((x) => x.text));
-      check(seen.some((x) => /the retrain worker crashed/.test(x.text) && /retrying once/.test(x.text) && /last good controller \(T=2 s · M=7/.test(x.text) && x.m === 7), `worker crash: the user was not told: ${JSON.stringify(seen)}`);
+      check(seen.some((x) => /the retrain worker crashed/.test(x.text) && /retrying once/.test(x.text) && /still running (the last good controller \()?T=2 s · M=7\b/.test(x.text) && x.m === 7), `worker crash: the user was not told: ${JSON.stringify(seen)}`);
       // A later retrain on the restarted worker works as before.
       const v1 = await version(page);
       await page.locator('[data-testid=slider-observables]').fill('5');

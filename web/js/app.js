@@ -49,6 +49,7 @@ export class LabApp {
     this.lastGoodModel = null; // its model JSON and health, run again when a later one fails
     this.lastGoodHealth = null;
     this.running = null; // description of the running controller, good or not
+    this.runningGood = false; // whether it is the last good one
     this.healthNow = null; // the running controller's closed-loop health (src/web/protocol.rs Health)
     this.failedMsg = '';
     this.frameTimes = [];
@@ -307,7 +308,8 @@ export class LabApp {
   // DARE says nothing about the true plant).
   adopt(desc, model, health) {
     this.running = desc;
-    if (health && healthLevel(health) !== 'few') {
+    this.runningGood = !!health && healthLevel(health) !== 'few';
+    if (this.runningGood) {
       this.lastGood = desc;
       this.lastGoodModel = model;
       this.lastGoodHealth = health;
@@ -318,16 +320,17 @@ export class LabApp {
   // What keeps running after a failed retrain: the last good controller (run again if a poor
   // one replaced it), else the poor one, said as such, else nothing.
   keepText() {
-    if (this.lastGood && this.running !== this.lastGood && this.lastGoodModel) {
+    if (this.lastGood && !this.runningGood && this.lastGoodModel) {
       try {
         this.lab.set_model_json(this.lastGoodModel);
         this.running = this.lastGood;
+        this.runningGood = true;
         this.showHealth(this.lastGoodHealth);
         this.modelChanged();
         if (this.divergedShown) this.reset(); // the poor controller's lost run starts again
       } catch (_) { /* the running controller stays */ }
     }
-    if (this.lastGood && this.running === this.lastGood) return ` — still running the last good controller (${this.lastGood})`;
+    if (this.lastGood && this.runningGood) return ` — still running the last good controller (${this.lastGood})`;
     if (this.running && this.healthNow) return ` — still running ${this.running}, which ${healthText(this.healthNow).replace(/^holds/, 'holds only')}`;
     return ' — no controller yet: the cart runs open loop';
   }
