@@ -7,7 +7,7 @@
 //   plots.js     the plots' drawing             messages.js   the words for the user
 //   protocol.js  the worker messages            test-hooks.js hooks of the core's test build
 import { Lab, create_renderer } from '../pkg/cck_lab.js';
-import { parseConfig, trainConfig, fmt } from './config.js';
+import { parseConfig, trainConfig, fmt, LIMITS } from './config.js';
 import { el } from './dom.js';
 import { startWorker } from './wasm.js';
 import * as msg from './protocol.js';
@@ -15,7 +15,7 @@ import { RetrainScheduler, MAX_WAIT_MS, WAIT_FOR_JOB_MS } from './scheduler.js';
 import { buildLab } from './controls.js';
 import { viewMethods, setText } from './view.js';
 import { modelMethods, URL_SYNC_MS } from './models.js';
-import { describe, explain } from './messages.js';
+import { describe, explain, fitRemedies, healthLevel, healthText, healthTitle } from './messages.js';
 import { installTestHooks } from './test-hooks.js';
 
 // The progress line tells of a wait (queued, the stage running) only once it has lasted this
@@ -45,7 +45,12 @@ export class LabApp {
     this.version = 0;
     this.jobId = 0;
     this.worker = null;
-    this.lastGood = null; // description of the running controller
+    this.lastGood = null; // description of the last good controller (DARE solved, health not 'few')
+    this.lastGoodModel = null; // its model JSON and health, run again when a later one fails
+    this.lastGoodHealth = null;
+    this.running = null; // description of the running controller, good or not
+    this.runningGood = false; // whether it is the last good one
+    this.healthNow = null; // the running controller's closed-loop health (src/web/protocol.rs Health)
     this.failedMsg = '';
     this.frameTimes = [];
     this.workTimes = [];
@@ -114,20 +119,34 @@ export class LabApp {
       this.root.setAttribute('data-warnings', this.warnings.join('; '));
       this.note(this.warnings.join('; '));
     }
+    // A live divergence (view.js marks it on the root) turns the health red at once.
+    new MutationObserver(() => this.renderHealth()).observe(this.root, { attributes: true, attributeFilter: ['data-diverged'] });
     new ResizeObserver(() => { this.resizeCanvas(); this.drawnInfo = undefined; this.predT = -1; this.plotKey = undefined; }).observe(this.root);
     document.addEventListener('visibilitychange', () => this.onVisibility());
     // A change whose settings are still on their way to the address bar is written on leaving.
     window.addEventListener('pagehide', () => { if (this.urlTimer) this.writeUrl(); });
     this.lastFrame = performance.now();
     requestAnimationFrame((t) => this.frame(t));
-    if (this.cfg.preset) await this.onPreset(this.cfg.preset, true);
+    if (this.cfg.preset) await this.onPreset(this.cfg.preset);
     else this.scheduleRetrain(0);
   }
 
   // ---------- settings and retraining ----------
   onSetting(key, value) {
+    // A value outside the trainable range is refused here, the control back on the running
+    // value: the other settings keep training (a rejected T must not fail every later retrain).
+    const lim = LIMITS[key];
+    if (lim && !(Number.isFinite(value) && value >= lim.min && value <= lim.max)) {
+      this.note(`${key === 'tau' ? 'T' : key} = ${value} cannot be trained: use ${lim.min}…${lim.max}; keeping ${fmt(this.cfg[key])}`);
+      const i = this.inputs?.[key];
+      if (i) { i.input.value = this.cfg[key]; if (i.out) i.out.textContent = fmt(this.cfg[key]); }
+      return;
+    }
     this.cfg[key] = value;
-    if (this.cfg.preset) { this.cfg.preset = ''; if (this.presetSel) this.presetSel.value = ''; }
+    // The sliders' controller from now on: the menu says "trained here" (after a preset, an
+    // import or a search cell alike).
+    this.cfg.preset = '';
+    if (this.presetSel) this.presetSel.value = '';
     this.syncUrl();
     this.scheduleRetrain();
   }
@@ -231,7 +250,7 @@ export class LabApp {
     if (this.scheduler.next()) return; // a newer request was waiting for this job: it runs instead
     if (!job.retried) {
       this.jobs.retried++;
-      const keep = this.lastGood ? ` — still running the last good controller (${this.lastGood})` : ' — no controller yet: the cart runs open loop';
+      const keep = this.keepText();
       this.setStatus(`${describe(job.cfg)} · the retrain worker ${what}; restarted it and retrying once${keep}`, true);
       this.startJob(job.cfg, true);
     } else {
@@ -267,10 +286,10 @@ export class LabApp {
       try {
         this.lab.set_model_json(m.model);
         const t = m.times;
-        this.lastGood = describe(cfg);
+        this.adopt(describe(cfg), m.model, m.health);
         this.failedMsg = '';
         this.trainMs = t.total_ms;
-        const warn = Array.isArray(m.warnings) && m.warnings.length ? ` · note: ${m.warnings.join('; ')}` : '';
+        const warn = Array.isArray(m.warnings) && m.warnings.length ? ` · note: ${m.warnings.map((w) => this.remedied(cfg, w)).join('; ')}` : '';
         this.setStatus(`${describe(cfg)} · trained in ${Math.round(t.total_ms)} ms · LQR ok${warn}`, false);
         this.status.setAttribute('data-warnings', String(m.warnings?.length ?? 0));
         const ms = (v, kept) => (kept ? 'kept' : `${Math.round(v)} ms`);
@@ -286,9 +305,77 @@ export class LabApp {
     this.scheduler.next();
   }
 
+  // A controller now runs: it becomes the last good one unless it holds few starts (a solved
+  // DARE says nothing about the true plant).
+  adopt(desc, model, health) {
+    this.running = desc;
+    this.runningGood = !!health && healthLevel(health) !== 'few';
+    if (this.runningGood) {
+      this.lastGood = desc;
+      this.lastGoodModel = model;
+      this.lastGoodHealth = health;
+    }
+    this.showHealth(health);
+  }
+
+  // What keeps running after a failed retrain: the last good controller (run again if a poor
+  // one replaced it), else the poor one, said as such, else nothing.
+  keepText() {
+    if (this.lastGood && !this.runningGood && this.lastGoodModel) {
+      try {
+        this.lab.set_model_json(this.lastGoodModel);
+        this.running = this.lastGood;
+        this.runningGood = true;
+        this.showHealth(this.lastGoodHealth);
+        this.modelChanged();
+        if (this.divergedShown) this.reset(); // the poor controller's lost run starts again
+      } catch (_) { /* the running controller stays */ }
+    }
+    if (this.lastGood && this.runningGood) return ` — still running the last good controller (${this.lastGood})`;
+    if (this.running && this.healthNow) return ` — still running ${this.running}, which ${healthText(this.healthNow).replace(/^holds/, 'holds only')}`;
+    return ' — no controller yet: the cart runs open loop';
+  }
+
+  // The running controller's health next to the DARE's verdict; `null` hides it.
+  showHealth(h) {
+    this.healthNow = h ?? null;
+    this.renderHealth();
+  }
+
+  renderHealth() {
+    const e = this.healthEl;
+    if (!e) return;
+    const h = this.healthNow;
+    e.hidden = !h;
+    if (!h) { e.textContent = ''; e.setAttribute('data-trials', '0'); e.setAttribute('data-held', '0'); e.removeAttribute('data-level'); return; }
+    const div = this.root.getAttribute('data-diverged');
+    const level = div !== null ? 'few' : healthLevel(h);
+    e.textContent = `${healthText(h)}${div !== null ? ` · this run diverged at t = ${div} s` : ''}`;
+    e.title = healthTitle(h);
+    e.setAttribute('data-trials', String(h.trials));
+    e.setAttribute('data-held', String(h.held));
+    e.setAttribute('data-level', level);
+    if (div !== null) e.setAttribute('data-live', 'diverged'); else e.removeAttribute('data-live');
+    e.className = `cck-health cck-health-${level}`;
+    // The theme's colours where style.css defines them, these otherwise.
+    e.style.color = `var(--cck-health-${level}, ${{ ok: '#2e9d4a', some: '#c98a00', few: '#d23c3c' }[level]})`;
+  }
+
+  // Whether the search has scored larger ε at this setting's M (same scenario, T, method) and
+  // every one failed: then "a larger ε" is no remedy.
+  largerEpsFails(cfg) {
+    const g = this.search?.grid;
+    if (!g || g.scenario !== cfg.scenario || g.tau !== cfg.tau || g.method !== cfg.method) return false;
+    const larger = (this.search.cells ?? []).filter((c) => c.m === cfg.observables && c.e > cfg.dilation && c.state === 'done');
+    return larger.length > 0 && larger.every((c) => !c.row?.lqr_ok);
+  }
+
+  // The core's message with the remedies that fit this setting (messages.js fitRemedies).
+  remedied(cfg, text) { return fitRemedies(text, cfg, { largerEpsFails: this.largerEpsFails(cfg) }); }
+
   fail(cfg, stage, message) {
-    const keep = this.lastGood ? ` — still running the last good controller (${this.lastGood})` : ' — no controller yet: the cart runs open loop';
-    this.setStatus(`${describe(cfg)} · ${explain(stage, message)}${keep}`, true);
+    const keep = this.keepText();
+    this.setStatus(`${describe(cfg)} · ${explain(stage, this.remedied(cfg, message))}${keep}`, true);
     this.settled();
     this.progress.textContent = '';
     this.modelChanged(false);
@@ -305,8 +392,12 @@ export class LabApp {
     this.staleBadge.textContent = stale ? `last good controller: ${this.lastGood}` : '';
   }
 
-  note(text) {
+  // A short notice on the stage; kind 'ok' (a success, "link copied") is styled as one (class
+  // msg-ok), anything else as a warning.
+  note(text, kind = '') {
     this.banner.textContent = text;
+    this.banner.classList.toggle('msg-ok', kind === 'ok');
+    this.banner.setAttribute('data-kind', kind === 'ok' ? 'ok' : 'warning');
     this.banner.hidden = false;
     clearTimeout(this.noteTimer);
     this.noteTimer = setTimeout(() => { this.banner.hidden = true; }, 6000);

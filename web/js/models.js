@@ -3,16 +3,18 @@
 // in the address bar and in a copied link. Methods of LabApp (app.js).
 import { toQuery, fmt } from './config.js';
 import { el } from './dom.js';
-import { describe } from './messages.js';
+import { describe, plainModelError } from './messages.js';
 
 // The settings reach the address bar this long after a change (a drag writes them a few times a
 // second; the last change's are always written, and a page left meanwhile writes them at once).
 // Event by event, a 3 s drag would call history.replaceState 180 times, near Chromium's limit
 // of 200 in 10 s, and each call is work in the browser process beside the retrain.
 export const URL_SYNC_MS = 250;
+// The controller menu's value while a model that is not a preset runs (showLoaded).
+const LOADED = 'loaded-model';
 
 export const modelMethods = {
-  async onPreset(id, initial = false) {
+  async onPreset(id) {
     this.cfg.preset = id;
     this.syncUrl();
     if (!id) { this.scheduleRetrain(0); return; }
@@ -26,14 +28,20 @@ export const modelMethods = {
       if (this.scenarioSel) this.scenarioSel.value = p.scenario;
       this.lab.set_scenario(p.scenario);
       this.loadModelText(text, p.label);
-      if (initial) this.lab.reset(this.cfg.seed);
     } catch (e) {
-      this.setStatus(`preset ${id}: ${e?.message ?? e}${this.lastGood ? ` — still running ${this.lastGood}` : ''}`, true);
+      this.setStatus(`preset ${id}: ${e?.message ?? e}${this.keepText()}`, true);
     }
   },
 
-  loadModelText(text, source) {
-    this.lab.set_model_json(text); // throws with a readable message
+  // Loads a model file's text (a preset, an imported file, a search cell: `source` names it)
+  // and restarts the run from the seeded start, so that controllers are compared from the same
+  // initial state. `menu`: the controller menu's line for a model that is not a preset.
+  loadModelText(text, source, menu = '') {
+    try {
+      this.lab.set_model_json(text);
+    } catch (e) {
+      throw new Error(plainModelError(e?.message ?? String(e)));
+    }
     const info = JSON.parse(this.lab.model_info());
     for (const [key, v] of [['tau', info.tau], ['observables', info.m], ['dilation', info.epsilon]]) {
       this.cfg[key] = v;
@@ -44,8 +52,17 @@ export const modelMethods = {
     if (this.methodSel) this.methodSel.value = info.method;
     this.cfg.scale = !!info.scaled;
     if (this.scaleIn) this.scaleIn.checked = this.cfg.scale;
-    this.lastGood = describe(this.cfg);
-    this.setStatus(`${describe(this.cfg)} · loaded ${source} · LQR ok (stored K)`, false);
+    // The stored K on the true plant, as the worker checks a retrained one.
+    let health = null;
+    const check = this.core.exports.closed_loop_health;
+    if (typeof check === 'function') {
+      const h = JSON.parse(check(text, this.cfg.scenario, () => performance.now()));
+      if (!h.error) health = h;
+    }
+    this.adopt(describe(this.cfg), text, health);
+    this.showLoaded(menu);
+    this.reset();
+    this.setStatus(`${describe(this.cfg)} · loaded ${source} · LQR ok (stored K) · restarted from the seeded start (seed ${this.cfg.seed})`, false);
     this.settled();
     this.progress.textContent = '';
     this.modelChanged();
@@ -58,11 +75,26 @@ export const modelMethods = {
       this.cancelRetrains();
       this.cfg.preset = '';
       if (this.presetSel) this.presetSel.value = '';
-      this.loadModelText(text, `"${file.name}"`);
+      this.loadModelText(text, `"${file.name}"`, `imported: ${file.name}`);
       this.syncUrl();
     } catch (e) {
-      this.setStatus(`import of "${file.name}" failed: ${e?.message ?? e}${this.lastGood ? ` — still running the last good controller (${this.lastGood})` : ''}`, true);
+      this.setStatus(`import of "${file.name}" failed: ${e?.message ?? e}${this.keepText()}`, true);
     }
+  },
+
+  // The controller menu for a loaded model that is not a preset (an import, a search cell): a
+  // line that names it, not "trained here"; '' shows the preset or the sliders' line.
+  showLoaded(menu) {
+    const sel = this.presetSel;
+    if (!sel) return;
+    if (!this.loadedOpt) {
+      this.loadedOpt = el('option', { value: LOADED, disabled: true, hidden: true });
+      sel.append(this.loadedOpt);
+    }
+    this.loadedOpt.textContent = menu;
+    this.loadedOpt.hidden = !menu;
+    if (menu) sel.value = LOADED;
+    else if (sel.value === LOADED) sel.value = this.cfg.preset ?? '';
   },
 
   exportModel() {
@@ -74,7 +106,7 @@ export const modelMethods = {
 
   copyLink() {
     const url = `${location.origin}${location.pathname}?${toQuery(this.cfg)}`;
-    navigator.clipboard?.writeText(url).then(() => this.note('link copied'), () => this.note(url));
+    navigator.clipboard?.writeText(url).then(() => this.note('link copied', 'ok'), () => this.note(`copy this link: ${url}`));
   },
 
   // The address bar follows the settings URL_SYNC_MS after a change, not event by event.
