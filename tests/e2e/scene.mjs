@@ -132,9 +132,11 @@ async function main() {
       const a = document.querySelector('cck-lab').app; a.setPlaying(true);
       await new Promise((r) => setTimeout(r, 1000)); a.setPlaying(false); return a.lab.state()[7];
     });
+    // A retrain that takes over the running (paused) simulation, as a slider does: a preset
+    // or an import restarts the run instead, which clears the history.
     const v0 = await version(page);
-    await page.locator('[data-testid=preset]').selectOption('C');
-    await waitVersionAbove(page, v0, 'preset C');
+    await page.evaluate(() => { const i = document.querySelector('cck-lab').app.inputs.dilation.input; i.value = '1.3'; i.dispatchEvent(new Event('input', { bubbles: true })); });
+    await waitVersionAbove(page, v0, 'ε = 1.3');
     const after = await page.evaluate(() => { const a = document.querySelector('cck-lab').app; return { j: a.lab.state()[7], t: a.lab.state()[0], changes: a.lab.controller_changes() }; });
     log(`J before ${j0}, after the new controller ${after.j}; changes at ${after.changes}`);
     check(j0 > 0 && after.j === 0, `J did not restart: ${j0} → ${after.j}`);

@@ -82,7 +82,9 @@ async function main() {
     log('lab:', await statusText(page));
     const workers = Number(await panelAttr(page, 'data-workers'));
     log(`pool: ${workers} workers (navigator.hardwareConcurrency = ${await page.evaluate(() => navigator.hardwareConcurrency)})`);
-    if (!(workers >= 2)) throw new Error(`the pool has ${workers} workers; at least 2 expected`);
+    const cores = await page.evaluate(() => navigator.hardwareConcurrency);
+    const want = Math.max(1, Math.min(cores - 1, 4));
+    if (workers !== want) throw new Error(`the pool has ${workers} workers; ${want} expected (one core left for the page, at most 4)`);
     await page.click('[data-testid=search-panel] > summary');
 
     // Input checks: what is wrong and what is allowed; start is disabled until it is fixed.
@@ -97,9 +99,9 @@ async function main() {
     // The grid: M ∈ {3, 5} × ε ∈ {1.1, 2} at N = 2000, 10 trials a cell.
     await setGrid(page, { m: '3, 5', eps: '1.1 2', n: 2000, trials: 10, seed: 1 });
     if (!(await page.isHidden('[data-testid=search-errors]'))) throw new Error(`errors still shown: ${await page.textContent('[data-testid=search-errors]')}`);
-    const r = await runGrid(page);
+    const r = await runGrid(page, { workers: 2 });
     log(`grid: ${r.cells} cells in ${r.secs.toFixed(1)} s (${r.rate.toFixed(2)} cells/s, ${r.workersUsed} workers used) — ${r.status}`);
-    if (r.workersUsed < 2) throw new Error(`only ${r.workersUsed} worker returned results`);
+    if (r.workersUsed < 2) throw new Error(`only ${r.workersUsed} worker of the pool of 2 returned results`);
     const failed = Number(await panelAttr(page, 'data-cells-failed'));
     if (failed !== 0) throw new Error(`${failed} cells failed: ${r.status}`);
     const rows = await page.evaluate(() => document.querySelector('cck-lab').app.search.cells.map((c) => ({ m: c.m, e: c.e, loss: c.row.loss, mse1: c.row.metrics.frac_mse_below_1, trials: c.row.metrics.trials })));
@@ -144,6 +146,18 @@ async function main() {
       log('failed cell →', title, 'pixel', px);
       if (failedN !== 1 || !/failed/.test(title) || !/cannot reach/.test(title)) throw new Error(`the failed cell: ${failedN} failed, title "${title}"`);
       if (!(px[0] > px[1] + 15 && px[0] > px[2] + 10)) throw new Error(`the failed cell is not drawn as failed: pixel ${px}`);
+    }
+
+    // The lab's frames while a search runs with the default pool (docs/performance.md): logged,
+    // not asserted (no timing assertions in tests).
+    {
+      await page.evaluate(() => { const a = document.querySelector('cck-lab').app; a.setPlaying(true); a.frameTimes.length = 0; a.workTimes.length = 0; });
+      await setGrid(page, { m: '3, 5, 7', eps: '1.1 2', n: 20000, trials: 50, seed: 1 });
+      // SEARCH_FRAME_WORKERS=2 runs it on two workers instead, for the comparison.
+      const fr = await runGrid(page, { workers: Number(process.env.SEARCH_FRAME_WORKERS) || undefined });
+      const st = await page.evaluate(() => document.querySelector('cck-lab').app.stats());
+      log(`frames during a search on ${fr.workersUsed} worker(s) (${fr.cells} cells in ${fr.secs.toFixed(1)} s): interval median ${st.median.toFixed(1)} ms, p95 ${st.p95.toFixed(1)} ms; the page's own work p95 ${st.workP95.toFixed(1)} ms`);
+      await setGrid(page, { m: '3, 5', eps: '1.1 2', n: 2000, trials: 10, seed: 1 });
     }
 
     if (process.env.SEARCH_BENCH) {

@@ -36,10 +36,11 @@ const SUCCESS = [
 ];
 const defaultSuccess = (scenario) => (scenario === 'walls' ? 'frac_mse_below_1' : 'frac_settled');
 
-// Workers in the pool: one core left for the page, at most 4, at least 2.
+// Workers in the pool: one core left for the page (its frames and its retrain worker), at
+// most 4: on two cores one worker, so the lab keeps its frame rate while a search runs.
 function poolSize(cores = globalThis.navigator?.hardwareConcurrency) {
   const c = Number.isFinite(cores) && cores > 0 ? cores : 2;
-  return Math.max(2, Math.min(c - 1, 4));
+  return Math.max(1, Math.min(c - 1, 4));
 }
 
 // A list of numbers ("3, 5 7;9"): { values } sorted and without repeats, or { error } in words.
