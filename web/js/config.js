@@ -66,7 +66,9 @@ function num(key, raw, lim, integer, fallback, warnings) {
   if (integer && !Number.isInteger(v)) {
     warnings.push(`${key}=${raw} must be a whole number; using ${Math.round(v)}`);
   }
-  const r = (integer ? Math.round(v) : v) + 0; // + 0 turns -0 into 0
+  // A fraction to the digits its control shows (fmt), as the address bar writes it: the value
+  // shown is the value trained, and a link read back gives the same settings.
+  const r = (integer ? Math.round(v) : Number(fmt(v))) + 0; // + 0 turns -0 into 0
   if (r < lim.min || r > lim.max) {
     warnings.push(`${key}=${raw} is outside ${lim.min}…${lim.max}; using the default ${fallback}`);
     return undefined;
