@@ -14,7 +14,7 @@
 //! `cargo xtask book` builds the book alone into dist/book/; `cargo xtask test-dist` builds
 //! dist/ and runs tests/e2e/dist.mjs against it, served by python3's http.server.
 
-use crate::setup::{apt_install, cargo_install, version_of};
+use crate::setup::{apt_install, cargo_install_with, version_of};
 use crate::exec::{root, run};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -55,7 +55,9 @@ fn dist_dir() -> PathBuf {
 fn mdbook() -> Result<(), String> {
     // `mdbook --version` prints "mdbook v0.5.4".
     let ok = version_of("mdbook").is_some_and(|v| v.trim().trim_start_matches("mdbook").trim().trim_start_matches('v') == MDBOOK);
-    cargo_install("mdbook", MDBOOK, ok)
+    // The book builder alone (no live-reload server, no file watcher), unoptimised: it builds
+    // in half a minute instead of several, and a book of ten pages still builds in a second.
+    cargo_install_with("mdbook", MDBOOK, ok, &["--no-default-features", "--features", "search", "--debug"])
 }
 
 /// brotli and gzip on the command line (Debian's `brotli` and `gzip` packages when missing).

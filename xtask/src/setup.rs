@@ -49,11 +49,18 @@ pub fn apt_install(what: &str, packages: &[&str], otherwise: &str) -> Result<(),
 
 /// `cargo install NAME --version VERSION` unless `check` already holds.
 pub fn cargo_install(name: &str, version: &str, installed: bool) -> Result<(), String> {
+    cargo_install_with(name, version, installed, &[])
+}
+
+/// [`cargo_install`] with more `cargo install` arguments (features, profile).
+pub fn cargo_install_with(name: &str, version: &str, installed: bool, extra: &[&str]) -> Result<(), String> {
     if installed {
         return Ok(());
     }
-    announce(&format!("{name} {version}"), &format!("cargo install {name} --version {version}"));
-    run("cargo", &["install", name, "--version", version])
+    let mut args = vec!["install", name, "--version", version];
+    args.extend_from_slice(extra);
+    announce(&format!("{name} {version}"), &format!("cargo {}", args.join(" ")));
+    run("cargo", &args)
 }
 
 /// `rustup target add wasm32-unknown-unknown` unless it is installed.
