@@ -269,7 +269,7 @@ impl Pass<'_> {
         ch.pending.clear();
         // The batched search needs the coordinates in 5 lanes' arrays: only for d ≤ 5 (the RBF
         // inputs); other dimensions take the scalar search.
-        let batch = self.batch && d <= 5;
+        let batch = d <= 5;
         if self.full && batch {
             ch.pending.extend(0..len as u32);
             self.search_pending::<D>(base, ch);
@@ -344,7 +344,7 @@ pub(crate) fn check_scans(isa: Isa) -> Result<(), String> {
             }
         }
         let pairs = PairDrifts::new(&drift, drift_max);
-        let pass = Pass { data: &[], d: 4, centers: &[], drift: &drift, drift_max, pairs: pairs.as_deref(), full: false, rebuild: None, batch: true, isa, coarse: None };
+        let pass = Pass { data: &[], d: 4, centers: &[], drift: &drift, drift_max, pairs: pairs.as_deref(), full: false, rebuild: None, isa, coarse: None };
         let g = 2.0 * drift_max;
         let wake: Vec<f64> = (0..len)
             .map(|j| {
@@ -390,18 +390,18 @@ pub(crate) fn check_scans(isa: Isa) -> Result<(), String> {
 
 /// The exact search of build `isa` where two centres' squared distances differ by an ulp or
 /// two (equal once the packed search drops its index bits) and the later centre is the
-/// nearer: the naive rule's centre, and bounds that hold. Used natively and in wasm.
+/// nearer: the plain search's centre (`reference.rs`), and bounds that hold. Used natively and in wasm.
 #[cfg(test)]
 pub(crate) fn check_near_ties(isa: Isa) -> Result<(), String> {
     // 1.5² = 2.25 exactly; the next double above 1.5 squares to 2.25 plus an ulp or two.
     let above = f64::from_bits(1.5f64.to_bits() + 1);
     // Distances that overflow to inf beside a finite one (the nearest, centre 1), and every
-    // distance inf (the naive search keeps centre 0).
+    // distance inf (the plain search keeps centre 0).
     for (near, want) in [(1e200, 1u32), (-1e100, 0)] {
         let centers = [0.0, 0.0, 0.0, 0.0, near, 0.0, 0.0, 0.0, -1e200, 0.0, 0.0, 0.0];
         let data: Vec<f64> = (0..3).flat_map(|_| [1e200, 0.0, 0.0, 0.0]).collect();
         let drift = [0.0; 3];
-        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, pairs: None, full: true, rebuild: None, batch: true, isa, coarse: None };
+        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, pairs: None, full: true, rebuild: None, isa, coarse: None };
         let mut ch = Chunk::new(3, 3, 4);
         ch.pending.extend([0u32, 1, 2]);
         pass.search_pending::<4>(0, &mut ch);
@@ -419,7 +419,7 @@ pub(crate) fn check_near_ties(isa: Isa) -> Result<(), String> {
         let drift = [0.0; 3];
         let co = super::kernels::Coarse::new(&centers, 4).expect("in range");
         let coarse = with_coarse.then_some(&co);
-        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, pairs: None, full: true, rebuild: None, batch: true, isa, coarse };
+        let pass = Pass { data: &data, d: 4, centers: &centers, drift: &drift, drift_max: 0.0, pairs: None, full: true, rebuild: None, isa, coarse };
         let mut ch = Chunk::new(3, 3, 4);
         ch.pending.extend([0u32, 1, 2]);
         pass.search_pending::<4>(0, &mut ch);
@@ -437,7 +437,7 @@ pub(crate) fn check_near_ties(isa: Isa) -> Result<(), String> {
 
 
 /// The coarse search of build `isa` (portable, AVX2 or simd128) against the exact one, point by
-/// point: the naive rule's nearest centre (ties included), bounds that hold on the f64
+/// point: the plain search's nearest centre (ties included), bounds that hold on the f64
 /// distances, and few points left to the exact search where the f32 values can tell. Data at
 /// several scales and offsets, duplicate centres, points on and next to bisectors.
 #[cfg(test)]
@@ -465,7 +465,7 @@ pub(crate) fn check_coarse(isa: Isa) -> Result<(), String> {
             return Err("the data are in range".into());
         }
         let co = super::kernels::Coarse::new(&centers, d).ok_or("the centres are in range")?;
-        let pass = Pass { data: &data, d, centers: &centers, drift: &drift, drift_max: 0.0, pairs: None, full: true, rebuild: None, batch: true, isa, coarse: Some(&co) };
+        let pass = Pass { data: &data, d, centers: &centers, drift: &drift, drift_max: 0.0, pairs: None, full: true, rebuild: None, isa, coarse: Some(&co) };
         let mut ch = Chunk::new(n, k, d);
         ch.pending.extend(0..n as u32);
         let before = coarse::DOUBTS.with(|c| c.get());

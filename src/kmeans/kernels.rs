@@ -218,13 +218,10 @@ pub(super) struct Pass<'a> {
     pub(super) drift_max: f64,
     /// The drift sums by centre pair (k ≤ 16), for the wasm scans.
     pub(super) pairs: Option<&'a PairDrifts>,
-    /// Every point gets the exact search (first pass, after a re-seed, naive assignment).
+    /// Every point gets the exact search (the first pass, and the pass after a re-seed).
     pub(super) full: bool,
     /// Some(h): rebuild the candidate lists with the points whose `wake` is at most h.
     pub(super) rebuild: Option<f64>,
-    /// Exact searches `LANES` points at a time (the bounds path); the naive path keeps the
-    /// scalar search, so the equivalence tests compare the two.
-    pub(super) batch: bool,
     /// Which build of the pass runs (see [`Isa`]).
     pub(super) isa: Isa,
     /// The centres in f32 for the coarse search (wasm simd128 and AVX2, d = 4, 5).
@@ -235,7 +232,7 @@ pub(super) struct Pass<'a> {
 pub(super) const WAKE_SLACK: f64 = 1e-9;
 
 /// Relative and absolute slack so that rounding in the bounds never skips a point whose
-/// nearest centre is in doubt; such points get the exact search of the naive path.
+/// nearest centre is in doubt; such points get the exact search (`reference.rs` says what it finds).
 pub(super) const SLACK: f64 = 1e-9;
 pub(super) const SLACK_ABS: f64 = 1e-12;
 

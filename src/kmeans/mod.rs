@@ -202,7 +202,7 @@ fn lloyd<const D: usize>(data: &[f64], d: usize, cfg: &KMeansConfig, rng: &mut M
         // the equivalence tests run natively).
         let pairs = if matches!(isa, Isa::Simd128 | Isa::Avx2 | Isa::Portable) && !full { PairDrifts::new(&clock.drift, clock.drift_max) } else { None };
         let co = if coarse_search { kernels::Coarse::new(&centers, d) } else { None };
-        let pass = Pass { data, d, centers: &centers, drift: &clock.drift, drift_max: clock.drift_max, pairs: pairs.as_deref(), full, rebuild, batch: true, isa, coarse: co.as_ref() };
+        let pass = Pass { data, d, centers: &centers, drift: &clock.drift, drift_max: clock.drift_max, pairs: pairs.as_deref(), full, rebuild, isa, coarse: co.as_ref() };
         // A light pass (few candidates left) runs on this thread: waking the pool costs more
         // than the pass. The chunks and their merge are the same either way.
         let mine = &mut chunks[own.clone()];

@@ -62,16 +62,15 @@ pub fn short_num(v: f64) -> String {
 /// message names the need, the budget and the largest N (or M) that fits.
 pub fn check_memory(cfg: &TrainConfig) -> Result<(), String> {
     use crate::memory::{grouped, largest_fitting};
-    let retrain = memory_need;
     let threads = crate::par::threads();
     let budget = crate::memory::budget();
-    let need = retrain(cfg, threads);
+    let need = memory_need(cfg, threads);
     if need.bytes <= budget.bytes {
         return Ok(());
     }
     let what = format!("N = {} samples with M = {}", grouped(cfg.samples as u64), cfg.observables);
-    let fewer_n = largest_fitting(&budget, cfg.observables + 5, cfg.samples, |n| retrain(&TrainConfig { samples: n, ..cfg.clone() }, threads).bytes);
-    let fewer_m = largest_fitting(&budget, 1, cfg.observables, |m| retrain(&TrainConfig { observables: m, ..cfg.clone() }, threads).bytes);
+    let fewer_n = largest_fitting(&budget, cfg.observables + 5, cfg.samples, |n| memory_need(&TrainConfig { samples: n, ..cfg.clone() }, threads).bytes);
+    let fewer_m = largest_fitting(&budget, 1, cfg.observables, |m| memory_need(&TrainConfig { observables: m, ..cfg.clone() }, threads).bytes);
     // Name the knob that helps: N where the samples dominate, M where the lifted dimension does.
     let by_n = fewer_n.filter(|&n| n * 2 >= cfg.samples / 1000 || fewer_m.is_none());
     let remedies = [

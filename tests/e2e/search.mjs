@@ -148,18 +148,6 @@ async function main() {
       if (!(px[0] > px[1] + 15 && px[0] > px[2] + 10)) throw new Error(`the failed cell is not drawn as failed: pixel ${px}`);
     }
 
-    // The lab's frames while a search runs with the default pool (docs/performance.md): logged,
-    // not asserted (no timing assertions in tests).
-    {
-      await page.evaluate(() => { const a = document.querySelector('cck-lab').app; a.setPlaying(true); a.frameTimes.length = 0; a.workTimes.length = 0; });
-      await setGrid(page, { m: '3, 5, 7', eps: '1.1 2', n: 20000, trials: 50, seed: 1 });
-      // SEARCH_FRAME_WORKERS=2 runs it on two workers instead, for the comparison.
-      const fr = await runGrid(page, { workers: Number(process.env.SEARCH_FRAME_WORKERS) || undefined });
-      const st = await page.evaluate(() => document.querySelector('cck-lab').app.stats());
-      log(`frames during a search on ${fr.workersUsed} worker(s) (${fr.cells} cells in ${fr.secs.toFixed(1)} s): interval median ${st.median.toFixed(1)} ms, p95 ${st.p95.toFixed(1)} ms; the page's own work p95 ${st.workP95.toFixed(1)} ms`);
-      await setGrid(page, { m: '3, 5', eps: '1.1 2', n: 2000, trials: 10, seed: 1 });
-    }
-
     if (process.env.SEARCH_BENCH) {
       await page.evaluate(() => document.querySelector('cck-lab').app.setPlaying(false));
       await setGrid(page, { m: '5, 9, 16', eps: '1.1, 2', n: 50000, trials: 200 });

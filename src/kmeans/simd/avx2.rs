@@ -65,7 +65,7 @@ pub(in crate::kmeans) unsafe fn nearest_three_avx2<const D: usize>(xs: &[[f64; L
 /// [`Pass::search_pending`] for 4- and 5-D points (the RBF inputs), AVX2. Each group's
 /// eight points are loaded as rows and transposed in registers (no trip through memory),
 /// the three nearest centres found with their indices packed into the distances' low bits
-/// (as in [`search_wasm`], whose comment says why the assignments stay the naive ones; the
+/// (as in [`search_wasm`], whose comment says why the assignments stay the plain search's; the
 /// compare-and-blend form of [`nearest_three_avx2`] for k > 256), and the new bounds
 /// ([`Pass::settle`]'s formulas) computed in vectors; only the stores into the chunk and
 /// the moves stay scalar. The AVX-512 build keeps the compare-and-blend search.

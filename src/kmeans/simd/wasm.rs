@@ -362,7 +362,7 @@ pub(in crate::kmeans) fn rebuild_wasm(pass: &Pass, ch: &mut Chunk, h: f64) -> Op
 /// distance by a few ulps, so the bounds come from the truncated values (the distances to
 /// b and the third from below, the nearest's from above), and a point whose two smallest
 /// truncated distances are equal gets the exact search: the nearest centre, hence every
-/// assignment and move, is the naive search's (`check_near_ties` puts two centres an ulp
+/// assignment and move, is the plain search's (`check_near_ties` puts two centres an ulp
 /// apart, the later one nearer; the k-means tests cluster a lattice full of exact ties).
 /// The bounds are not bit for bit those of the other builds; they only decide which points
 /// are checked, never the result.
