@@ -192,6 +192,19 @@ async function main() {
         if (!links.some((l) => l.split('#')[0] === `${base}${p.path}`)) failures.push(`book/index.html does not link ${p.path}`);
       }
     }
+    // The labs follow the book's theme (cck-theme.js): navy (the default) is dark, light is light.
+    {
+      const page = await ctx.newPage();
+      await page.goto(`${base}${book[0].path}`, { waitUntil: 'load' });
+      const themes = async () => page.$$eval('cck-lab', (ls) => ls.map((l) => l.getAttribute('theme')));
+      const dark = await themes();
+      await page.evaluate(() => { const r = document.documentElement; r.classList.remove('navy'); r.classList.add('light'); });
+      await page.waitForFunction(() => [...document.querySelectorAll('cck-lab')].every((l) => l.getAttribute('theme') === 'light'), null, { timeout: 5000 }).catch(() => {});
+      const light = await themes();
+      await page.close();
+      log(`labs' themes: navy ${dark.join(',')}, light ${light.join(',')}`);
+      if (!(dark.length > 0 && dark.every((t) => t === 'dark') && light.every((t) => t === 'light'))) failures.push(`the labs do not follow the book's theme (navy: ${dark}, light: ${light})`);
+    }
     for (const p of list) {
       try {
         await checkPage(ctx, base, p);
