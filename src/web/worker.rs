@@ -361,9 +361,8 @@ impl Partner for JsPartner<'_> {
 
 /// Samples of a [`health`] trial: 6 s, the walls scenario's t_f (docs/method.md §10), for every
 /// scenario. The 12 s of the canonical and walls-spring batches would double the check's time
-/// (6.6 ms at 6 s, best of 5, at the paper's settings in headless Chromium on a shared 2-core
-/// Xeon); a loop that has not settled
-/// to MSE < 1 within 6 s is not one to call healthy.
+/// (docs/performance.md); a loop that has not settled to MSE < 1 within 6 s is not one to call
+/// healthy.
 pub const HEALTH_STEPS: usize = 600;
 
 /// The closed-loop health of `model` on the lab's plant for `scenario` ([`Health`]): the

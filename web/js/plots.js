@@ -49,6 +49,23 @@ function background(ctx, w, h) {
   ctx.strokeRect(0.5, 0.5, w - 1, h - 1);
 }
 
+// A panel's value axis: its frame, horizontal grid lines with tick labels at the left, and the
+// map from a value to its y (the panel spans y0…y1, its curves inner0…y1). `zeroLine` draws 0
+// a shade brighter. Returns that map.
+function valueAxis(ctx, { left, right, y0, y1, ph, inner0, lo, hi, zeroLine = false }) {
+  const Y = (v) => y1 - 2 - (y1 - 2 - inner0) * (v - lo) / (hi - lo);
+  ctx.strokeStyle = '#2a3446'; ctx.strokeRect(left + 0.5, y0 + 0.5, right - left, ph);
+  ctx.textAlign = 'right';
+  for (const v of niceTicks(lo, hi, Math.max(3, Math.floor((y1 - inner0) / 22)))) {
+    const y = Y(v);
+    if (y < inner0 - 2 || y > y1) continue;
+    ctx.strokeStyle = zeroLine && v === 0 ? '#34405a' : GRID;
+    ctx.beginPath(); ctx.moveTo(left, y); ctx.lineTo(right, y); ctx.stroke();
+    ctx.fillStyle = AXIS; ctx.fillText(fmtTick(v), left - 4, y + 4);
+  }
+  return Y;
+}
+
 // Says what a plot canvas shows, for screen readers and the tests: its aria-label and its
 // series with their units (data-series="x θ", data-units="m rad").
 function describe(canvas, label, series, axes = 'y t') {
@@ -101,16 +118,7 @@ export function drawPanels(canvas, hist, stride, panels, opts = {}) {
     [lo, hi] = niceRange(lo, hi);
     if (nonneg) lo = 0;
     const inner0 = y0 + 16; // room for the title
-    const Y = (v) => y1 - 2 - (y1 - 2 - inner0) * (v - lo) / (hi - lo);
-    ctx.strokeStyle = '#2a3446'; ctx.strokeRect(left + 0.5, y0 + 0.5, right - left, ph);
-    ctx.textAlign = 'right';
-    for (const v of niceTicks(lo, hi, Math.max(3, Math.floor((y1 - inner0) / 22)))) {
-      const y = Y(v);
-      if (y < inner0 - 2 || y > y1) continue;
-      ctx.strokeStyle = v === 0 ? '#34405a' : GRID;
-      ctx.beginPath(); ctx.moveTo(left, y); ctx.lineTo(right, y); ctx.stroke();
-      ctx.fillStyle = AXIS; ctx.fillText(fmtTick(v), left - 4, y + 4);
-    }
+    const Y = valueAxis(ctx, { left, right, y0, y1, ph, inner0, lo, hi, zeroLine: true });
     ctx.textAlign = 'left';
     ctx.fillStyle = p.color;
     ctx.fillText(p.unit ? `${p.title} (${p.unit})` : p.title, left + 6, y0 + 12);
@@ -242,15 +250,7 @@ export function drawPrediction(canvas, pred, steps, t0, dt) {
     }
     [lo, hi] = niceRange(lo, hi);
     const inner0 = y0 + 15;
-    const Y = (v) => y1 - 2 - (y1 - 2 - inner0) * (v - lo) / (hi - lo);
-    ctx.strokeStyle = '#2a3446'; ctx.strokeRect(left + 0.5, y0 + 0.5, right - left, ph);
-    ctx.textAlign = 'right';
-    for (const v of niceTicks(lo, hi, Math.max(3, Math.floor((y1 - inner0) / 22)))) {
-      const y = Y(v);
-      if (y < inner0 - 2 || y > y1) continue;
-      ctx.strokeStyle = GRID; ctx.beginPath(); ctx.moveTo(left, y); ctx.lineTo(right, y); ctx.stroke();
-      ctx.fillStyle = AXIS; ctx.fillText(fmtTick(v), left - 4, y + 4);
-    }
+    const Y = valueAxis(ctx, { left, right, y0, y1, ph, inner0, lo, hi });
     ctx.textAlign = 'left'; ctx.fillStyle = p.color;
     ctx.fillText(`${p.name} (${p.unit})`, left + 6, y0 + 12);
     ctx.save(); ctx.beginPath(); ctx.rect(left, inner0 - 2, right - left, y1 - inner0 + 2); ctx.clip();
