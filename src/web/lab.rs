@@ -8,6 +8,8 @@ use crate::model::Model;
 use crate::plant::{contact, step, tip_x, Integrator, Params, Scenario, State, DT};
 use crate::render::scene::{self, SceneState};
 use crate::rng::IcGenerator;
+use super::law::LiveLaw;
+pub use super::law::PLAN_STRIDE;
 use nalgebra::DMatrix;
 use serde_json::json;
 use std::collections::VecDeque;
@@ -47,6 +49,8 @@ pub struct Lab {
     seed: u32,
     /// Times (s) at which a new controller took over, within the history: the plots mark them.
     changes: VecDeque<f64>,
+    /// The control law: the LQR, clipped or not, or the constrained MPC (docs/method.md §16).
+    law: LiveLaw,
 }
 
 /// Bounds past which a run counts as diverged: far beyond anything the plant does physically
@@ -103,6 +107,7 @@ impl Lab {
             drag: None,
             seed: 0,
             changes: VecDeque::new(),
+            law: LiveLaw::new(),
         };
         lab.reset(0);
         Ok(lab)
@@ -119,6 +124,7 @@ impl Lab {
         self.history.clear();
         self.trail.clear();
         self.changes.clear();
+        self.law.restart();
         self.record();
     }
 
@@ -146,20 +152,28 @@ impl Lab {
         self.psi = vec![0.0; model.lifted_dim()];
         self.a = Some(model.a_matrix());
         self.ctrl = Some(ctrl);
+        self.law.rebuild(Some(&model));
         self.model = Some(model);
-        // The running cost J is the new controller's own (its Q and R): it starts again at 0.
+        self.controller_changed();
+        Ok(())
+    }
+
+    /// A new controller (model or law) takes over now: the plots mark it, and the running cost
+    /// J, the new controller's own, starts again at 0.
+    fn controller_changed(&mut self) {
         self.cost = 0.0;
         let t = self.t();
         let t0 = self.history.front().map_or(t, |h| h[0]);
         while self.changes.front().is_some_and(|&c| c < t0) {
             self.changes.pop_front();
         }
-        self.changes.push_back(t);
+        if self.changes.back() != Some(&t) {
+            self.changes.push_back(t);
+        }
         // A sample at the change with J = 0, so that J restarts there in the plots and state().
         if !self.history.is_empty() {
             self.record();
         }
-        Ok(())
     }
 
     pub fn has_model(&self) -> bool {
@@ -169,6 +183,34 @@ impl Lab {
     /// The current model as the project's JSON (empty string if none).
     pub fn model_json(&self) -> String {
         self.model.as_ref().map(|m| m.to_json()).unwrap_or_default()
+    }
+
+    /// Sets the control law (docs/method.md §16): `kind` "lqr" (clipped to ±u_max when u_max is
+    /// a number > 0) or "mpc" with `horizon` samples (0: the default, 30) and the bounds u_max
+    /// and F_max (Infinity, NaN or 0: no bound). Err names the setting that is not allowed; the
+    /// running law stays. A model whose MPC cannot be built keeps running the LQR (clipped to
+    /// u_max) and [`Lab::control_status`] says why.
+    pub fn set_control(&mut self, kind: &str, horizon: u32, u_max: f64, f_max: f64) -> Result<(), JsError> {
+        let law = LiveLaw::parse(kind, horizon, u_max, f_max).map_err(|e| JsError::new(&e))?;
+        if law != self.law.law() {
+            self.law.set(law, self.model.as_ref());
+            if self.model.is_some() {
+                self.controller_changed();
+            }
+        }
+        Ok(())
+    }
+
+    /// The control law and, for the MPC, its counts and step times since the last reset, as
+    /// JSON (see [`LiveLaw::status_json`]).
+    pub fn control_status(&self) -> String {
+        self.law.status_json()
+    }
+
+    /// The MPC's last plan with the model's prediction and the plant's run along it, flattened
+    /// with [`PLAN_STRIDE`] values a step (u, model x, θ, F, plant x, θ, F); empty without one.
+    pub fn plan(&self) -> Vec<f64> {
+        self.law.plan(&self.params)
     }
 
     /// T, M, ε, method, source and the eigenvalues of A (split as the paper's Fig. 7: pre-filter
@@ -221,7 +263,7 @@ impl Lab {
     fn step_once(&mut self) {
         let u = match &self.ctrl {
             Some(c) => {
-                let u = c.command(&self.z, &mut self.psi);
+                let u = self.law.command(c, &self.z, &mut self.psi);
                 let m = self.model.as_ref().unwrap();
                 let qcost: f64 = m
                     .q_diag

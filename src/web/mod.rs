@@ -3,21 +3,23 @@
 //! - [`protocol`]: the worker protocol, the one description of what the page and its workers
 //!   send each other;
 //! - [`worker`]: the worker's side of it ([`handle_request`]);
-//! - [`lab`]: the live simulation ([`Lab`]);
+//! - [`lab`]: the live simulation ([`Lab`]), under the control law of [`law`] (the LQR, clipped
+//!   or not, or the constrained MPC);
 //! - [`renderer`]: the canvas ([`Renderer`]);
 //! - here: the panic hook, and the constants the page reads from the core instead of copying
-//!   them ([`dt`], [`stride`], [`presets`]).
+//!   them ([`dt`], [`stride`], [`plan_stride`], [`health_trials`], [`presets`]).
 //!
 //! The feature `test-hooks` (the end-to-end tests' build, `cargo xtask e2e`) adds the exports
 //! the page's test hooks use (web/js/test-hooks.js): [`debug_panic`] and
 //! `Renderer::debug_destroy_device`. The page's own build has neither.
 
 pub mod lab;
+pub mod law;
 pub mod protocol;
 pub mod renderer;
 pub mod worker;
 
-pub use lab::{Lab, STRIDE};
+pub use lab::{Lab, PLAN_STRIDE, STRIDE};
 pub use protocol::{WebConfig, MAX_OBSERVABLES, MAX_SAMPLES, MAX_TRIALS};
 pub use renderer::{create_renderer, render_offscreen_for_test, Renderer};
 pub use worker::{give_fit_parts, handle_request, handle_request_split, handle_request_split_with, handle_request_with, runs_kmeans, set_cancel_check, take_fit_parts};
@@ -69,6 +71,18 @@ pub fn dt() -> f64 {
 #[wasm_bindgen]
 pub fn stride() -> usize {
     STRIDE
+}
+
+/// Starts of a closed-loop health check ([`protocol::HEALTH_TRIALS`]).
+#[wasm_bindgen]
+pub fn health_trials() -> usize {
+    protocol::HEALTH_TRIALS
+}
+
+/// Values per step of [`Lab::plan`] (u, the model's x, θ, F, the plant's x, θ, F).
+#[wasm_bindgen]
+pub fn plan_stride() -> usize {
+    PLAN_STRIDE
 }
 
 /// The paper's controllers ([`crate::presets::PRESETS`]) as `[{key, label, scenario, file}, …]`

@@ -35,6 +35,7 @@
 //! `split: true`, going on with the second half of the fit at once (`fit-parts`).
 
 use crate::fit::FitMethod;
+use crate::mpc::ControlLaw;
 use crate::pipeline::TrainConfig;
 use crate::plant::Scenario;
 use serde::{Deserialize, Serialize};
@@ -104,6 +105,31 @@ impl WebConfig {
     }
 }
 
+/// The control law the lab runs (docs/method.md §16), for the closed-loop health check:
+/// `controller` "lqr" (clipped to ±`u_max` when given) or "mpc" with `horizon` samples (absent:
+/// 30) and the bounds `u_max`, `f_max` (N; absent or null: no bound).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct WebControl {
+    pub controller: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon: Option<u32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub u_max: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub f_max: Option<f64>,
+}
+
+impl WebControl {
+    /// The law, or why these settings are not allowed (the message names the setting).
+    pub fn to_law(&self) -> Result<ControlLaw, String> {
+        let none = f64::INFINITY;
+        if self.u_max.is_some_and(|v| !(v.is_finite() && v > 0.0)) || self.f_max.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
+            return Err("a bound must be a finite number > 0 (N), or absent for none".into());
+        }
+        super::law::LiveLaw::parse(&self.controller, self.horizon.unwrap_or(0), self.u_max.unwrap_or(none), self.f_max.unwrap_or(none))
+    }
+}
+
 /// A request to a worker. `id` names the job; its replies carry it back.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(tag = "type", rename_all = "kebab-case")]
@@ -134,6 +160,24 @@ pub enum Request {
         /// throws instead of training), `"helper-lost"`, `"kmeans-helper-silent"`.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         debug: Option<String>,
+        /// The law the health check runs the new model under (absent: the LQR).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        control: Option<WebControl>,
+    },
+    /// The closed-loop health of `model` (model JSON) in `scenario` under `control`, over the
+    /// starts `first … first + trials − 1` (default 0 and [`HEALTH_TRIALS`]): the lab's check of
+    /// an MPC, a few starts a request so that it reports as it goes (an MPC's steps cost up to
+    /// milliseconds each: docs/performance.md). Answers [`Reply::Checked`] or [`Reply::Failed`]
+    /// (stage `config`).
+    Check {
+        id: u64,
+        model: String,
+        scenario: String,
+        control: WebControl,
+        #[serde(default)]
+        first: u32,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        trials: Option<usize>,
     },
     /// One search cell: `config` trained and scored as one `cck search` grid point over
     /// `trials` evaluation trials (1…[`MAX_TRIALS`], default 100). Answers [`Reply::Scored`].
@@ -189,7 +233,8 @@ impl Request {
             | Request::FitPart { id, .. }
             | Request::FitLocal { id }
             | Request::FitFinish { id }
-            | Request::KmeansPart { id, .. } => *id,
+            | Request::KmeansPart { id, .. }
+            | Request::Check { id, .. } => *id,
         }
     }
 
@@ -214,6 +259,15 @@ pub enum Reply {
     Scored { id: u64, row: Box<crate::search::Row>, model: Option<String>, ms: f64 },
     /// The helper has the data for a coming `fit-part`.
     Prepared { id: u64 },
+    /// The answer to [`Request::Check`]: the health, the trials' summed LQR cost (as `cck
+    /// evaluate`'s `lqr_cost_sum`) and, for the MPC, its step counts.
+    Checked {
+        id: u64,
+        health: Health,
+        lqr_cost_sum: f64,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        mpc: Option<Box<crate::mpc::MpcStats>>,
+    },
     /// A split retrain waits for its fit: the centres (one row a centre) and the helper's
     /// chunks `lo..hi`; `kmeans_split` as in [`Trained`].
     FitSplit {
@@ -280,16 +334,23 @@ pub struct Trained {
 
 /// Closed-loop health (docs/method.md §10–§11): the controller run on the true plant (the
 /// lab's: the scenario at the model's T, Euler) from `trials` starts of the scenario's IC
-/// generator (seeds 0…trials−1), each over the search's horizon; `held` of them end with a
+/// generator (seeds 0…trials−1, or a `check` request's range), each over `seconds`; `held` of them end with a
 /// full-state MSE < 1 (§11's criterion), `finite` stay finite. `ms` is the time it took.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Health {
+    /// The law the trials ran under.
+    #[serde(default = "lqr_law")]
+    pub law: ControlLaw,
     pub trials: usize,
     pub held: usize,
     pub finite: usize,
     /// The length of each trial (s).
     pub seconds: f64,
     pub ms: f64,
+}
+
+fn lqr_law() -> ControlLaw {
+    ControlLaw::Lqr
 }
 
 /// Starts of a [`Health`] check.

@@ -498,13 +498,54 @@ fn a_trained_reply_carries_the_closed_loop_health() {
         assert!(v["health"]["held"].as_u64().unwrap() <= trials / 4, "T = {tau}, ε = {eps}: {}", v["health"]);
     }
     let clock = js_sys::Function::new_no_args("return performance.now()");
-    let loaded: Value = serde_json::from_str(&crate::web::worker::closed_loop_health(paper["model"].as_str().unwrap(), "walls-spring", &clock)).unwrap();
+    let loaded: Value = serde_json::from_str(&crate::web::worker::closed_loop_health(paper["model"].as_str().unwrap(), "walls-spring", "", &clock)).unwrap();
     assert_eq!((loaded["trials"].as_u64(), loaded["held"].as_u64()), (h["trials"].as_u64(), h["held"].as_u64()));
     let ms = (0..5).map(|_| {
-        let v: Value = serde_json::from_str(&crate::web::worker::closed_loop_health(paper["model"].as_str().unwrap(), "walls-spring", &clock)).unwrap();
+        let v: Value = serde_json::from_str(&crate::web::worker::closed_loop_health(paper["model"].as_str().unwrap(), "walls-spring", "", &clock)).unwrap();
         v["ms"].as_f64().unwrap()
     });
     console_log!("closed-loop health at the paper's settings: best of 5 {} ms", ms.fold(f64::INFINITY, f64::min));
-    let bad: Value = serde_json::from_str(&crate::web::worker::closed_loop_health("{", "walls-spring", &clock)).unwrap();
+    let bad: Value = serde_json::from_str(&crate::web::worker::closed_loop_health("{", "walls-spring", "", &clock)).unwrap();
     assert!(bad["error"].is_string(), "{bad}");
+    // Under another law: named in the reply; a law that is not allowed says why.
+    let model = paper["model"].as_str().unwrap();
+    let clipped: Value = serde_json::from_str(&crate::web::worker::closed_loop_health(model, "walls-spring", r#"{"controller":"lqr","u_max":2}"#, &clock)).unwrap();
+    assert_eq!(clipped["law"], serde_json::json!({ "clipped-lqr": { "u_max": 2.0 } }), "{clipped}");
+    for (law, why) in [(r#"{"controller":"lqr","f_max":2}"#, "needs the MPC"), (r#"{"controller":"mpc","horizon":900}"#, "horizon 900"), (r#"{"controller":"pid"}"#, "not a controller"), (r#"{"controller":"mpc","u_max":-1}"#, "finite number > 0")] {
+        let v: Value = serde_json::from_str(&crate::web::worker::closed_loop_health(model, "walls-spring", law, &clock)).unwrap();
+        assert!(v["error"].as_str().is_some_and(|e| e.contains(why)), "{law}: {v}");
+    }
+}
+
+/// The lab's control law (src/web/law.rs): the laws it accepts, and a run under the MPC that
+/// honours its bounds and counts its steps.
+#[wasm_bindgen_test]
+fn the_lab_runs_the_law_it_is_given() {
+    use crate::mpc::{ControlLaw, MpcSettings};
+    use crate::web::law::LiveLaw;
+    let inf = f64::INFINITY;
+    assert_eq!(LiveLaw::parse("lqr", 0, inf, inf), Ok(ControlLaw::Lqr));
+    assert_eq!(LiveLaw::parse("lqr", 0, 5.0, f64::NAN), Ok(ControlLaw::ClippedLqr { u_max: 5.0 }));
+    assert_eq!(LiveLaw::parse("mpc", 0, 3.0, 2.0), Ok(ControlLaw::Mpc(MpcSettings { horizon: 30, u_max: Some(3.0), f_max: Some(2.0) })));
+    assert!(LiveLaw::parse("mpc", 201, inf, inf).unwrap_err().contains("horizon 201"));
+    let model = include_str!("../../reference/models/cartpole_tors_walls__tau_2.0_obs_9_eps_1.1_-0.2_wall_0.2_2_0.05.json");
+    let mut lab = Lab::new("walls-spring", 2.0).ok().unwrap();
+    lab.set_model_json(model).ok().unwrap();
+    lab.set_control("mpc", 30, 3.0, 2.0).ok().unwrap();
+    lab.set_state(&[0.1, 0.2, 0.0, 0.0, 0.0]).ok().unwrap();
+    assert!(lab.advance(300));
+    let s: Value = serde_json::from_str(&lab.control_status()).unwrap();
+    assert_eq!((s["controller"].as_str(), s["running"].as_bool(), s["steps"].as_u64()), (Some("mpc"), Some(true), Some(300)), "{s}");
+    assert!(s["qp_steps"].as_u64().unwrap() > 0, "{s}");
+    let h = lab.history();
+    assert!(h.chunks(crate::web::STRIDE).all(|r| r[6].abs() <= 3.0 && r[5].abs() <= 2.0 + 1e-9));
+    let plan = lab.plan();
+    assert_eq!(plan.len(), 30 * crate::web::PLAN_STRIDE);
+    assert!(plan.chunks(crate::web::PLAN_STRIDE).all(|p| p.iter().all(|v| v.is_finite()) && p[0].abs() <= 3.0));
+    // Back to the paper's LQR: no plan, and the counts restart with a new MPC.
+    lab.set_control("lqr", 0, inf, inf).ok().unwrap();
+    assert!(lab.plan().is_empty());
+    lab.set_control("mpc", 30, 3.0, 2.0).ok().unwrap();
+    let s: Value = serde_json::from_str(&lab.control_status()).unwrap();
+    assert_eq!(s["steps"].as_u64(), Some(0));
 }

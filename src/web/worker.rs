@@ -2,7 +2,9 @@
 //! between requests (the last data and centres, a split retrain waiting for its fit, fit parts
 //! in transit) and the one function that answers a request.
 
-use super::protocol::{FailedStage, Health, Reply, Request, Reused, SplitBy, Times, WebConfig, HEALTH_TRIALS, MAX_TRIALS};
+use super::protocol::{FailedStage, Health, Reply, Request, Reused, SplitBy, Times, WebConfig, WebControl, HEALTH_TRIALS, MAX_TRIALS};
+use crate::evaluate::PreparedLaw;
+use crate::mpc::ControlLaw;
 use crate::fit::{FitMethod, StreamQr};
 use crate::kmeans::{KMeansResult, Partner, Split};
 use crate::model::Model;
@@ -31,6 +33,8 @@ struct Pending {
     local: Vec<StreamQr>,
     split: usize,
     chunks: usize,
+    /// The law of the health check that follows the DARE.
+    law: ControlLaw,
 }
 
 /// The fit parts of this worker's last `fit-parts` answer, as one array of
@@ -159,10 +163,29 @@ pub fn handle(req: Request, clock: &dyn Fn() -> f64, progress: &mut dyn FnMut(&s
                 fit_parts_reply(id, &cfg, pairs, &km, lo..hi)
             })
         }
-        Request::Train { id, config, fresh, split, kmeans_split, .. } => {
+        Request::Check { id, model, scenario, control, first, trials } => {
+            let checked = (|| -> Result<Checked, String> {
+                let trials = trials.unwrap_or(HEALTH_TRIALS);
+                if !(1..=MAX_TRIALS).contains(&trials) {
+                    return Err(format!("{trials} health trials: use 1…{MAX_TRIALS}"));
+                }
+                let model = Model::from_json(&model).map_err(|e| e.to_string())?;
+                let scenario: Scenario = scenario.parse()?;
+                health_of(&model, scenario, control.to_law()?, first, trials, clock)
+            })();
+            match checked {
+                Ok(c) => Reply::Checked { id, health: c.health, lqr_cost_sum: c.lqr_cost_sum, mpc: c.mpc.map(Box::new) },
+                Err(e) => Reply::failed(id, FailedStage::Config, e),
+            }
+        }
+        Request::Train { id, config, fresh, split, kmeans_split, control, .. } => {
             let cfg = match settings(&config) {
                 Ok(c) => c,
                 Err(r) => return r,
+            };
+            let law = match control.as_ref().map(WebControl::to_law).transpose() {
+                Ok(l) => l.unwrap_or(ControlLaw::Lqr),
+                Err(e) => return Reply::failed(id, FailedStage::Config, e),
             };
             // A retrain may replace the kept data: a split retrain still waiting for its fit is
             // given up (see `score`).
@@ -184,10 +207,10 @@ pub fn handle(req: Request, clock: &dyn Fn() -> f64, progress: &mut dyn FnMut(&s
                         let centres = prep.kmeans.rows();
                         let kmeans_split = split_by(&prep.kmeans_split);
                         let lo = chunks.div_ceil(2);
-                        PENDING.with(|p| *p.borrow_mut() = Some(Pending { id, cfg, prep, local: Vec::new(), split: lo, chunks }));
+                        PENDING.with(|p| *p.borrow_mut() = Some(Pending { id, cfg, prep, local: Vec::new(), split: lo, chunks, law }));
                         Reply::FitSplit { id, centres, lo, hi: chunks, kmeans_split }
                     }
-                    Err(e) => trained_reply(id, Err(e), None, cfg.scenario, clock),
+                    Err(e) => trained_reply(id, Err(e), None, (cfg.scenario, law), clock),
                 };
             }
             // The worker keeps the last retrain's data and centres: a slider that moves only ε
@@ -205,8 +228,8 @@ pub fn handle(req: Request, clock: &dyn Fn() -> f64, progress: &mut dyn FnMut(&s
                 crate::pipeline::finish(&cfg, prep, pairs, qr, clock, &mut prog).map(|t| (t, kmeans_split))
             });
             match result {
-                Ok((t, split)) => trained_reply(id, Ok(t), split, cfg.scenario, clock),
-                Err(e) => trained_reply(id, Err(e), None, cfg.scenario, clock),
+                Ok((t, split)) => trained_reply(id, Ok(t), split, (cfg.scenario, law), clock),
+                Err(e) => trained_reply(id, Err(e), None, (cfg.scenario, law), clock),
             }
         }
     }
@@ -269,7 +292,7 @@ fn fit_finish(id: u64, clock: &dyn Fn() -> f64, progress: &mut dyn FnMut(&str)) 
         let qr = crate::fit::merge_parts(&job.prep.obs, with_u, parts);
         let mut prog = |s: Stage| progress(stage_name(s));
         let split = job.prep.kmeans_split.clone();
-        trained_reply(id, crate::pipeline::finish(&job.cfg, job.prep, pairs, qr, clock, &mut prog), split, job.cfg.scenario, clock)
+        trained_reply(id, crate::pipeline::finish(&job.cfg, job.prep, pairs, qr, clock, &mut prog), split, (job.cfg.scenario, job.law), clock)
     })
     .unwrap_or_else(|r| r)
 }
@@ -300,11 +323,13 @@ fn split_by(split: &Option<Result<(), String>>) -> Option<SplitBy> {
     split.as_ref().map(|r| if r.is_ok() { SplitBy::Helper } else { SplitBy::Alone })
 }
 
-/// The `trained`, `failed` or `cancelled` answer to a retrain.
-fn trained_reply(id: u64, result: Result<Trained, TrainError>, kmeans_split: Option<Result<(), String>>, scenario: Scenario, clock: &dyn Fn() -> f64) -> Reply {
+/// The `trained`, `failed` or `cancelled` answer to a retrain; `check`: the scenario and law of
+/// the health check.
+fn trained_reply(id: u64, result: Result<Trained, TrainError>, kmeans_split: Option<Result<(), String>>, check: (Scenario, ControlLaw), clock: &dyn Fn() -> f64) -> Reply {
     match result {
         Ok(t) => Reply::Trained(Box::new(super::protocol::Trained {
-            health: health(&t.model, scenario, clock),
+            // An MPC that cannot be built for this model: the lab runs the LQR (src/web/law.rs).
+            health: health(&t.model, check.0, check.1, clock).or_else(|_| health(&t.model, check.0, ControlLaw::Lqr, clock)).expect("the LQR's health needs no MPC"),
             id,
             model: t.model.to_json(),
             times: Times {
@@ -365,28 +390,51 @@ impl Partner for JsPartner<'_> {
 /// healthy.
 pub const HEALTH_STEPS: usize = 600;
 
-/// The closed-loop health of `model` on the lab's plant for `scenario` ([`Health`]): the
-/// scenario's IC generator, [`HEALTH_STEPS`] samples, the MSE < 1 criterion of §11, through the
-/// batch runner of `cck evaluate`.
-pub fn health(model: &Model, scenario: Scenario, clock: &dyn Fn() -> f64) -> Health {
+/// The closed-loop health of `model` under `law` on the lab's plant for `scenario`
+/// ([`Health`]): the scenario's IC generator, [`HEALTH_STEPS`] samples, the MSE < 1 criterion of
+/// §11, through the batch runner of `cck evaluate`. Err: the law's MPC cannot be built for this
+/// model.
+pub fn health(model: &Model, scenario: Scenario, law: ControlLaw, clock: &dyn Fn() -> f64) -> Result<Health, String> {
+    health_of(model, scenario, law, 0, HEALTH_TRIALS, clock).map(|c| c.health)
+}
+
+/// A [`health`] check with what `cck evaluate` also reports of the same trials.
+struct Checked {
+    health: Health,
+    lqr_cost_sum: f64,
+    mpc: Option<crate::mpc::MpcStats>,
+}
+
+/// [`health`] over the starts `first … first + trials − 1`.
+fn health_of(model: &Model, scenario: Scenario, law: ControlLaw, first: u32, trials: usize, clock: &dyn Fn() -> f64) -> Result<Checked, String> {
     let t0 = clock();
     let steps = HEALTH_STEPS;
     let sim = crate::closed_loop::SimConfig { params: Params::scenario(scenario, model.tau), integrator: Integrator::Euler, dt: DT, steps };
     let ics = crate::rng::IcGenerator::for_scenario(scenario);
-    let s = crate::evaluate::stream(&sim, model, ics, 0, HEALTH_TRIALS as u64, |_| true).summary();
+    let prepared = PreparedLaw::new(model, law).map_err(|e| e.to_string())?;
+    let (tally, mpc) = crate::evaluate::stream_law(&sim, model, &prepared, &|| 0.0, ics, first, trials as u64, |_| true);
+    let s = tally.summary();
     let held = (s.frac_mse_below_1 * s.trials as f64).round() as usize;
-    Health { trials: s.trials, held, finite: s.finite, seconds: steps as f64 * DT, ms: clock() - t0 }
+    let health = Health { law, trials: s.trials, held, finite: s.finite, seconds: steps as f64 * DT, ms: clock() - t0 };
+    Ok(Checked { health, lqr_cost_sum: s.lqr_cost_sum, mpc })
 }
 
-/// [`health`] for a model the page loads itself (a preset, an imported file): the model JSON
-/// and the scenario it runs in; answers the [`Health`] as JSON, or `{"error": …}`.
+/// [`health`] for a model the page loads itself (a preset, an imported file), or after the law
+/// changed: the model JSON, the scenario it runs in and the law as a [`WebControl`] JSON (empty:
+/// the LQR); answers the [`Health`] as JSON, or `{"error": …}`. The page calls it for the LQRs
+/// only; an MPC's check takes seconds and goes to a worker (`check`).
 #[wasm_bindgen]
-pub fn closed_loop_health(model_json: &str, scenario: &str, clock: &js_sys::Function) -> String {
+pub fn closed_loop_health(model_json: &str, scenario: &str, control_json: &str, clock: &js_sys::Function) -> String {
     let run = || -> Result<Health, String> {
         let model = Model::from_json(model_json).map_err(|e| e.to_string())?;
         let scenario: Scenario = scenario.parse()?;
+        let law = if control_json.trim().is_empty() {
+            ControlLaw::Lqr
+        } else {
+            serde_json::from_str::<WebControl>(control_json).map_err(|e| format!("malformed control: {e}"))?.to_law()?
+        };
         let clock_fn = || clock.call0(&JsValue::NULL).ok().and_then(|v| v.as_f64()).unwrap_or(0.0);
-        Ok(health(&model, scenario, &clock_fn))
+        health(&model, scenario, law, &clock_fn)
     };
     match run() {
         Ok(h) => serde_json::to_string(&h).expect("a health serialises"),

@@ -7,7 +7,7 @@
 //   plots.js     the plots' drawing             messages.js   the words for the user
 //   protocol.js  the worker messages            test-hooks.js hooks of the core's test build
 import { Lab, create_renderer } from '../pkg/cck_lab.js';
-import { parseConfig, trainConfig, fmt, LIMITS } from './config.js';
+import { parseConfig, trainConfig, fmt, LIMITS, controlArgs, controlMessage, describeControl } from './config.js';
 import { el } from './dom.js';
 import { startWorker } from './wasm.js';
 import * as msg from './protocol.js';
@@ -27,6 +27,9 @@ const PROGRESS_AFTER_MS = 150;
 // stage at the largest setting the page accepts (N = 400 000, M = 40: the fit) takes about 5 s
 // on a 2-core Xeon; a slow device gets ample margin.
 const WATCHDOG_MS = 60_000;
+// Starts of an MPC health check a request to the check worker: the count on the page moves
+// every few hundred milliseconds at the paper's settings (docs/performance.md).
+const CHECK_BATCH = 2;
 
 export class LabApp {
   // `core`: the loaded wasm core (loadCore in wasm.js): its exports and the constants it shares.
@@ -103,6 +106,7 @@ export class LabApp {
   async start() {
     this.lab = new Lab(this.cfg.scenario, this.cfg.tau);
     this.lab.reset(this.cfg.seed);
+    this.applyControl();
     this.resizeCanvas();
     try {
       this.renderer = await create_renderer(this.canvas, this.forceWebgl);
@@ -224,6 +228,9 @@ export class LabApp {
     // requestExtra: worker-protocol fields a benchmark adds (e.g. {kmeans_split: true}).
     const extra = { ...this.requestExtra, ...this.nextRequestExtra };
     this.nextRequestExtra = null;
+    // The health check after the DARE runs the LQRs' law (milliseconds); an MPC's takes seconds:
+    // the check worker runs it after the model arrives (startMpcCheck).
+    if (cfg.controller !== 'mpc') extra.control = controlMessage(cfg);
     this.worker.postMessage(msg.train(id, trainConfig(cfg), extra));
     this.armWatchdog();
   }
@@ -287,6 +294,8 @@ export class LabApp {
         this.lab.set_model_json(m.model);
         const t = m.times;
         this.adopt(describe(cfg), m.model, m.health);
+        // The law changed meanwhile, or it is an MPC: the model's check under the running law.
+        if (JSON.stringify(m.health?.law) !== JSON.stringify(this.lawKey())) this.recheck();
         this.failedMsg = '';
         this.trainMs = t.total_ms;
         const warn = Array.isArray(m.warnings) && m.warnings.length ? ` · note: ${m.warnings.map((w) => this.remedied(cfg, w)).join('; ')}` : '';
@@ -349,7 +358,7 @@ export class LabApp {
     e.hidden = !h;
     if (!h) { e.textContent = ''; e.setAttribute('data-trials', '0'); e.setAttribute('data-held', '0'); e.removeAttribute('data-level'); return; }
     const div = this.root.getAttribute('data-diverged');
-    const level = div !== null ? 'few' : healthLevel(h);
+    const level = div !== null ? 'few' : h.error || (h.checking && !h.trials) ? 'pending' : healthLevel(h);
     e.textContent = `${healthText(h)}${div !== null ? ` · this run diverged at t = ${div} s` : ''}`;
     e.title = healthTitle(h);
     e.setAttribute('data-trials', String(h.trials));
@@ -358,7 +367,152 @@ export class LabApp {
     if (div !== null) e.setAttribute('data-live', 'diverged'); else e.removeAttribute('data-live');
     e.className = `cck-health cck-health-${level}`;
     // The theme's colours where style.css defines them, these otherwise.
-    e.style.color = `var(--cck-health-${level}, ${{ ok: '#2e9d4a', some: '#c98a00', few: '#d23c3c' }[level]})`;
+    e.style.color = `var(--cck-health-${level}, ${{ ok: '#2e9d4a', some: '#c98a00', few: '#d23c3c', pending: '#8c9ab0' }[level]})`;
+  }
+
+  // ---------- the control law (docs/method.md §16) ----------
+  // A control of the law changed: the lab runs the new law at once (no retrain), the URL and the
+  // health follow. A law the core refuses leaves the running one, with a notice.
+  onControl(key, value) {
+    const prev = this.cfg[key];
+    this.cfg[key] = value;
+    if (!this.applyControl()) { this.cfg[key] = prev; this.syncControls(); return; }
+    this.syncUrl();
+    this.recheck();
+  }
+
+  // Sets the law on the lab; false (with a notice) when the core refuses it.
+  applyControl() {
+    if (!this.lab) return true;
+    try {
+      this.lab.set_control(...controlArgs(this.cfg));
+    } catch (e) {
+      this.note(`${describeControl(this.cfg)} cannot run: ${e?.message ?? e}`);
+      return false;
+    }
+    this.syncControls();
+    this.renderControlStatus(true);
+    this.plotKey = undefined; // the bounds and the forecast change with the law
+    this.predT = -1;
+    return true;
+  }
+
+  // The law's controls as the settings are: F_max and H apply to the MPC only.
+  syncControls() {
+    const mpc = this.cfg.controller === 'mpc';
+    if (this.controllerSel) this.controllerSel.value = this.cfg.controller;
+    for (const key of ['umax', 'fmax', 'horizon']) {
+      const i = this.inputs?.[key];
+      if (!i) continue;
+      const v = this.cfg[key];
+      i.input.value = i.none !== undefined && !(v > 0) ? i.none : v;
+      if (i.out) i.out.textContent = key === 'horizon' ? String(v) : v > 0 ? `${fmt(v)} N` : 'none';
+      const off = key !== 'umax' && !mpc;
+      i.input.disabled = off;
+      i.input.closest('label')?.classList.toggle('cck-off', off);
+    }
+    this.root.setAttribute('data-controller', this.cfg.controller);
+  }
+
+  // The law as the health check reports it (src/mpc ControlLaw's JSON).
+  lawKey() {
+    const c = controlMessage(this.cfg);
+    if (c.controller === 'mpc') return { mpc: { horizon: c.horizon, u_max: c.u_max ?? null, f_max: c.f_max ?? null } };
+    return c.u_max ? { 'clipped-lqr': { u_max: c.u_max } } : 'lqr';
+  }
+
+  // The running model's closed-loop health under the running law: at once for the LQRs (a few
+  // milliseconds here), a few starts at a time in the check worker for an MPC.
+  recheck() {
+    if (!this.lab?.has_model()) return;
+    const model = this.lab.model_json();
+    if (this.cfg.controller === 'mpc') { this.startMpcCheck(model); return; }
+    this.stopMpcCheck();
+    const check = this.core.exports.closed_loop_health;
+    const h = JSON.parse(check(model, this.cfg.scenario, JSON.stringify(controlMessage(this.cfg)), () => performance.now()));
+    if (!h.error) this.showHealth(h);
+  }
+
+  startMpcCheck(model) {
+    // A batch still running in the worker is for the old law or model: that worker goes.
+    if (this.checkBusy) this.stopMpcCheck();
+    this.checkId = (this.checkId ?? 0) + 1;
+    this.mpcCheck = { id: this.checkId, model, scenario: this.cfg.scenario, control: controlMessage(this.cfg), law: this.lawKey(), trials: 0, held: 0, finite: 0, ms: 0, seconds: 0 };
+    this.showHealth({ ...this.mpcCheck, checking: true, of: this.core.HEALTH_TRIALS });
+    this.sendCheck();
+  }
+
+  stopMpcCheck() {
+    this.mpcCheck = null;
+    if (this.checkBusy) { this.checker?.terminate(); this.checker = null; this.checkBusy = false; }
+  }
+
+  sendCheck() {
+    const c = this.mpcCheck;
+    if (!this.checker) {
+      const w = startWorker('cck-check');
+      w.onmessage = (ev) => { if (w === this.checker) this.onCheckMessage(ev.data); };
+      w.onerror = (ev) => {
+        ev.preventDefault?.();
+        if (w !== this.checker) return;
+        this.checker = null; this.checkBusy = false;
+        if (this.mpcCheck) this.showHealth({ ...this.mpcCheck, checking: false, error: `the check worker stopped (${ev.message || 'it could not start'})` });
+      };
+      this.checker = w;
+    }
+    this.checkBusy = true;
+    // A few starts a request: the health line counts up while the rest run.
+    const batch = Math.min(CHECK_BATCH, this.core.HEALTH_TRIALS - c.trials);
+    this.checker.postMessage(msg.check(c.id, c.model, c.scenario, c.control, c.trials, batch));
+  }
+
+  onCheckMessage(text) {
+    const m = msg.parse(text);
+    const c = this.mpcCheck;
+    if (!m || !c || m.id !== c.id || (m.type !== 'checked' && m.type !== 'failed')) return;
+    this.checkBusy = false;
+    if (m.type === 'failed') {
+      // No MPC for this model (src/web/law.rs): the LQR runs, clipped at u_max; its health is
+      // the one that tells, said with why.
+      const fallback = { controller: 'lqr', ...(c.control.u_max ? { u_max: c.control.u_max } : {}) };
+      const h = JSON.parse(this.core.exports.closed_loop_health(c.model, c.scenario, JSON.stringify(fallback), () => performance.now()));
+      this.showHealth(h.error ? { ...c, checking: false, error: m.message } : { ...h, instead: m.message.replace(/^MPC: /, '') });
+      return;
+    }
+    const h = m.health;
+    c.trials += h.trials; c.held += h.held; c.finite += h.finite; c.ms += h.ms; c.seconds = h.seconds; c.law = h.law;
+    const done = c.trials >= this.core.HEALTH_TRIALS;
+    this.showHealth({ ...c, checking: !done, of: this.core.HEALTH_TRIALS });
+    if (!done) this.sendCheck();
+  }
+
+  // The law's status line: what runs and, for the MPC, its step times and counts (the lab's
+  // own, since the last reset). `now`: at once (a new law), else at most twice a second.
+  renderControlStatus(now = false) {
+    const e = this.controlStatus;
+    if (!e || !this.lab) return;
+    const t = performance.now();
+    if (!now && t - (this.controlStatusAt ?? 0) < 500) return;
+    this.controlStatusAt = t;
+    let s;
+    try { s = JSON.parse(this.lab.control_status()); } catch (_) { return; }
+    const law = describeControl(this.cfg);
+    let text;
+    if (s.controller === 'mpc' && !s.running) {
+      text = this.lab.has_model()
+        ? `${law} cannot run with this model: ${s.error.replace(/^MPC: /, '')}; the LQR runs meanwhile${s.u_max ? `, clipped at |u| ≤ ${fmt(s.u_max)} N` : ''}`
+        : `${law}: waiting for a model`;
+    } else if (s.controller === 'mpc') {
+      const share = s.steps ? Math.round(100 * s.qp_steps / s.steps) : 0;
+      text = `${law} · step ${s.solve_ms_p50 === null ? '—' : `${fmt(s.solve_ms_p50, 2)} ms median, ${fmt(s.solve_ms_max, 2)} ms max`} (last 10 s) · QP on ${share} % of ${s.steps} steps · ${s.infeasible_steps} softened${s.failed_steps ? ` · ${s.failed_steps} solver fallbacks` : ''}`;
+    } else {
+      text = `${law}${s.clipped ? '' : ' (the paper\'s u = −Kψ)'}`;
+    }
+    setText(e, `control: ${text}`);
+    e.classList.toggle('cck-failed', s.controller === 'mpc' && !s.running && this.lab.has_model());
+    const attrs = { 'data-controller': s.controller, 'data-running': String(s.controller !== 'mpc' || s.running), 'data-steps': String(s.steps), 'data-qp-steps': String(s.qp_steps),
+      'data-infeasible-steps': String(s.infeasible_steps), 'data-solve-ms-p50': s.solve_ms_p50 === null ? '' : String(s.solve_ms_p50), 'data-solve-ms-max': s.solve_ms_max === null ? '' : String(s.solve_ms_max) };
+    for (const [k, v] of Object.entries(attrs)) if (e.getAttribute(k) !== v) e.setAttribute(k, v);
   }
 
   // Whether the search has scored larger ε at this setting's M (same scenario, T, method) and

@@ -14,6 +14,12 @@ export const DEFAULTS = Object.freeze({
   speed: 1,
   scale: false,
   kmeans: 0,
+  // The control law (docs/method.md §16): 'lqr' (the paper's; clipped at umax when set) or 'mpc'.
+  controller: 'lqr',
+  horizon: 30,
+  // Bounds |u| ≤ umax and |F| ≤ fmax (N); 0 = no bound.
+  umax: 0,
+  fmax: 0,
 });
 
 // Only trainable values are offered: T must be larger than Δt = 0.01 s (docs/method.md §2: at
@@ -26,7 +32,44 @@ export const LIMITS = Object.freeze({
   kmeans: { min: 0, max: 500000, step: 1000 },
   seed: { min: 0, max: 4294967295, step: 1 },
   speed: { min: 0.1, max: 4, step: 0.1 },
+  // The page's MPC horizons: condensing costs O(H³·(5 + M)), on the page's thread.
+  horizon: { min: 1, max: 100, step: 1 },
+  // 0 (no bound) or 0.5…50 N.
+  umax: { min: 0, max: 50, step: 0.5 },
+  fmax: { min: 0, max: 50, step: 0.5 },
 });
+
+export const CONTROLLERS = [
+  ['lqr', 'LQR (the paper; clipped at u_max)'],
+  ['mpc', 'MPC (honours u_max and F_max)'],
+];
+
+// The law as Lab.set_control takes it: no bound is Infinity.
+export function controlArgs(config) {
+  const bound = (v) => (v > 0 ? v : Infinity);
+  return [config.controller, config.controller === 'mpc' ? config.horizon : 0, bound(config.umax), config.controller === 'mpc' ? bound(config.fmax) : Infinity];
+}
+
+// The law as the worker protocol's `control` (src/web/protocol.rs WebControl): bounds absent
+// when there are none.
+export function controlMessage(config) {
+  const c = { controller: config.controller };
+  if (config.controller === 'mpc') c.horizon = config.horizon;
+  if (config.umax > 0) c.u_max = config.umax;
+  if (config.controller === 'mpc' && config.fmax > 0) c.f_max = config.fmax;
+  return c;
+}
+
+// The law in a few words: "LQR", "LQR clipped at |u| ≤ 5 N", "MPC (H = 30, |u| ≤ 5 N, |F| ≤ 2 N)".
+export function describeControl(config) {
+  const b = [];
+  if (config.umax > 0) b.push(`|u| ≤ ${fmt(config.umax)} N`);
+  if (config.controller === 'mpc') {
+    if (config.fmax > 0) b.push(`|F| ≤ ${fmt(config.fmax)} N`);
+    return `MPC (H = ${config.horizon}${b.length ? `, ${b.join(', ')}` : ', no bounds'})`;
+  }
+  return b.length ? `LQR clipped at ${b[0]}` : 'LQR';
+}
 
 export const SCENARIOS = [
   ['canonical', 'canonical (no walls)'],
@@ -52,6 +95,10 @@ const KEYS = {
   speed: ['speed'],
   scale: ['scale'],
   kmeans: ['kmeans', 'kmeans_sample'],
+  controller: ['ctrl', 'controller'],
+  horizon: ['H', 'horizon'],
+  umax: ['umax', 'u_max', 'u-max'],
+  fmax: ['fmax', 'f_max', 'f-max'],
 };
 
 // A numeric setting from its text, or undefined (the caller keeps the default, `fallback`) with
@@ -108,13 +155,20 @@ export function parseConfig(get, { presets = [], base = DEFAULTS } = {}) {
     else if (['0', 'false', 'no', 'off'].includes(v)) config.scale = false;
     else warnings.push(`scale=${sc} is unknown (allowed: 1 or 0); using ${config.scale ? 1 : 0}`);
   }
+  const c = raw('controller');
+  if (c !== null) {
+    const cl = c.toLowerCase();
+    if (cl === 'lqr' || cl === 'mpc') config.controller = cl;
+    else warnings.push(`ctrl=${c} is unknown (allowed: lqr, mpc); using ${config.controller}`);
+  }
   const p = raw('preset');
   if (p !== null && p !== '') {
     if (presets.includes(p)) config.preset = p;
     else warnings.push(`preset=${p} is unknown (allowed: ${presets.join(', ')}); ignoring it`);
   }
   for (const [k, integer] of [['tau', false], ['observables', true], ['dilation', false],
-                              ['samples', true], ['kmeans', true], ['seed', true], ['speed', false]]) {
+                              ['samples', true], ['kmeans', true], ['seed', true], ['speed', false],
+                              ['horizon', true], ['umax', false], ['fmax', false]]) {
     const r = raw(k);
     if (r === null) continue;
     const v = num(usedKey, r, LIMITS[k], integer, config[k], warnings);
@@ -127,7 +181,8 @@ export function parseConfig(get, { presets = [], base = DEFAULTS } = {}) {
 export function toQuery(config) {
   const q = new URLSearchParams();
   const short = { scenario: 'scenario', tau: 'T', observables: 'M', dilation: 'eps', samples: 'N',
-                  kmeans: 'kmeans', seed: 'seed', method: 'method', preset: 'preset', speed: 'speed' };
+                  kmeans: 'kmeans', seed: 'seed', method: 'method', preset: 'preset', speed: 'speed',
+                  controller: 'ctrl', horizon: 'H', umax: 'umax', fmax: 'fmax' };
   // Numbers as the controls show them (fmt): a preset's stored T = 1.9999999999999543 is T=2.
   const shown = (k, v) => (typeof v === 'number' && !Number.isInteger(v) ? fmt(v) : String(v));
   for (const [k, key] of Object.entries(short)) {

@@ -1,7 +1,7 @@
 // The lab's DOM: the stage (canvas, HUD, banners, help), the controls and the plot canvases.
 // `buildLab(app)` makes them and puts them on `app` (app.canvas, app.status, app.inputs, …);
 // their events call the app's methods. Text goes in as text only (dom.js).
-import { LIMITS, SCENARIOS, METHODS, fmt } from './config.js';
+import { LIMITS, SCENARIOS, METHODS, CONTROLLERS, fmt } from './config.js';
 import { SearchPanel } from './search.js';
 import { el } from './dom.js';
 
@@ -57,6 +57,21 @@ export function buildLab(app) {
     app.inputs[key] = { input, out };
     sliders.append(el('label', { class: 'cck-slider' }, el('span', { text: label }), input, out));
   };
+  // Bounds (N): the slider's right end, past the largest bound, is "none".
+  const boundSlider = (key, label, testid, title) => {
+    const lim = LIMITS[key];
+    const none = lim.max + lim.step;
+    const shown = (v) => (v > 0 ? `${fmt(v)} N` : 'none');
+    const input = el('input', { type: 'range', min: lim.step, max: none, step: lim.step, value: app.cfg[key] > 0 ? app.cfg[key] : none, 'data-testid': testid, 'aria-label': label, title });
+    const out = el('output', { text: shown(app.cfg[key]) });
+    input.addEventListener('input', () => {
+      const v = Number(input.value) >= none ? 0 : Number(input.value);
+      out.textContent = shown(v);
+      app.onControl(key, v);
+    });
+    app.inputs[key] = { input, out, none };
+    return el('label', { class: 'cck-slider', title }, el('span', { text: label }), input, out);
+  };
   slider('tau', 'pre-filter T (s)', 'slider-tau');
   slider('observables', 'observables M', 'slider-observables');
   slider('dilation', 'RBF dilation ε', 'slider-dilation');
@@ -104,6 +119,29 @@ export function buildLab(app) {
       return el('label', { class: 'cck-field' }, el('span', { text: label }), input);
     };
     // Faster centres at large N (a subsample of the data); 0 = all, as the authors.
+    // The control law (docs/method.md §16): the paper's LQR (clipped at u_max) or the MPC.
+    app.controllerSel = el('select', { 'aria-label': 'control law', 'data-testid': 'controller' });
+    for (const [id, label] of CONTROLLERS) app.controllerSel.append(el('option', { value: id, text: label }));
+    app.controllerSel.value = app.cfg.controller;
+    app.controllerSel.addEventListener('change', () => app.onControl('controller', app.controllerSel.value));
+    const hl = LIMITS.horizon;
+    const horizonIn = el('input', { type: 'range', min: hl.min, max: hl.max, step: hl.step, value: app.cfg.horizon, 'data-testid': 'slider-horizon', 'aria-label': 'MPC horizon H (samples)' });
+    const horizonOut = el('output', { text: String(app.cfg.horizon) });
+    horizonIn.addEventListener('input', () => {
+      const v = Number(horizonIn.value);
+      horizonOut.textContent = String(v);
+      app.onControl('horizon', v);
+    });
+    app.inputs.horizon = { input: horizonIn, out: horizonOut };
+    app.limits = el('fieldset', { class: 'cck-limits', 'data-testid': 'actuator-limits' },
+      el('legend', { text: 'actuator limits (beyond the paper)' }),
+      el('label', { class: 'cck-field', title: 'LQR: u = −Kψ as in the paper, clipped to ±u_max when a bound is set; MPC: plans H steps on the Koopman model and honours |u| ≤ u_max and |F| ≤ F_max over them (docs/method.md §16)' },
+        el('span', { text: 'control law' }), app.controllerSel),
+      boundSlider('umax', 'bound u_max', 'slider-umax', 'the command bound |u| ≤ u_max in newtons (the MPC honours it, the LQR is clipped to it); the right end is no bound'),
+      boundSlider('fmax', 'bound F_max', 'slider-fmax', 'the bound |F| ≤ F_max in newtons on the filtered force, over the MPC\'s horizon (MPC only: the LQR cannot bound F); the right end is no bound'),
+      el('label', { class: 'cck-slider', title: 'the MPC\'s horizon H in samples of 10 ms: longer plans see further and cost more a step' },
+        el('span', { text: 'horizon H' }), horizonIn, horizonOut));
+    app.controlStatus = el('div', { class: 'cck-control-status', 'data-testid': 'controller-status', role: 'status' });
     const kmeansIn = numIn('kmeans', 'k-means on the first … samples (0 = all)');
     kmeansIn.title = 'cluster the centres on only the first samples: much faster at large N, but not the authors\' pipeline (they cluster all); 0 = all samples';
     app.speedIn = el('input', { type: 'range', min: LIMITS.speed.min, max: LIMITS.speed.max, step: LIMITS.speed.step, value: app.cfg.speed, 'aria-label': 'simulation speed' });
@@ -120,6 +158,7 @@ export function buildLab(app) {
       el('label', { class: 'cck-field' }, el('span', { text: 'fit method' }), app.methodSel),
       el('label', { class: 'cck-check', title: 'divide each state by its spread in the data before clustering and lifting, so that ε weighs x, θ, ẋ, θ̇ and F alike (not in the paper; docs/results.md)' },
         app.scaleIn, el('span', { text: 'scale the states (beyond the paper)' })),
+      app.limits,
       el('label', { class: 'cck-slider' }, el('span', { text: 'speed' }), app.speedIn, app.speedOut),
       transport,
       el('div', { class: 'cck-row' },
@@ -127,9 +166,10 @@ export function buildLab(app) {
         btn('import model…', 'load a model file (this project\'s or the authors\' JSON); you can also drop it on the page', () => app.fileIn.click()),
         btn('copy link', 'copy a link to this configuration', () => app.copyLink()),
         app.fileIn),
-      app.status, app.healthEl, app.progress);
+      app.status, app.healthEl, app.controlStatus, app.progress);
   } else {
-    controls.append(sliders, transport, app.status, app.healthEl, app.progress);
+    app.controlStatus = el('div', { class: 'cck-control-status', 'data-testid': 'controller-status', role: 'status' });
+    controls.append(sliders, transport, app.status, app.healthEl, app.controlStatus, app.progress);
   }
 
   const plots = el('div', { class: 'cck-plots' });

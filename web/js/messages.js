@@ -60,12 +60,30 @@ export function healthLevel(h) {
   return 'few';
 }
 
-// "holds 19 of 20 starts (MSE < 1)", with what a start is in its title.
+// Who the health speaks of (h.law, src/mpc ControlLaw's JSON): nothing for the paper's LQR,
+// "LQR clipped at ±5 N", "MPC".
+export function lawName(law) {
+  if (law && typeof law === 'object' && law['clipped-lqr']) return `LQR clipped at ±${fmt(law['clipped-lqr'].u_max)} N`;
+  if (law && typeof law === 'object' && law.mpc) return 'MPC';
+  return '';
+}
+
+// "holds 19 of 20 starts (MSE < 1)", "MPC holds 7 of 8 starts so far (MSE < 1), checking 20…",
+// with what a start is in its title.
 export function healthText(h) {
-  return `holds ${h.held} of ${h.trials} starts (MSE < 1)`;
+  const who = lawName(h.law);
+  if (h.error) return `${who || 'the controller'}: the health check failed (${h.error.replace(/^MPC: /, '')})`;
+  // The MPC could not run with this model (h.instead says why): the health is the LQR's that runs.
+  if (h.instead) return `no MPC for this model; ${who || 'the LQR'} runs and holds ${h.held} of ${h.trials} starts (MSE < 1)`;
+  if (h.checking && !h.trials) return `${who}: checking on ${h.of} starts…`;
+  const text = `${who ? `${who} ` : ''}holds ${h.held} of ${h.trials} starts`;
+  return h.checking ? `${text} so far (MSE < 1), checking ${h.of}…` : `${text} (MSE < 1)`;
 }
 
 export function healthTitle(h) {
-  return `the controller run on the true plant from ${h.trials} seeded starts of this scenario, ${fmt(h.seconds)} s each: ` +
+  const who = lawName(h.law) || 'the controller';
+  if (h.error) return `${who} could not be checked on the true plant: ${h.error}`;
+  if (h.instead) return `the MPC cannot run with this model (${h.instead}); ${who} runs instead, checked from ${h.trials} seeded starts: ${h.held} end with a full-state MSE below 1`;
+  return `${who} run on the true plant from ${h.checking ? `${h.trials} of ${h.of}` : h.trials} seeded starts of this scenario, ${fmt(h.seconds)} s each: ` +
     `${h.held} end with a full-state MSE below 1 (docs/method.md §11), ${h.finite} stay finite; checked in ${Math.round(h.ms)} ms`;
 }

@@ -1,7 +1,7 @@
 // Models in and out of the lab: the paper's presets (the core's list, files served from
 // web/models), model files imported or dropped, the current model exported, and the settings
 // in the address bar and in a copied link. Methods of LabApp (app.js).
-import { toQuery, fmt } from './config.js';
+import { toQuery, fmt, controlMessage } from './config.js';
 import { el } from './dom.js';
 import { describe, plainModelError } from './messages.js';
 
@@ -56,10 +56,13 @@ export const modelMethods = {
     let health = null;
     const check = this.core.exports.closed_loop_health;
     if (typeof check === 'function') {
-      const h = JSON.parse(check(text, this.cfg.scenario, () => performance.now()));
+      // The LQRs' law here (milliseconds); an MPC's check follows in the check worker.
+      const control = this.cfg.controller === 'mpc' ? '' : JSON.stringify(controlMessage(this.cfg));
+      const h = JSON.parse(check(text, this.cfg.scenario, control, () => performance.now()));
       if (!h.error) health = h;
     }
     this.adopt(describe(this.cfg), text, health);
+    if (this.cfg.controller === 'mpc') this.recheck();
     this.showLoaded(menu);
     this.reset();
     this.setStatus(`${describe(this.cfg)} · loaded ${source} · LQR ok (stored K) · restarted from the seeded start (seed ${this.cfg.seed})`, false);

@@ -114,6 +114,9 @@ export function drawPanels(canvas, hist, stride, panels, opts = {}) {
       if (t >= t0 && Number.isFinite(v)) { if (v < lo) lo = v; if (v > hi) hi = v; }
     }
     if (p.zero) { lo = Math.min(lo, 0); hi = Math.max(hi, 0); }
+    // A bound ±b is on the scale unless the curve stays far inside it (then it is named).
+    const offScale = p.bound > 0 && Number.isFinite(lo) && 4 * Math.max(Math.abs(lo), Math.abs(hi)) < p.bound;
+    if (p.bound > 0 && !offScale) { lo = Math.min(lo, -p.bound); hi = Math.max(hi, p.bound); }
     const nonneg = p.zero && lo >= 0;
     [lo, hi] = niceRange(lo, hi);
     if (nonneg) lo = 0;
@@ -133,8 +136,11 @@ export function drawPanels(canvas, hist, stride, panels, opts = {}) {
       if (pen) ctx.lineTo(X(t), Y(v)); else { ctx.moveTo(X(t), Y(v)); pen = true; }
     }
     ctx.stroke();
+    if (p.bound > 0 && !offScale) boundLines(ctx, left, right, Y, p.bound);
     ctx.restore();
+    if (offScale) { ctx.fillStyle = AXIS; ctx.textAlign = 'right'; ctx.fillText(`bound ±${fmtTick(p.bound)} ${p.unit} off the scale`, right - 4, y0 + 12); }
   });
+  setAttr(canvas, 'data-bounds', panels.filter((p) => p.bound > 0).map((p) => `${p.name}:${p.bound}`).join(' '));
   // Where the controller changed: a dashed line through every panel, labelled once.
   const marks = (opts.marks ?? []).filter((t) => t >= t0 && t <= t1);
   setAttr(canvas, 'data-marks', marks.map((t) => t.toFixed(2)).join(' '));
@@ -143,10 +149,19 @@ export function drawPanels(canvas, hist, stride, panels, opts = {}) {
   ctx.setLineDash([]);
   if (marks.length) {
     const x = X(marks[marks.length - 1]);
-    ctx.fillStyle = MARK; ctx.textAlign = x > right - 70 ? 'right' : 'left';
-    ctx.fillText('new K', x + (x > right - 70 ? -3 : 3), bottom - 4);
+    ctx.fillStyle = MARK; ctx.textAlign = x > right - 100 ? 'right' : 'left';
+    ctx.fillText('new controller', x + (x > right - 100 ? -3 : 3), bottom - 4);
     ctx.textAlign = 'left';
   }
+}
+
+// A bound ±b as two dashed lines across a panel.
+const BOUND = '#ff6b6b';
+function boundLines(ctx, left, right, Y, b) {
+  ctx.save();
+  ctx.setLineDash([6, 4]); ctx.strokeStyle = BOUND; ctx.lineWidth = 1;
+  for (const v of [b, -b]) { ctx.beginPath(); ctx.moveTo(left, Y(v)); ctx.lineTo(right, Y(v)); ctx.stroke(); }
+  ctx.restore();
 }
 
 // Eigenvalues: A split as Fig. 7 (pre-filter pole, observable block, rest) and A − BK.
@@ -265,6 +280,75 @@ export function drawPrediction(canvas, pred, steps, t0, dt) {
       ctx.stroke();
     }
     ctx.setLineDash([]);
+    ctx.restore();
+  });
+}
+
+// The MPC's plan (docs/method.md §16): over its horizon of `steps` samples from t0, the model's
+// prediction along the plan (dashed) against the true plant driven by the same commands
+// (solid), x and θ each in its panel, and the planned u with its bound (dashed red; F's bound
+// is drawn on the F plot).
+// `plan`: `stride` values a step (u, model x, θ, F, plant x, θ, F; the core's PLAN_STRIDE).
+export function drawPlan(canvas, plan, stride, t0, dt, { umax = 0, colors = {} } = {}) {
+  const steps = Math.floor(plan.length / stride);
+  const panels = [
+    { model: 1, plant: 4, name: 'x', unit: 'm', color: SERIES_COLORS[0] },
+    { model: 2, plant: 5, name: 'θ', unit: 'rad', color: SERIES_COLORS[1] },
+    { model: 0, name: 'u', unit: 'N', color: colors.u ?? SERIES_COLORS[2], bound: umax },
+  ];
+  describe(canvas, `the MPC's plan over its horizon of ${Number((steps * dt).toFixed(6))} s: x in metres and θ in radians as the Koopman model predicts them (dashed) and as the true plant follows the plan (solid), and the planned command u in newtons with its bound`, panels);
+  setAttr(canvas, 'data-plan-steps', String(steps));
+  setAttr(canvas, 'data-bounds', panels.filter((p) => p.bound > 0).map((p) => `${p.name}:${p.bound}`).join(' '));
+  const { ctx, w, h } = setup(canvas);
+  background(ctx, w, h);
+  ctx.font = FONT;
+  const left = 46, right = w - 8, bottom = h - 20, gap = 4;
+  ctx.fillStyle = TEXT; ctx.textAlign = 'left';
+  ctx.fillText(`MPC plan from t = ${t0.toFixed(2)} s`, 8, 13);
+  ctx.fillText('— plant   - - Koopman model', 8, 27);
+  if (steps < 1) { ctx.fillText('no plan yet', 8, 44); return; }
+  const top = 34;
+  const ph = (bottom - top - gap * (panels.length - 1)) / panels.length;
+  const span = Math.max(1e-9, steps * dt);
+  const X = (k) => left + (right - left) * (k + 1) * dt / span;
+  ctx.fillStyle = AXIS; ctx.textAlign = 'center';
+  for (const t of niceTicks(0, span, Math.max(3, Math.floor((right - left) / 45)))) {
+    const x = left + (right - left) * t / span;
+    ctx.strokeStyle = GRID; ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, bottom); ctx.stroke();
+    if (x < right - 70) ctx.fillText(fmtTick(t), x, bottom + 12);
+  }
+  ctx.textAlign = 'right'; ctx.fillText('t − now (s)', right, bottom + 12);
+  const value = (k, col) => plan[k * stride + col];
+  panels.forEach((p, j) => {
+    const y0 = top + j * (ph + gap), y1 = y0 + ph;
+    let lo = Infinity, hi = -Infinity;
+    for (let k = 0; k < steps; k++) {
+      for (const col of [p.model, p.plant]) {
+        if (col === undefined) continue;
+        const v = value(k, col);
+        if (Number.isFinite(v) && Math.abs(v) < 1e3) { lo = Math.min(lo, v); hi = Math.max(hi, v); }
+      }
+    }
+    if (p.bound > 0) { lo = Math.min(lo, -p.bound); hi = Math.max(hi, p.bound); }
+    [lo, hi] = niceRange(lo, hi);
+    const inner0 = y0 + 14;
+    const Y = valueAxis(ctx, { left, right, y0, y1, ph, inner0, lo, hi });
+    ctx.textAlign = 'left'; ctx.fillStyle = p.color;
+    ctx.fillText(p.plant === undefined ? `planned ${p.name} (${p.unit})` : `${p.name} (${p.unit})`, left + 6, y0 + 11);
+    ctx.save(); ctx.beginPath(); ctx.rect(left, inner0 - 2, right - left, y1 - inner0 + 2); ctx.clip();
+    const lines = p.plant === undefined ? [[p.model, []]] : [[p.plant, []], [p.model, [5, 4]]];
+    for (const [col, dash] of lines) {
+      ctx.strokeStyle = p.color; ctx.setLineDash(dash); ctx.lineWidth = 1.5;
+      ctx.beginPath(); let pen = false;
+      for (let k = 0; k < steps; k++) {
+        const v = value(k, col);
+        if (!Number.isFinite(v) || Math.abs(v) >= 1e3) { pen = false; continue; }
+        if (pen) ctx.lineTo(X(k), Y(v)); else { ctx.moveTo(X(k), Y(v)); pen = true; }
+      }
+      ctx.stroke();
+    }
+    ctx.setLineDash([]);
+    if (p.bound > 0) boundLines(ctx, left, right, Y, p.bound);
     ctx.restore();
   });
 }

@@ -10,6 +10,8 @@ const text = (message) => JSON.stringify(message);
 // swap_spins, debug) and fresh; benchmarks and tests add them.
 export const train = (id, config, extra = {}) => text({ type: 'train', id, config, ...extra });
 export const score = (id, config, trials) => text({ type: 'score', id, config, trials });
+// The health of a model (its JSON) under a control law over starts first … first + trials − 1.
+export const check = (id, model, scenario, control, first, trials) => text({ type: 'check', id, model, scenario, control, first, trials });
 export const prepare = (id, config) => text({ type: 'prepare', id, config });
 export const fitPart = (id, config, { centres, lo, hi }) => text({ type: 'fit-part', id, config, centres, lo, hi });
 export const fitLocal = (id) => text({ type: 'fit-local', id });

@@ -3,7 +3,7 @@
 // plots; the pointer drags the cart, the keys play, step, reset and kick; a lost graphics device
 // is replaced. Methods of LabApp (app.js), on the state it holds.
 import { create_renderer, last_panic } from '../pkg/cck_lab.js';
-import { drawPanels, drawEigen, drawPrediction } from './plots.js';
+import { drawPanels, drawEigen, drawPrediction, drawPlan } from './plots.js';
 import { simCanvas } from './controls.js';
 import { el } from './dom.js';
 
@@ -339,6 +339,7 @@ export const viewMethods = {
       // A paused run says so (the window's real-time factor would decay toward 0 meanwhile).
       setText(this.hudRtf, this.divergedShown ? 'diverged' : !this.playing ? 'paused' : `${wall > 0 ? (sim / wall).toFixed(2) : '0.00'}× real time`);
       if (drawn || !this.overlay) this.updateOverlay(lab, st);
+      this.renderControlStatus();
       this.plotCounter = (this.plotCounter ?? 0) + 1;
       // (A new model comes with a new status version; a resize clears the key.)
       const plotKey = `${this.version}|${st.join(',')}`;
@@ -361,16 +362,23 @@ export const viewMethods = {
       { col: 2, name: 'θ', unit: 'rad', color: '#ffcf5c', title: 'pole angle θ' },
     ], { marks, label: 'cart position x in metres and pole angle θ in radians over the last 10 s of simulated time' });
     if (this.mode !== 'full') return;
+    // The actuator's bounds where the law has them (F's only under the MPC).
+    const mpc = this.cfg.controller === 'mpc';
     drawPanels(this.plotU, hist, S, [
-      { col: 5, name: 'F', unit: 'N', color: COLOR_F, title: 'filtered force F' },
-      { col: 6, name: 'u', unit: 'N', color: COLOR_U, title: 'command u' },
-    ], { marks, label: 'filtered force F and command u in newtons over the last 10 s' });
+      { col: 5, name: 'F', unit: 'N', color: COLOR_F, title: 'filtered force F', bound: mpc ? this.cfg.fmax : 0 },
+      { col: 6, name: 'u', unit: 'N', color: COLOR_U, title: 'command u', bound: this.cfg.umax },
+    ], { marks, label: 'filtered force F and command u in newtons over the last 10 s, with the bounds of the control law' });
     drawPanels(this.plotJ, hist, S, [
       { col: 7, name: 'J', unit: '', color: '#c6a0ff', title: 'LQR cost J of this controller', zero: true },
     ], { marks, label: 'running LQR cost J of the current controller over the last 10 s; it restarts when the controller changes' });
     if (this.info !== this.drawnInfo) { drawEigen(this.plotEig, this.info); this.drawnInfo = this.info; }
     const t = st[0] ?? 0;
-    if (this.predT < 0 || t - this.predT >= 0.5 || t < this.predT) {
+    // Under a running MPC the forecast is its plan, new at every step.
+    const plan = mpc ? lab.plan() : null;
+    if (plan?.length) {
+      drawPlan(this.plotPred, plan, this.core.PLAN_STRIDE, t, this.core.DT, { umax: this.cfg.umax, colors: { u: COLOR_U } });
+      this.predT = -1;
+    } else if (this.predT < 0 || t - this.predT >= 0.5 || t < this.predT) {
       this.pred = lab.predict(PRED_STEPS);
       this.predT = t;
       drawPrediction(this.plotPred, this.pred, PRED_STEPS, t, this.core.DT);

@@ -23,7 +23,8 @@ async function compile() {
 // Instantiates the core on the page (once). Resolves to the core: `exports` (the module's
 // functions and classes: Lab, create_renderer, …), `memory` (its wasm memory) and the constants
 // the page shares with Rust, read from the core rather than copied: DT (the simulation step, s),
-// STRIDE (values per history sample) and PRESETS (the paper's controllers by key: label,
+// STRIDE (values per history sample), PLAN_STRIDE (values per step of the MPC's plan),
+// HEALTH_TRIALS (starts of a closed-loop health check) and PRESETS (the paper's controllers by key: label,
 // scenario, file; src/presets.rs).
 export function loadCore() {
   if (!ready) {
@@ -36,6 +37,8 @@ export function loadCore() {
         memory: instance.memory,
         DT: exports.dt(),
         STRIDE: exports.stride(),
+        PLAN_STRIDE: exports.plan_stride(),
+        HEALTH_TRIALS: exports.health_trials(),
         PRESETS: Object.freeze(Object.fromEntries(presets.map((p) => [p.key, Object.freeze(p)]))),
       });
     });

@@ -258,7 +258,7 @@ function helperStarted() {
 }
 
 // The roles (Worker names) that never start a helper.
-const NO_HELPER = ['cck-helper', 'cck-search'];
+const NO_HELPER = ['cck-helper', 'cck-search', 'cck-check'];
 
 function startHelper() {
   if (helper) return helper;

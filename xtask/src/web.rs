@@ -183,7 +183,8 @@ fn serve_web() -> Result<(String, PathBuf), String> {
 }
 
 /// The end-to-end test: serves web/ on a free port and drives real headless Chromium with
-/// playwright-core, once with WebGPU and once with WebGL2; then the focused browser tests, once
+/// playwright-core, once with WebGPU and once with WebGL2 (with the scene and the control
+/// laws: scene.mjs, mpc.mjs); then the focused browser tests, once
 /// each (WebGPU): the page under stress, the search panel, the page's layout and themes
 /// (shell.mjs) and what the lab tells (truth.mjs).
 pub fn e2e(b: &Browser) -> Result<(), String> {
@@ -191,6 +192,7 @@ pub fn e2e(b: &Browser) -> Result<(), String> {
     for backend in ["webgpu", "webgl2"] {
         node_script(b, "e2e.mjs", &url, &artifacts, backend)?;
         node_script(b, "scene.mjs", &url, &artifacts, backend)?;
+        node_script(b, "mpc.mjs", &url, &artifacts, backend)?;
     }
     for script in ["reliability.mjs", "search.mjs", "shell.mjs", "truth.mjs"] {
         node_script(b, script, &url, &artifacts, "webgpu")?;
@@ -261,11 +263,31 @@ pub fn unit() -> Result<(), String> {
     run("node", &["--test", "tests/e2e/unit/"])
 }
 
+/// The page's control laws against the `cck` command on the same model and starts
+/// (tests/e2e/cli-wasm.mjs: the wasm core in Node, no browser).
+pub fn cli_wasm() -> Result<(), String> {
+    run("cargo", &["build", "--release", "--bin", "cck"])?;
+    let cck = target_dir().join("release/cck");
+    eprintln!("xtask: $ node tests/e2e/cli-wasm.mjs");
+    let status = Command::new("node")
+        .arg(e2e_dir().join("cli-wasm.mjs"))
+        .env("CCK", &cck)
+        .current_dir(root())
+        .status()
+        .map_err(|e| format!("cannot start node: {e}"))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("tests/e2e/cli-wasm.mjs failed ({status})"))
+    }
+}
+
 /// Every browser-side step of `cargo xtask test`.
 pub fn test() -> Result<(), String> {
     unit()?;
     let b = crate::setup::browser()?;
     build_tests()?;
+    cli_wasm()?;
     wasm_tests(&b)?;
     e2e(&b)
 }

@@ -2,7 +2,7 @@
 // offered, and a bad value falls back to the default with a notice, never to a clamp.
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { parseConfig, toQuery, DEFAULTS, LIMITS } from '../../../web/js/config.js';
+import { parseConfig, toQuery, DEFAULTS, LIMITS, controlArgs, controlMessage, describeControl } from '../../../web/js/config.js';
 
 const parse = (query) => { const q = new URLSearchParams(query); return parseConfig((k) => q.get(k)); };
 
@@ -53,4 +53,28 @@ test('numbers in the URL are rounded to what the controls show', () => {
   assert.equal(toQuery({ ...DEFAULTS, tau: 1.9999999999999543, preset: 'D' }), 'preset=D');
   assert.equal(toQuery({ ...DEFAULTS, tau: 0.30000000000000004, dilation: 6.000000000000001 }), 'T=0.3&eps=6');
   assert.equal(toQuery({ ...DEFAULTS, dilation: 1.25, samples: 12345 }), 'eps=1.25&N=12345');
+});
+
+test('the control law is read, checked and written back', () => {
+  const { config, warnings } = parse('ctrl=mpc&H=50&umax=5&fmax=2.5');
+  assert.deepEqual([config.controller, config.horizon, config.umax, config.fmax], ['mpc', 50, 5, 2.5]);
+  assert.deepEqual(warnings, []);
+  assert.equal(toQuery(config), 'ctrl=mpc&H=50&umax=5&fmax=2.5');
+  assert.deepEqual(controlArgs(config), ['mpc', 50, 5, 2.5]);
+  assert.deepEqual(controlMessage(config), { controller: 'mpc', horizon: 50, u_max: 5, f_max: 2.5 });
+  assert.equal(describeControl(config), 'MPC (H = 50, |u| ≤ 5 N, |F| ≤ 2.5 N)');
+  // No bound: Infinity for the lab, absent in the protocol; F_max and H belong to the MPC alone.
+  const lqr = { ...DEFAULTS, umax: 3, fmax: 2 };
+  assert.deepEqual(controlArgs(DEFAULTS), ['lqr', 0, Infinity, Infinity]);
+  assert.deepEqual(controlArgs(lqr), ['lqr', 0, 3, Infinity]);
+  assert.deepEqual(controlMessage(lqr), { controller: 'lqr', u_max: 3 });
+  assert.equal(describeControl(lqr), 'LQR clipped at |u| ≤ 3 N');
+  assert.equal(describeControl(DEFAULTS), 'LQR');
+  // Bad values fall back to the defaults, each with a notice naming what is allowed.
+  const bad = parse('ctrl=pid&H=0&umax=-1&fmax=x');
+  assert.deepEqual([bad.config.controller, bad.config.horizon, bad.config.umax, bad.config.fmax], ['lqr', 30, 0, 0]);
+  assert.equal(bad.warnings.length, 4);
+  assert.match(bad.warnings[0], /ctrl=pid is unknown \(allowed: lqr, mpc\)/);
+  assert.match(bad.warnings.join(' '), /H=0 is outside 1…100/);
+  assert.match(bad.warnings.join(' '), /umax=-1 is outside 0…50/);
 });

@@ -2,7 +2,7 @@
 // file the core cannot read, the closed-loop health's level.
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { fitRemedies, plainModelError, healthLevel, healthText } from '../../../web/js/messages.js';
+import { fitRemedies, plainModelError, healthLevel, healthText, healthTitle } from '../../../web/js/messages.js';
 import { DEFAULTS, LIMITS } from '../../../web/js/config.js';
 
 const LQR = 'LQR gain not obtainable: the computed gain leaves the model unstable (spectral radius of A − BK = 1.02); try fewer observables, a larger ε or another seed';
@@ -40,4 +40,17 @@ test('the health level follows the starts held', () => {
   assert.deepEqual([20, 15, 14, 6, 5, 0].map((n) => healthLevel(h(n))), ['ok', 'ok', 'some', 'some', 'few', 'few']);
   assert.equal(healthLevel(null), 'few');
   assert.equal(healthText(h(19)), 'holds 19 of 20 starts (MSE < 1)');
+});
+
+test('the health names the law it ran and counts up while an MPC is checked', () => {
+  const base = { trials: 20, held: 18, finite: 20, seconds: 6, ms: 900 };
+  assert.equal(healthText({ ...base, law: 'lqr' }), 'holds 18 of 20 starts (MSE < 1)');
+  assert.equal(healthText({ ...base, law: { 'clipped-lqr': { u_max: 5 } } }), 'LQR clipped at ±5 N holds 18 of 20 starts (MSE < 1)');
+  assert.equal(healthText({ ...base, law: { mpc: { horizon: 30, u_max: 5, f_max: null } } }), 'MPC holds 18 of 20 starts (MSE < 1)');
+  const mpc = { mpc: { horizon: 30, u_max: 3, f_max: 2 } };
+  assert.equal(healthText({ law: mpc, trials: 0, held: 0, checking: true, of: 20 }), 'MPC: checking on 20 starts…');
+  assert.equal(healthText({ law: mpc, trials: 6, held: 5, checking: true, of: 20 }), 'MPC holds 5 of 6 starts so far (MSE < 1), checking 20…');
+  assert.match(healthText({ law: mpc, trials: 0, held: 0, error: 'MPC: no terminal cost' }), /^MPC: the health check failed \(no terminal cost\)$/);
+  assert.equal(healthText({ ...base, law: { 'clipped-lqr': { u_max: 3 } }, instead: 'the condensed Hessian …' }), 'no MPC for this model; LQR clipped at ±3 N runs and holds 18 of 20 starts (MSE < 1)');
+  assert.match(healthTitle({ ...base, law: mpc, trials: 6, checking: true, of: 20 }), /^MPC run on the true plant from 6 of 20 seeded starts/);
 });

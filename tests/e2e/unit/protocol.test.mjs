@@ -25,8 +25,10 @@ const replies = variants('Reply');
 test('every request the page builds is a Request variant with its fields', () => {
   const config = { scenario: 'walls', tau: 2, observables: 5, dilation: 1.1, samples: 3000, seed: 1, method: 'cck' };
   const built = [msg.train(1, config), msg.score(2, config, 5), msg.prepare(3, config), msg.fitPart(4, config, { centres: [[0, 0, 0, 0, 0]], lo: 0, hi: 1 }),
-    msg.fitLocal(5), msg.fitFinish(6), msg.kmeansPart(7, config, true)].map((t) => JSON.parse(t));
-  assert.equal(built.length, requests.size, 'one builder a request');
+    msg.fitLocal(5), msg.fitFinish(6), msg.kmeansPart(7, config, true),
+    msg.check(8, '{}', 'walls', { controller: 'mpc', horizon: 30, u_max: 5 }, 0, 2)].map((t) => JSON.parse(t));
+  built.push(JSON.parse(msg.train(9, config, { control: { controller: 'lqr', u_max: 5 } })));
+  assert.equal(new Set(built.map((m) => m.type)).size, requests.size, 'one builder a request');
   for (const m of built) {
     assert.ok(requests.has(m.type), `${m.type} is not a Request variant of src/web/protocol.rs`);
     for (const k of Object.keys(m)) if (k !== 'type') assert.ok(requests.get(m.type).includes(k), `${m.type}.${k} is not a field in src/web/protocol.rs`);
