@@ -336,6 +336,7 @@ export class LabApp {
         this.running = this.lastGood;
         this.runningGood = true;
         this.showHealth(this.lastGoodHealth);
+        if (JSON.stringify(this.lastGoodHealth?.law) !== JSON.stringify(this.lawKey())) this.recheck();
         this.modelChanged();
         if (this.divergedShown) this.reset(); // the poor controller's lost run starts again
       } catch (_) { /* the running controller stays */ }
