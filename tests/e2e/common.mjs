@@ -9,9 +9,9 @@ export function chromiumArgs(backend) {
   return args;
 }
 
-// For the benchmarks: opens BASE's index.html (or `path`) in a fresh headless Chromium (the flags above for
+// For the benchmarks: opens BASE's index.html (or `path`; `init` runs before the page's scripts) in a fresh headless Chromium (the flags above for
 // `backend`, then `extra`) and waits for the page's first model. Returns the page and close().
-export async function openLab(chromium, base, { backend = 'webgpu', extra = [], viewport = { width: 1200, height: 800 }, path = 'index.html' } = {}) {
+export async function openLab(chromium, base, { backend = 'webgpu', extra = [], viewport = { width: 1200, height: 800 }, path = 'index.html', init = null } = {}) {
   const { mkdtempSync, rmSync } = await import('node:fs');
   const { tmpdir } = await import('node:os');
   const { join } = await import('node:path');
@@ -20,6 +20,7 @@ export async function openLab(chromium, base, { backend = 'webgpu', extra = [], 
   const close = async () => { await ctx.close(); rmSync(dir, { recursive: true, force: true }); };
   try {
     const page = ctx.pages()[0] ?? await ctx.newPage();
+    if (init) await page.addInitScript(init);
     await page.goto(`${base}${path}`, { waitUntil: 'load' });
     await page.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: 300000 });
     return { page, close };

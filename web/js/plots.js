@@ -8,7 +8,11 @@ function setup(canvas) {
   const w = Math.max(1, Math.round(canvas.clientWidth * dpr));
   const h = Math.max(1, Math.round(canvas.clientHeight * dpr));
   if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
-  const ctx = canvas.getContext('2d');
+  // A canvas in main memory (willReadFrequently): where the browser draws its GPU in software
+  // (no GPU, as headless Chromium's SwiftShader) a GPU-backed 2-D canvas costs the GPU process
+  // a raster pass each redraw, which delays the scene's frames; the plots are small line drawings
+  // that the CPU draws as fast (docs/performance.md, "Frames").
+  const ctx = canvas.getContext('2d', { willReadFrequently: true });
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   return { ctx, w: canvas.clientWidth, h: canvas.clientHeight };
 }

@@ -484,7 +484,7 @@ export class SearchPanel {
     const dpr = window.devicePixelRatio || 1;
     const W = Math.max(1, Math.round(canvas.clientWidth * dpr)), H = Math.max(1, Math.round(canvas.clientHeight * dpr));
     if (canvas.width !== W || canvas.height !== H) { canvas.width = W; canvas.height = H; }
-    const ctx = canvas.getContext('2d');
+    const ctx = canvas.getContext('2d', { willReadFrequently: true }); // as the plots (plots.js setup)
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     const l = this.layout(canvas);
     ctx.fillStyle = '#0f1522';

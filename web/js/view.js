@@ -340,38 +340,46 @@ export const viewMethods = {
       setText(this.hudRtf, this.divergedShown ? 'diverged' : !this.playing ? 'paused' : `${wall > 0 ? (sim / wall).toFixed(2) : '0.00'}× real time`);
       if (drawn || !this.overlay) this.updateOverlay(lab, st);
       this.renderControlStatus();
+      // One plot a frame, in turn, each redrawn when what it shows changed: a frame never
+      // carries every plot's redraw (docs/performance.md, "Frames"). A new model comes with a new
+      // status version; a resize or a new law clears the key.
       this.plotCounter = (this.plotCounter ?? 0) + 1;
-      // (A new model comes with a new status version; a resize clears the key.)
       const plotKey = `${this.version}|${st.join(',')}`;
-      if (this.plotCounter % 3 === 0 && plotKey !== this.plotKey) {
-        this.plotKey = plotKey;
-        this.drawPlots(lab, st);
-      }
+      if (plotKey !== this.plotKey) { this.plotKey = plotKey; this.plotsDue = new Set(this.plotParts()); }
+      const parts = this.plotParts();
+      const part = parts[this.plotCounter % Math.max(3, parts.length)];
+      if (part && this.plotsDue?.delete(part)) this.drawPlots(lab, st, part);
     }
     this.workTimes.push(performance.now() - work0);
     if (this.workTimes.length > 600) this.workTimes.shift();
   },
 
-  drawPlots(lab, st) {
+  // The plots this lab draws: the compact lab has the states' only.
+  plotParts() { return this.mode === 'full' ? ['states', 'u', 'J', 'forecast'] : ['states']; },
+
+  // Draws one plot (`part`, of plotParts) or all of them.
+  drawPlots(lab, st, part = 'all') {
+    const want = (p) => part === 'all' || part === p;
     const hist = lab.history();
     const S = this.core.STRIDE;
     const marks = lab.controller_changes();
     // One quantity a panel, each on its own scale and unit: F and u (N) do not flatten x and θ.
-    drawPanels(this.plotStates, hist, S, [
+    if (want('states')) drawPanels(this.plotStates, hist, S, [
       { col: 1, name: 'x', unit: 'm', color: '#5fa8ff', title: 'cart position x' },
       { col: 2, name: 'θ', unit: 'rad', color: '#ffcf5c', title: 'pole angle θ' },
     ], { marks, label: 'cart position x in metres and pole angle θ in radians over the last 10 s of simulated time' });
     if (this.mode !== 'full') return;
     // The actuator's bounds where the law has them (F's only under the MPC).
     const mpc = this.cfg.controller === 'mpc';
-    drawPanels(this.plotU, hist, S, [
+    if (want('u')) drawPanels(this.plotU, hist, S, [
       { col: 5, name: 'F', unit: 'N', color: COLOR_F, title: 'filtered force F', bound: mpc ? this.cfg.fmax : 0 },
       { col: 6, name: 'u', unit: 'N', color: COLOR_U, title: 'command u', bound: this.cfg.umax },
     ], { marks, label: 'filtered force F and command u in newtons over the last 10 s, with the bounds of the control law' });
-    drawPanels(this.plotJ, hist, S, [
+    if (want('J')) drawPanels(this.plotJ, hist, S, [
       { col: 7, name: 'J', unit: '', color: '#c6a0ff', title: 'LQR cost J of this controller', zero: true },
     ], { marks, label: 'running LQR cost J of the current controller over the last 10 s; it restarts when the controller changes' });
     if (this.info !== this.drawnInfo) { drawEigen(this.plotEig, this.info); this.drawnInfo = this.info; }
+    if (!want('forecast')) return;
     const t = st[0] ?? 0;
     // Under a running MPC the forecast is its plan, new at every step.
     const plan = mpc ? lab.plan() : null;
