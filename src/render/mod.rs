@@ -3,7 +3,7 @@
 
 pub mod scene;
 
-use scene::{SceneState, Vertex, View};
+use scene::{Palette, SceneState, Vertex, View};
 use wgpu::util::DeviceExt;
 
 pub const SHADER: &str = include_str!("../../shaders/scene.wgsl");
@@ -142,9 +142,9 @@ impl Gpu {
         })
     }
 
-    /// Records the scene into `target` (`width` × `height`, cleared to the sky colour), through
-    /// the multisampled target where [`Gpu::samples`] > 1.
-    pub fn draw(&mut self, target: &wgpu::TextureView, width: u32, height: u32, verts: &[Vertex]) {
+    /// Records the scene into `target` (`width` × `height`, cleared to `sky`, the palette's
+    /// background), through the multisampled target where [`Gpu::samples`] > 1.
+    pub fn draw(&mut self, target: &wgpu::TextureView, width: u32, height: u32, verts: &[Vertex], sky: [f32; 4]) {
         if self.samples > 1 && !matches!(&self.msaa, Some((_, w, h)) if *w == width && *h == height) {
             let tex = self.device.create_texture(&wgpu::TextureDescriptor {
                 label: Some("msaa"),
@@ -193,7 +193,7 @@ impl Gpu {
         if !bytes.is_empty() {
             self.queue.write_buffer(buf, 0, &bytes);
         }
-        let sky = conv(scene::colors::SKY);
+        let sky = conv(sky);
         let msaa = if self.samples > 1 { self.msaa.as_ref().map(|(v, _, _)| v) } else { None };
         let mut enc = self
             .device
@@ -229,12 +229,13 @@ impl Gpu {
     }
 }
 
-/// Draws a scene into an offscreen RGBA8 texture and reads the pixels back (row-major, top row
-/// first, 4 bytes a pixel). Used by the browser tests; `yield_now` lets the event loop run
+/// Draws a scene in the colours of `pal` into an offscreen RGBA8 texture and reads the pixels
+/// back (row-major, top row first, 4 bytes a pixel). Used by the browser tests; `yield_now` lets the event loop run
 /// between polls (a blocking wait hangs on WebGL).
 pub async fn draw_offscreen<F, Fut>(
     gpu: &mut Gpu,
     state: &SceneState,
+    pal: &Palette,
     width: u32,
     height: u32,
     mut yield_now: F,
@@ -258,8 +259,8 @@ where
         view_formats: &[],
     });
     let view = tex.create_view(&Default::default());
-    let verts = scene::build(state, &View::fit(width, height, state.x));
-    gpu.draw(&view, width, height, &verts);
+    let verts = scene::build(state, &View::fit(width, height, state.x), pal);
+    gpu.draw(&view, width, height, &verts, pal.sky);
     let row = (width * 4).div_ceil(256) * 256;
     let buf = gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
         label: Some("readback"),

@@ -16,7 +16,7 @@ pub struct Vertex {
     pub color: [f32; 4],
 }
 
-/// The palette. Tests read pixels back and compare with these.
+/// The dark theme's palette ([`Palette::DARK`]). Tests read pixels back and compare with these.
 pub mod colors {
     pub const SKY: [f32; 4] = [0.063, 0.086, 0.133, 1.0];
     pub const GROUND: [f32; 4] = [0.20, 0.23, 0.29, 1.0];
@@ -34,6 +34,96 @@ pub mod colors {
     pub const SPRING: [f32; 4] = [0.62, 0.68, 0.76, 1.0];
     pub const MOUNT: [f32; 4] = [0.27, 0.31, 0.38, 1.0];
     pub const TORSION: [f32; 4] = [0.78, 0.60, 0.98, 1.0];
+}
+
+/// The scene's colours in one theme (sRGB-encoded RGBA, 0–1): [`Palette::DARK`] ([`colors`]) or
+/// [`Palette::LIGHT`], picked by the page's light or dark theme. Each part keeps at least 3:1
+/// contrast (WCAG 2.1 §1.4.11, graphical objects) against what it is drawn on; see the tests.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Palette {
+    /// The background (the render pass's clear colour).
+    pub sky: [f32; 4],
+    pub ground: [f32; 4],
+    pub tick: [f32; 4],
+    pub wall: [f32; 4],
+    pub wall_hot: [f32; 4],
+    pub cart: [f32; 4],
+    pub cart_drag: [f32; 4],
+    pub wheel: [f32; 4],
+    pub pole: [f32; 4],
+    pub tip: [f32; 4],
+    pub arrow_f: [f32; 4],
+    pub arrow_u: [f32; 4],
+    pub trail: [f32; 4],
+    pub spring: [f32; 4],
+    pub mount: [f32; 4],
+    pub torsion: [f32; 4],
+}
+
+impl Palette {
+    pub const DARK: Palette = Palette {
+        sky: colors::SKY,
+        ground: colors::GROUND,
+        tick: colors::TICK,
+        wall: colors::WALL,
+        wall_hot: colors::WALL_HOT,
+        cart: colors::CART,
+        cart_drag: colors::CART_DRAG,
+        wheel: colors::WHEEL,
+        pole: colors::POLE,
+        tip: colors::TIP,
+        arrow_f: colors::ARROW_F,
+        arrow_u: colors::ARROW_U,
+        trail: colors::TRAIL,
+        spring: colors::SPRING,
+        mount: colors::MOUNT,
+        torsion: colors::TORSION,
+    };
+    /// Dark parts on a pale sky: the same hues as [`Palette::DARK`], darkened until they keep
+    /// their contrast on white.
+    pub const LIGHT: Palette = Palette {
+        sky: [0.945, 0.957, 0.973, 1.0],
+        ground: [0.78, 0.81, 0.86, 1.0],
+        tick: [0.36, 0.40, 0.47, 1.0],
+        wall: [0.40, 0.45, 0.53, 1.0],
+        wall_hot: [0.84, 0.19, 0.16, 1.0],
+        cart: [0.15, 0.42, 0.78, 1.0],
+        cart_drag: [0.27, 0.52, 0.88, 1.0],
+        wheel: [0.17, 0.19, 0.23, 1.0],
+        pole: [0.20, 0.22, 0.27, 1.0],
+        tip: [0.76, 0.45, 0.0, 1.0],
+        arrow_f: [0.86, 0.36, 0.02, 1.0],
+        arrow_u: [0.02, 0.46, 0.43, 1.0],
+        trail: [0.80, 0.50, 0.02, 1.0],
+        spring: [0.38, 0.43, 0.51, 1.0],
+        mount: [0.58, 0.63, 0.70, 1.0],
+        torsion: [0.49, 0.27, 0.83, 1.0],
+    };
+
+    /// The palette of a theme by its name, as the page's `theme` attribute spells it.
+    pub fn named(theme: &str) -> Result<Palette, String> {
+        match theme {
+            "dark" => Ok(Palette::DARK),
+            "light" => Ok(Palette::LIGHT),
+            other => Err(format!("unknown theme {other:?}: use \"light\" or \"dark\"")),
+        }
+    }
+
+    /// The colours as CSS hex strings by part ("sky": "#f1f4f8", …), for the page's legend
+    /// swatches and the browser tests.
+    pub fn css(&self) -> serde_json::Value {
+        let hex = |c: [f32; 4]| {
+            let b = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+            format!("#{:02x}{:02x}{:02x}", b(c[0]), b(c[1]), b(c[2]))
+        };
+        serde_json::json!({
+            "sky": hex(self.sky), "ground": hex(self.ground), "tick": hex(self.tick), "wall": hex(self.wall),
+            "wall_hot": hex(self.wall_hot), "cart": hex(self.cart), "cart_drag": hex(self.cart_drag),
+            "wheel": hex(self.wheel), "pole": hex(self.pole), "tip": hex(self.tip), "arrow_f": hex(self.arrow_f),
+            "arrow_u": hex(self.arrow_u), "trail": hex(self.trail), "spring": hex(self.spring),
+            "mount": hex(self.mount), "torsion": hex(self.torsion),
+        })
+    }
 }
 
 /// Cart geometry (m): body width and height, wheel radius; the pivot sits on top of the body.
@@ -228,21 +318,21 @@ pub fn tip(params: &Params, x: f64, theta: f64) -> Vec2 {
     )
 }
 
-/// Tessellates a frame.
-pub fn build(s: &SceneState, view: &View) -> Vec<Vertex> {
+/// Tessellates a frame in the colours of `pal`.
+pub fn build(s: &SceneState, view: &View, pal: &Palette) -> Vec<Vertex> {
     let mut m = Mesh::new(view);
     let px = view.m_per_px();
     let left = view.center.x - view.width_px * 0.5 * px;
     let right = view.center.x + view.width_px * 0.5 * px;
     let bottom = view.center.y - view.height_px * 0.5 * px;
     // Ground and ticks every 0.1 m.
-    m.rect(left, bottom, right, 0.0, colors::GROUND);
+    m.rect(left, bottom, right, 0.0, pal.ground);
     let first = (left / 0.1).floor() as i32;
     let last = (right / 0.1).ceil() as i32;
     for i in first..=last.min(first + 400) {
         let x = i as f32 * 0.1;
         let h = if i % 5 == 0 { 0.03 } else { 0.015 };
-        m.rect(x - px, -h, x + px, 0.0, colors::TICK);
+        m.rect(x - px, -h, x + px, 0.0, pal.tick);
     }
     let (x, th) = if s.x.is_finite() && s.theta.is_finite() {
         (s.x, s.theta)
@@ -253,7 +343,7 @@ pub fn build(s: &SceneState, view: &View) -> Vec<Vertex> {
     let tip_w = tip(&s.params, x, th);
     if s.params.walls_enabled() {
         for w in walls(s, tip_w) {
-            draw_wall(&mut m, &w, top_of(view));
+            draw_wall(&mut m, &w, top_of(view), pal);
         }
     }
     // Trail of the tip, fading with age.
@@ -262,19 +352,19 @@ pub fn build(s: &SceneState, view: &View) -> Vec<Vertex> {
         let a = Vec2::from(s.trail[i - 1]);
         let b = Vec2::from(s.trail[i]);
         let age = i as f32 / n as f32;
-        let mut c = colors::TRAIL;
+        let mut c = pal.trail;
         c[3] = 0.55 * age * age;
         m.line(a, b, 2.0 * px, c);
     }
     // Cart, wheels, pole, tip mass.
     let xf = x as f32;
-    let body = if s.dragging { colors::CART_DRAG } else { colors::CART };
+    let body = if s.dragging { pal.cart_drag } else { pal.cart };
     m.rect(xf - 0.5 * CART_W, 2.0 * WHEEL_R, xf + 0.5 * CART_W, PIVOT_Y, body);
-    m.disc(Vec2::new(xf - 0.05, WHEEL_R), WHEEL_R, colors::WHEEL);
-    m.disc(Vec2::new(xf + 0.05, WHEEL_R), WHEEL_R, colors::WHEEL);
+    m.disc(Vec2::new(xf - 0.05, WHEEL_R), WHEEL_R, pal.wheel);
+    m.disc(Vec2::new(xf + 0.05, WHEEL_R), WHEEL_R, pal.wheel);
     let pivot = Vec2::new(xf, PIVOT_Y);
     if s.params.k_t > 0.0 {
-        torsion_spring(&mut m, pivot, th as f32, px);
+        torsion_spring(&mut m, pivot, th as f32, px, pal);
     }
     let fade = |mut c: [f32; 4]| {
         if s.diverged {
@@ -282,13 +372,13 @@ pub fn build(s: &SceneState, view: &View) -> Vec<Vertex> {
         }
         c
     };
-    m.line(pivot, tip_w, 0.014, fade(colors::POLE));
-    m.disc(pivot, 0.012, colors::WHEEL);
-    m.disc(tip_w, 0.028, fade(colors::TIP));
+    m.line(pivot, tip_w, 0.014, fade(pal.pole));
+    m.disc(pivot, 0.012, pal.wheel);
+    m.disc(tip_w, 0.028, fade(pal.tip));
     // Arrows: the filtered force F on the body, the command u below it.
     let w = (3.0 * px).max(0.006);
-    m.arrow(Vec2::new(xf, 2.0 * WHEEL_R + 0.65 * CART_H), arrow_len(s.f), w, colors::ARROW_F);
-    m.arrow(Vec2::new(xf, -0.09), arrow_len(s.u), w, colors::ARROW_U);
+    m.arrow(Vec2::new(xf, 2.0 * WHEEL_R + 0.65 * CART_H), arrow_len(s.f), w, pal.arrow_f);
+    m.arrow(Vec2::new(xf, -0.09), arrow_len(s.u), w, pal.arrow_u);
     m.out
 }
 
@@ -346,22 +436,22 @@ pub fn walls(s: &SceneState, tip_w: Vec2) -> [WallDrawn; 2] {
 
 /// A wall: the mount hanging from above, the spring (a zigzag that shortens as the pad is pushed
 /// in) and the pad, reddening with the contact force.
-fn draw_wall(m: &mut Mesh, w: &WallDrawn, top: f32) {
+fn draw_wall(m: &mut Mesh, w: &WallDrawn, top: f32, pal: &Palette) {
     let s = w.side;
     let back = w.rest_x + s * (WALL_THICK + WALL_SPRING);
     let hot = {
         let k = w.force.clamp(0.0, 1.0) as f32;
-        let mut c = colors::WALL;
+        let mut c = pal.wall;
         for i in 0..3 {
-            c[i] += k * (colors::WALL_HOT[i] - colors::WALL[i]);
+            c[i] += k * (pal.wall_hot[i] - pal.wall[i]);
         }
         c
     };
     let mid = 0.5 * (w.y0 + w.y1);
     // Mount: a plate behind the spring and a rod up out of the picture.
     let (mx0, mx1) = (back, back + s * WALL_MOUNT);
-    m.rect(mx0.min(mx1), w.y0 - 0.02, mx0.max(mx1), w.y1 + 0.02, colors::MOUNT);
-    m.rect(back + s * 0.4 * WALL_MOUNT - 0.004, w.y1, back + s * 0.4 * WALL_MOUNT + 0.004, top + 0.1, colors::MOUNT);
+    m.rect(mx0.min(mx1), w.y0 - 0.02, mx0.max(mx1), w.y1 + 0.02, pal.mount);
+    m.rect(back + s * 0.4 * WALL_MOUNT - 0.004, w.y1, back + s * 0.4 * WALL_MOUNT + 0.004, top + 0.1, pal.mount);
     // Spring from the mount to the pad's back.
     let pad_back = w.face_x + s * WALL_THICK;
     let n = 4;
@@ -372,7 +462,7 @@ fn draw_wall(m: &mut Mesh, w: &WallDrawn, top: f32) {
         let x = back + (pad_back - back) * f;
         let y = if i == 2 * n { mid } else if i % 2 == 1 { mid + amp } else { mid - amp };
         let p = Vec2::new(x, y);
-        m.line(prev, p, 0.004, colors::SPRING);
+        m.line(prev, p, 0.004, pal.spring);
         prev = p;
     }
     let (px0, px1) = (w.face_x, pad_back);
@@ -380,7 +470,7 @@ fn draw_wall(m: &mut Mesh, w: &WallDrawn, top: f32) {
 }
 
 /// The torsional spring k_t at the pivot: a coil whose outer end turns with the pole.
-fn torsion_spring(m: &mut Mesh, pivot: Vec2, theta: f32, px: f32) {
+fn torsion_spring(m: &mut Mesh, pivot: Vec2, theta: f32, px: f32, pal: &Palette) {
     let turns = 1.75;
     let n = 48;
     let (r0, r1) = (0.016, 0.045);
@@ -392,7 +482,7 @@ fn torsion_spring(m: &mut Mesh, pivot: Vec2, theta: f32, px: f32) {
         let r = r0 + (r1 - r0) * f;
         let p = pivot + r * Vec2::new(a.cos(), a.sin());
         if let Some(q) = prev {
-            m.line(q, p, (2.5 * px).max(0.004), colors::TORSION);
+            m.line(q, p, (2.5 * px).max(0.004), pal.torsion);
         }
         prev = Some(p);
     }
@@ -501,6 +591,37 @@ mod tests {
             assert!(y >= -1e-5, "θ = {th}: tip drawn at y = {y}");
         }
         assert_eq!(drawn_theta(&p, 0.3), 0.3);
+    }
+
+    /// WCAG 2.1 contrast ratio of two sRGB colours.
+    fn contrast(a: [f32; 4], b: [f32; 4]) -> f32 {
+        let lum = |c: [f32; 4]| {
+            let lin = |v: f32| if v <= 0.04045 { v / 12.92 } else { ((v + 0.055) / 1.055).powf(2.4) };
+            0.2126 * lin(c[0]) + 0.7152 * lin(c[1]) + 0.0722 * lin(c[2])
+        };
+        let (la, lb) = (lum(a), lum(b));
+        (la.max(lb) + 0.05) / (la.min(lb) + 0.05)
+    }
+
+    #[wasm_bindgen_test]
+    fn both_palettes_keep_their_parts_visible() {
+        for (name, p) in [("dark", Palette::DARK), ("light", Palette::LIGHT)] {
+            assert_eq!(Palette::named(name), Ok(p));
+            // On the sky: the pole, tip, cart, wall pads (at rest and pressed), F arrow, springs.
+            for (part, c) in [("pole", p.pole), ("tip", p.tip), ("cart", p.cart), ("wall", p.wall), ("wall_hot", p.wall_hot),
+                ("arrow_f", p.arrow_f), ("spring", p.spring), ("torsion", p.torsion), ("tick", p.tick)] {
+                assert!(contrast(c, p.sky) >= 3.0, "{name}: {part} on the sky: {:.2}", contrast(c, p.sky));
+            }
+            // On the ground: the u arrow below the track.
+            assert!(contrast(p.arrow_u, p.ground) >= 3.0, "{name}: u on the ground: {:.2}", contrast(p.arrow_u, p.ground));
+            assert!(contrast(p.tick, p.ground) >= 1.9, "{name}: ticks on the ground");
+            assert!(contrast(p.ground, p.sky) >= 1.3, "{name}: ground against the sky");
+        }
+        let lum = |c: [f32; 4]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+        assert!(lum(Palette::LIGHT.sky) > 0.9 && lum(Palette::DARK.sky) < 0.15);
+        assert_eq!(Palette::LIGHT.css()["sky"], "#f1f4f8");
+        assert_eq!(Palette::DARK.css()["arrow_f"], "#fa8c33");
+        assert!(Palette::named("sepia").unwrap_err().contains("\"light\" or \"dark\""));
     }
 
     #[wasm_bindgen_test]

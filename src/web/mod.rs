@@ -19,7 +19,7 @@ pub mod worker;
 
 pub use lab::{Lab, STRIDE};
 pub use protocol::{WebConfig, MAX_OBSERVABLES, MAX_SAMPLES, MAX_TRIALS};
-pub use renderer::{create_renderer, render_offscreen_for_test, Renderer};
+pub use renderer::{create_renderer, render_offscreen_for_test, scene_palette, Renderer};
 pub use worker::{give_fit_parts, handle_request, handle_request_split, handle_request_split_with, handle_request_with, runs_kmeans, set_cancel_check, take_fit_parts};
 
 use wasm_bindgen::prelude::*;

@@ -2,7 +2,7 @@
 //! scene); it presents a frame only when the picture changes.
 
 use super::lab::Lab;
-use crate::render::scene::{self, SceneState, View};
+use crate::render::scene::{self, Palette, SceneState, View};
 use crate::render::{backend_name, instance_descriptor, Gpu};
 use wasm_bindgen::prelude::*;
 
@@ -22,6 +22,8 @@ pub struct Renderer {
     shown: Option<(u32, u32, Vec<scene::Vertex>)>,
     /// Whether the tip's fading trail is drawn (off where the page asks for reduced motion).
     trail: bool,
+    /// The colours of the page's theme ([`Renderer::set_theme`]): dark until told otherwise.
+    palette: Palette,
 }
 
 /// Creates a renderer on a canvas: WebGPU where an adapter exists, else WebGL2 (or WebGL2 only
@@ -85,6 +87,7 @@ pub async fn create_renderer(
         lost,
         shown: None,
         trail: true,
+        palette: Palette::DARK,
     })
 }
 
@@ -112,7 +115,7 @@ impl Renderer {
         let (w, h) = (width.clamp(1, max), height.clamp(1, max));
         let state = self.state_of(lab);
         self.view = View::fit(w, h, state.x);
-        let verts = scene::build(&state, &self.view);
+        let verts = scene::build(&state, &self.view, &self.palette);
         if matches!(&self.shown, Some((sw, sh, v)) if *sw == w && *sh == h && *v == verts) {
             return false;
         }
@@ -130,7 +133,7 @@ impl Renderer {
             }
         };
         let target = frame.texture.create_view(&Default::default());
-        self.gpu.draw(&target, w, h, &verts);
+        self.gpu.draw(&target, w, h, &verts, self.palette.sky);
         self.gpu.queue.present(frame);
         self.shown = Some((w, h, verts));
         true
@@ -153,6 +156,23 @@ impl Renderer {
     /// `prefers-reduced-motion: reduce`).
     pub fn set_trail(&mut self, on: bool) {
         self.trail = on;
+    }
+
+    /// Draws in the colours of a theme, "light" or "dark" (the page's theme: its `theme`
+    /// attribute or the reader's `prefers-color-scheme`); the next [`Renderer::draw`] presents
+    /// the picture in them, on the same device. Any other name is refused with a message.
+    pub fn set_theme(&mut self, theme: &str) -> Result<(), JsError> {
+        let palette = Palette::named(theme).map_err(|e| JsError::new(&e))?;
+        if palette != self.palette {
+            self.palette = palette;
+            self.shown = None; // the clear colour is not in the vertices
+        }
+        Ok(())
+    }
+
+    /// The theme the scene is drawn in: "light" or "dark".
+    pub fn theme(&self) -> String {
+        if self.palette == Palette::LIGHT { "light" } else { "dark" }.into()
     }
 
     /// MSAA samples per pixel of the picture (4, or 1 where the format does not allow it).
@@ -186,6 +206,13 @@ impl Renderer {
     }
 }
 
+/// The scene's colours in a theme ("light" or "dark") as CSS hex strings by part (JSON, see
+/// [`Palette::css`]): the page's legend swatches match the picture with them.
+#[wasm_bindgen]
+pub fn scene_palette(theme: &str) -> Result<String, JsError> {
+    Ok(Palette::named(theme).map_err(|e| JsError::new(&e))?.css().to_string())
+}
+
 /// Test builds only (feature `test-hooks`): the page's test hooks (web/js/test-hooks.js).
 #[cfg(feature = "test-hooks")]
 #[wasm_bindgen]
@@ -197,10 +224,12 @@ impl Renderer {
     }
 }
 
-/// Test support: draws a scene offscreen (Rgba8Unorm) and returns the pixels and the view.
+/// Test support: draws a scene offscreen (Rgba8Unorm) in the colours of `pal` and returns the
+/// pixels and the view.
 #[doc(hidden)]
 pub async fn render_offscreen_for_test(
     state: &SceneState,
+    pal: &Palette,
     width: u32,
     height: u32,
     force_webgl: bool,
@@ -219,7 +248,7 @@ pub async fn render_offscreen_for_test(
         .map_err(|e| e.to_string())?;
     let mut gpu = Gpu::new(&instance, Some(&surface), |_| wgpu::TextureFormat::Rgba8Unorm).await?;
     let backend = backend_name(gpu.backend).to_string();
-    let px = crate::render::draw_offscreen(&mut gpu, state, width, height, || async {
+    let px = crate::render::draw_offscreen(&mut gpu, state, pal, width, height, || async {
         let p = js_sys::Promise::new(&mut |res, _| {
             let _ = web_sys::window()
                 .unwrap()

@@ -4,15 +4,16 @@
 //! - the wasm core gives the native core's numbers (tests/fixtures/web_parity.json, written and
 //!   checked by the native tests/web_parity.rs) for a retrain and a closed-loop run;
 //! - the worker protocol round-trips (request → trained model → live controller; failures named);
-//! - the renderer draws a known scene offscreen, on WebGPU and on WebGL2, and the read-back
-//!   pixels show sky, ground, walls, cart and pole where they belong.
+//! - the renderer draws a known scene offscreen, on WebGPU and on WebGL2, in the dark and the
+//!   light palette, and the read-back pixels show sky, ground, walls, cart and pole where they
+//!   belong, in that palette's colours.
 
 #[path = "../../tests/parity_case/mod.rs"]
 mod parity_case;
 
 use crate::model::Model;
 use crate::plant::{contact, Params, Scenario};
-use crate::render::scene::{self, colors, SceneState};
+use crate::render::scene::{self, Palette, SceneState};
 use crate::web::{give_fit_parts, handle_request_with, render_offscreen_for_test, take_fit_parts, Lab};
 use serde_json::Value;
 use wasm_bindgen_test::*;
@@ -153,7 +154,7 @@ fn to_u8(c: [f32; 4]) -> [u8; 3] {
     [(c[0] * 255.0).round() as u8, (c[1] * 255.0).round() as u8, (c[2] * 255.0).round() as u8]
 }
 
-async fn check_render(force_webgl: bool) {
+async fn check_render(force_webgl: bool, pal: Palette) {
     let params = Params::scenario(Scenario::Walls, 2.0);
     let z = [0.05, 0.0, 0.0, 0.0, 0.0];
     let state = SceneState {
@@ -169,8 +170,9 @@ async fn check_render(force_webgl: bool) {
     };
     // Large enough that the pole (1.4 cm) covers whole pixels: MSAA blends its edges.
     let (w, h) = (640u32, 360u32);
-    let (px, view, backend) = render_offscreen_for_test(&state, w, h, force_webgl).await.unwrap();
-    console_log!("offscreen render on {backend}");
+    let (px, view, backend) = render_offscreen_for_test(&state, &pal, w, h, force_webgl).await.unwrap();
+    let theme = if pal == Palette::LIGHT { "light" } else { "dark" };
+    console_log!("offscreen render on {backend}, {theme} palette");
     if force_webgl {
         assert_eq!(backend, "WebGL2");
     }
@@ -183,28 +185,30 @@ async fn check_render(force_webgl: bool) {
     let near = |got: [u8; 3], want: [f32; 4], what: &str| {
         let want = to_u8(want);
         let d = (0..3).map(|i| (got[i] as i32 - want[i] as i32).abs()).max().unwrap();
-        assert!(d <= 3, "{backend}: {what}: got {got:?}, want {want:?}");
+        assert!(d <= 3, "{backend}, {theme}: {what}: got {got:?}, want {want:?}");
     };
-    near(at(0.45, 0.7), colors::SKY, "sky");
-    near(at(0.45, -0.1), colors::GROUND, "ground");
-    near(at(0.05, 2.0 * scene::WHEEL_R + 0.5 * scene::CART_H), colors::CART, "cart");
-    near(at(0.05, scene::PIVOT_Y + 0.25), colors::POLE, "pole");
-    near(at(0.05, scene::PIVOT_Y + 0.5), colors::TIP, "tip");
+    near(at(0.45, 0.7), pal.sky, "sky");
+    near(at(0.45, -0.1), pal.ground, "ground");
+    near(at(0.05, 2.0 * scene::WHEEL_R + 0.5 * scene::CART_H), pal.cart, "cart");
+    near(at(0.05, scene::PIVOT_Y + 0.25), pal.pole, "pole");
+    near(at(0.05, scene::PIVOT_Y + 0.5), pal.tip, "tip");
     let pad_y = 0.5 * (scene::WALL_Y0 + scene::WALL_Y1);
-    near(at(-0.2 - 0.5 * scene::WALL_THICK, pad_y), colors::WALL, "left wall pad");
-    near(at(0.2 + 0.5 * scene::WALL_THICK, pad_y), colors::WALL, "right wall pad");
-    near(at(-0.2 - 0.5 * scene::WALL_THICK, 0.2), colors::SKY, "below the left pad (the walls stand at tip height)");
-    near(at(0.0, 0.4), colors::SKY, "between the walls");
+    near(at(-0.2 - 0.5 * scene::WALL_THICK, pad_y), pal.wall, "left wall pad");
+    near(at(0.2 + 0.5 * scene::WALL_THICK, pad_y), pal.wall, "right wall pad");
+    near(at(-0.2 - 0.5 * scene::WALL_THICK, 0.2), pal.sky, "below the left pad (the walls stand at tip height)");
+    near(at(0.0, 0.4), pal.sky, "between the walls");
 }
 
 #[wasm_bindgen_test]
 async fn renderer_draws_a_known_scene() {
-    check_render(false).await;
+    check_render(false, Palette::DARK).await;
+    check_render(false, Palette::LIGHT).await;
 }
 
 #[wasm_bindgen_test]
 async fn renderer_draws_a_known_scene_on_webgl2() {
-    check_render(true).await;
+    check_render(true, Palette::DARK).await;
+    check_render(true, Palette::LIGHT).await;
 }
 
 #[wasm_bindgen_test]
