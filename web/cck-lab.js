@@ -9,9 +9,11 @@
 // retrain worker; they share the wasm module, fetched and compiled once per page (js/wasm.js).
 // A lab scrolled out of view pauses (its simulation and render loop) and resumes in view.
 // The element carries data-reduced-motion while the reader prefers reduced motion (the scene
-// then draws no trail), and data-offscreen while it is paused out of view.
+// then draws no trail), data-offscreen while it is paused out of view, and data-scene-theme
+// (light or dark): the theme its scene and plots are drawn in, switched when the theme changes.
 import { LabApp } from './js/app.js';
 import { loadCore } from './js/wasm.js';
+import { themeOf } from './js/theme.js';
 
 const here = new URL('.', import.meta.url);
 if (!document.querySelector('link[data-cck-lab-style]')) {
@@ -41,6 +43,7 @@ class CckLab extends HTMLElement {
       });
       addTooltips(this.app);
       watchMotion(this);
+      watchTheme(this);
       const started = this.app.start();
       visibility().observe(this);
       return started;
@@ -78,6 +81,18 @@ reducedMotion.addEventListener('change', () => { for (const lab of motionWatcher
 function watchMotion(lab) {
   lab.toggleAttribute('data-reduced-motion', reducedMotion.matches);
   motionWatchers.add(lab);
+}
+
+// The theme of each lab's scene and plots: again whenever the element's theme attribute, the
+// page's data-theme or the reader's prefers-color-scheme changes (style.css resolves them).
+const themeWatchers = new Set();
+const retheme = () => { for (const lab of themeWatchers) lab.app?.setTheme(themeOf(lab)); };
+matchMedia('(prefers-color-scheme: light)').addEventListener('change', retheme);
+new MutationObserver(retheme).observe(document.documentElement, { attributes: true, attributeFilter: ['data-theme', 'class'] });
+function watchTheme(lab) {
+  themeWatchers.add(lab);
+  new MutationObserver(() => lab.app?.setTheme(themeOf(lab))).observe(lab, { attributes: true, attributeFilter: ['theme'] });
+  lab.app.setTheme(themeOf(lab));
 }
 
 // One IntersectionObserver for the page's labs: out of view a lab pauses, in view it resumes.

@@ -6,6 +6,7 @@
 //   view.js      canvas, render loop, input     models.js     presets, import/export, URL
 //   plots.js     the plots' drawing             messages.js   the words for the user
 //   protocol.js  the worker messages            test-hooks.js hooks of the core's test build
+//   theme.js     the scene's and plots' theme
 import { Lab, create_renderer } from '../pkg/cck_lab.js';
 import { parseConfig, trainConfig, fmt, LIMITS } from './config.js';
 import { el } from './dom.js';
@@ -17,6 +18,7 @@ import { viewMethods, setText } from './view.js';
 import { modelMethods, URL_SYNC_MS } from './models.js';
 import { describe, explain, fitRemedies, healthLevel, healthText, healthTitle } from './messages.js';
 import { installTestHooks } from './test-hooks.js';
+import { themeMethods } from './theme.js';
 
 // The progress line tells of a wait (queued, the stage running) only once it has lasted this
 // long: a retrain at the paper's settings takes about 40 ms, its four stage lines would only
@@ -428,4 +430,4 @@ export class LabApp {
   }
 }
 
-Object.assign(LabApp.prototype, viewMethods, modelMethods);
+Object.assign(LabApp.prototype, viewMethods, modelMethods, themeMethods);

@@ -1,5 +1,6 @@
 // Live plots on 2-D canvases: time series (states and F, u, running cost), the eigenvalues of A
 // and A − BK against the unit circle (coloured as the paper's Fig. 7), and the prediction view.
+// Each canvas is drawn in its lab's theme (the lab's data-scene-theme: light or dark).
 
 const SERIES_COLORS = ['#5fa8ff', '#ffcf5c', '#7ee0a8', '#ff8fb1', '#ff9a3c'];
 
@@ -10,6 +11,7 @@ function setup(canvas) {
   if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
   const ctx = canvas.getContext('2d');
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+  usePalette(canvas);
   return { ctx, w: canvas.clientWidth, h: canvas.clientHeight };
 }
 
@@ -38,13 +40,36 @@ export function niceTicks(lo, hi, n = 4) {
 }
 
 const FONT = '11px system-ui, sans-serif';
-const AXIS = '#6f7f97', GRID = '#1f2838', TEXT = '#9fb0c8', MARK = '#c6a0ff';
+// The plots' colours in each theme. Callers name a series by its dark-theme colour (as
+// SERIES_COLORS); `ink` gives it in the theme drawn now, darker on the light theme's white.
+export const PLOT_THEMES = {
+  dark: {
+    bg: '#0f1522', frame: '#2a3446', grid: '#1f2838', zero: '#34405a', axis: '#6f7f97', text: '#9fb0c8', mark: '#c6a0ff',
+    eigAxis: '#263043', circle: '#7d8ba3', zoomBg: '#0b111c', zoomStrip: 'rgba(11, 17, 28, 0.9)', zoomText: '#8c9ab0',
+    legendBg: 'rgba(15, 21, 34, 0.85)', ink: {},
+  },
+  light: {
+    bg: '#ffffff', frame: '#c9d3e1', grid: '#e7ecf3', zero: '#b4bfcf', axis: '#566479', text: '#334155', mark: '#7c3aed',
+    eigAxis: '#d3dae5', circle: '#6a7789', zoomBg: '#f3f6fa', zoomStrip: 'rgba(243, 246, 250, 0.92)', zoomText: '#566479',
+    legendBg: 'rgba(255, 255, 255, 0.88)',
+    ink: { '#5fa8ff': '#1f6fd1', '#ffcf5c': '#a16207', '#7ee0a8': '#15803d', '#ff8fb1': '#be185d', '#ff9a3c': '#c2410c',
+           '#ff6b8a': '#be123c', '#c6a0ff': '#7c3aed', '#fa8c33': '#db5c05', '#59d9cc': '#05756e' },
+  },
+};
+let PAL = PLOT_THEMES.dark;
+let AXIS = PAL.axis, GRID = PAL.grid, TEXT = PAL.text, MARK = PAL.mark;
+// Picks the palette of the canvas's lab (setup calls it before each plot is drawn).
+function usePalette(canvas) {
+  PAL = PLOT_THEMES[canvas.closest?.('[data-scene-theme]')?.getAttribute('data-scene-theme')] ?? PLOT_THEMES.dark;
+  ({ axis: AXIS, grid: GRID, text: TEXT, mark: MARK } = PAL);
+}
+const ink = (c) => PAL.ink[c] ?? c;
 
 function background(ctx, w, h) {
   ctx.clearRect(0, 0, w, h);
-  ctx.fillStyle = '#0f1522';
+  ctx.fillStyle = PAL.bg;
   ctx.fillRect(0, 0, w, h);
-  ctx.strokeStyle = '#2a3446';
+  ctx.strokeStyle = PAL.frame;
   ctx.lineWidth = 1;
   ctx.strokeRect(0.5, 0.5, w - 1, h - 1);
 }
@@ -54,12 +79,12 @@ function background(ctx, w, h) {
 // a shade brighter. Returns that map.
 function valueAxis(ctx, { left, right, y0, y1, ph, inner0, lo, hi, zeroLine = false }) {
   const Y = (v) => y1 - 2 - (y1 - 2 - inner0) * (v - lo) / (hi - lo);
-  ctx.strokeStyle = '#2a3446'; ctx.strokeRect(left + 0.5, y0 + 0.5, right - left, ph);
+  ctx.strokeStyle = PAL.frame; ctx.strokeRect(left + 0.5, y0 + 0.5, right - left, ph);
   ctx.textAlign = 'right';
   for (const v of niceTicks(lo, hi, Math.max(3, Math.floor((y1 - inner0) / 22)))) {
     const y = Y(v);
     if (y < inner0 - 2 || y > y1) continue;
-    ctx.strokeStyle = zeroLine && v === 0 ? '#34405a' : GRID;
+    ctx.strokeStyle = zeroLine && v === 0 ? PAL.zero : GRID;
     ctx.beginPath(); ctx.moveTo(left, y); ctx.lineTo(right, y); ctx.stroke();
     ctx.fillStyle = AXIS; ctx.fillText(fmtTick(v), left - 4, y + 4);
   }
@@ -120,11 +145,11 @@ export function drawPanels(canvas, hist, stride, panels, opts = {}) {
     const inner0 = y0 + 16; // room for the title
     const Y = valueAxis(ctx, { left, right, y0, y1, ph, inner0, lo, hi, zeroLine: true });
     ctx.textAlign = 'left';
-    ctx.fillStyle = p.color;
+    ctx.fillStyle = ink(p.color);
     ctx.fillText(p.unit ? `${p.title} (${p.unit})` : p.title, left + 6, y0 + 12);
     if (n < 2) return;
     ctx.save(); ctx.beginPath(); ctx.rect(left, inner0 - 2, right - left, y1 - inner0 + 2); ctx.clip();
-    ctx.strokeStyle = p.color; ctx.lineWidth = 1.4;
+    ctx.strokeStyle = ink(p.color); ctx.lineWidth = 1.4;
     ctx.beginPath();
     let pen = false;
     for (let i = 0; i < n; i++) {
@@ -155,9 +180,9 @@ export function drawEigen(canvas, info) {
     [{ name: 'Re', unit: '1' }, { name: 'Im', unit: '1' }], 'Re Im');
   const { ctx, w, h } = setup(canvas);
   ctx.clearRect(0, 0, w, h);
-  ctx.fillStyle = '#0f1522'; ctx.fillRect(0, 0, w, h);
-  ctx.strokeStyle = '#2a3446'; ctx.strokeRect(0.5, 0.5, w - 1, h - 1);
-  ctx.fillStyle = '#9fb0c8'; ctx.font = '11px system-ui, sans-serif';
+  ctx.fillStyle = PAL.bg; ctx.fillRect(0, 0, w, h);
+  ctx.strokeStyle = PAL.frame; ctx.strokeRect(0.5, 0.5, w - 1, h - 1);
+  ctx.fillStyle = TEXT; ctx.font = '11px system-ui, sans-serif';
   ctx.fillText('eigenvalues', 8, 14);
   if (!info) { ctx.fillText('no model yet', 8, 32); return; }
   const all = [...info.eig_a, ...info.eig_cl, info.prefilter];
@@ -165,16 +190,16 @@ export function drawEigen(canvas, info) {
   for (const [re, im] of all) if (Number.isFinite(re) && Number.isFinite(im)) r = Math.max(r, Math.hypot(re, im) * 1.08);
   r = Math.min(r, 3);
   const cx = w / 2, cy = h / 2 + 6, s = (Math.min(w, h - 20) / 2 - 6) / r;
-  ctx.strokeStyle = '#263043';
+  ctx.strokeStyle = PAL.eigAxis;
   ctx.beginPath(); ctx.moveTo(cx - r * s, cy); ctx.lineTo(cx + r * s, cy); ctx.moveTo(cx, cy - r * s); ctx.lineTo(cx, cy + r * s); ctx.stroke();
-  ctx.strokeStyle = '#7d8ba3'; ctx.setLineDash([3, 3]);
+  ctx.strokeStyle = PAL.circle; ctx.setLineDash([3, 3]);
   ctx.beginPath(); ctx.arc(cx, cy, s, 0, 2 * Math.PI); ctx.stroke(); ctx.setLineDash([]);
   const P = ([re, im]) => [cx + re * s, cy - im * s];
   const dot = (z, color, shape) => {
     if (!Number.isFinite(z[0]) || !Number.isFinite(z[1])) return;
     let [x, y] = P(z);
     x = Math.min(w - 3, Math.max(3, x)); y = Math.min(h - 3, Math.max(3, y));
-    ctx.fillStyle = color; ctx.strokeStyle = color;
+    color = ink(color); ctx.fillStyle = color; ctx.strokeStyle = color;
     if (shape === 'x') {
       ctx.lineWidth = 1.6; ctx.beginPath(); ctx.moveTo(x - 4, y - 4); ctx.lineTo(x + 4, y + 4); ctx.moveTo(x + 4, y - 4); ctx.lineTo(x - 4, y + 4); ctx.stroke();
     } else { ctx.beginPath(); ctx.arc(x, y, 3.2, 0, 2 * Math.PI); ctx.fill(); }
@@ -186,16 +211,16 @@ export function drawEigen(canvas, info) {
   // Zoom on the neighbourhood of 1, where the slow modes (and the pre-filter pole) sit.
   const zr = 0.06, zs = Math.min(w * 0.4, h * 0.4);
   const zx = w - zs - 6, zy = 20;
-  ctx.fillStyle = '#0b111c'; ctx.fillRect(zx, zy, zs, zs);
-  ctx.strokeStyle = '#2a3446'; ctx.strokeRect(zx + 0.5, zy + 0.5, zs - 1, zs - 1);
+  ctx.fillStyle = PAL.zoomBg; ctx.fillRect(zx, zy, zs, zs);
+  ctx.strokeStyle = PAL.frame; ctx.strokeRect(zx + 0.5, zy + 0.5, zs - 1, zs - 1);
   const ZP = ([re, im]) => [zx + zs / 2 + (re - 0.97) / zr * zs / 2, zy + zs / 2 - im / zr * zs / 2];
   ctx.save(); ctx.beginPath(); ctx.rect(zx, zy, zs, zs); ctx.clip();
-  ctx.strokeStyle = '#7d8ba3'; ctx.setLineDash([3, 3]); ctx.beginPath();
+  ctx.strokeStyle = PAL.circle; ctx.setLineDash([3, 3]); ctx.beginPath();
   for (let i = 0; i <= 40; i++) { const a = -0.1 + 0.2 * i / 40; const [x, y] = ZP([Math.cos(a), Math.sin(a)]); if (i) ctx.lineTo(x, y); else ctx.moveTo(x, y); }
   ctx.stroke(); ctx.setLineDash([]);
   const zdot = (z, color, shape) => {
     if (!Number.isFinite(z[0]) || !Number.isFinite(z[1])) return;
-    const [x, y] = ZP(z); ctx.fillStyle = color; ctx.strokeStyle = color;
+    const [x, y] = ZP(z); color = ink(color); ctx.fillStyle = color; ctx.strokeStyle = color;
     if (shape === 'x') { ctx.lineWidth = 1.4; ctx.beginPath(); ctx.moveTo(x - 3, y - 3); ctx.lineTo(x + 3, y + 3); ctx.moveTo(x + 3, y - 3); ctx.lineTo(x - 3, y + 3); ctx.stroke(); }
     else { ctx.beginPath(); ctx.arc(x, y, 2.6, 0, 2 * Math.PI); ctx.fill(); }
   };
@@ -205,16 +230,16 @@ export function drawEigen(canvas, info) {
   for (const z of info.eig_cl) zdot(z, '#ff6b8a', 'x');
   ctx.restore();
   // The zoom's title inside its box, on its own strip (never over the dots or the legend).
-  ctx.fillStyle = 'rgba(11, 17, 28, 0.9)'; ctx.fillRect(zx + 1, zy + 1, zs - 2, 13);
-  ctx.fillStyle = '#8c9ab0'; ctx.fillText('zoom near 1', zx + 4, zy + 11);
+  ctx.fillStyle = PAL.zoomStrip; ctx.fillRect(zx + 1, zy + 1, zs - 2, 13);
+  ctx.fillStyle = PAL.zoomText; ctx.fillText('zoom near 1', zx + 4, zy + 11);
   // Axis names past the ends of the axes, clear of the dots near 1.
   ctx.fillStyle = AXIS; ctx.textAlign = 'left';
   ctx.fillText('Re', Math.min(w - 16, cx + r * s + 2), cy + 12); ctx.fillText('Im', cx + 4, Math.max(26, cy - r * s + 10));
   const legend = [['#ff9a3c', 'pre-filter pole 1−Δt/T'], ['#7ee0a8', 'observable block'], ['#5fa8ff', 'rest of A'], ['#ff6b8a', '× A − BK']];
   const lw = Math.max(...legend.map(([, l]) => ctx.measureText(l).width)) + 8;
   const ly = h - 8 - 13 * legend.length;
-  ctx.fillStyle = 'rgba(15, 21, 34, 0.85)'; ctx.fillRect(4, ly, lw, 13 * legend.length + 4);
-  legend.forEach(([c, l], i) => { ctx.fillStyle = c; ctx.fillText(l, 8, ly + 11 + 13 * i); });
+  ctx.fillStyle = PAL.legendBg; ctx.fillRect(4, ly, lw, 13 * legend.length + 4);
+  legend.forEach(([c, l], i) => { ctx.fillStyle = ink(c); ctx.fillText(l, 8, ly + 11 + 13 * i); });
 }
 
 // Prediction: the model's own closed-loop forecast (dashed) against the true plant (solid),
@@ -251,11 +276,11 @@ export function drawPrediction(canvas, pred, steps, t0, dt) {
     [lo, hi] = niceRange(lo, hi);
     const inner0 = y0 + 15;
     const Y = valueAxis(ctx, { left, right, y0, y1, ph, inner0, lo, hi });
-    ctx.textAlign = 'left'; ctx.fillStyle = p.color;
+    ctx.textAlign = 'left'; ctx.fillStyle = ink(p.color);
     ctx.fillText(`${p.name} (${p.unit})`, left + 6, y0 + 12);
     ctx.save(); ctx.beginPath(); ctx.rect(left, inner0 - 2, right - left, y1 - inner0 + 2); ctx.clip();
     for (const [block, dash] of [[1, []], [0, [5, 4]]]) {
-      ctx.strokeStyle = p.color; ctx.setLineDash(dash); ctx.lineWidth = 1.5;
+      ctx.strokeStyle = ink(p.color); ctx.setLineDash(dash); ctx.lineWidth = 1.5;
       ctx.beginPath(); let pen = false;
       for (let k = 0; k < steps; k++) {
         const v = pred[(block * steps + k) * 5 + p.col];

@@ -18,7 +18,8 @@ export function setText(e, text) {
   return true;
 }
 
-// The scene's colours (src/render/scene.rs `colors`), for the legend.
+// The scene's colours in the dark theme (src/render/scene.rs `colors`): the legend's fallbacks
+// (theme.js sets the theme's as --scene-arrow-f, …) and the F and u plots' colours.
 const COLOR_F = '#fa8c33', COLOR_U = '#59d9cc', COLOR_WALL_HOT = '#ed544d', COLOR_TORSION = '#c799fa';
 const fmtN = (v) => (Math.abs(v) >= 1e3 ? v.toExponential(2) : v.toFixed(2));
 
@@ -29,21 +30,21 @@ export const viewMethods = {
   buildOverlay() {
     const abs = 'position:absolute;pointer-events:none;';
     const o = el('div', { class: 'cck-scene-overlay', 'data-testid': 'scene-overlay', 'aria-hidden': 'true' });
-    o.style.cssText = `${abs}inset:0;overflow:hidden;font:11px ui-monospace,"DejaVu Sans Mono",monospace;color:#c7d3e6;`;
+    o.style.cssText = `${abs}inset:0;overflow:hidden;font:11px ui-monospace,"DejaVu Sans Mono",monospace;color:var(--scene-text,#c7d3e6);`;
     this.rulerEl = el('div', { 'data-testid': 'scene-ruler' });
     this.rulerEl.style.cssText = `${abs}left:0;right:0;top:0;height:0;`;
-    const sw = (c) => { const e = el('span'); e.style.cssText = `display:inline-block;width:16px;height:3px;margin-right:5px;vertical-align:middle;background:${c};`; return e; };
+    const sw = (c, part) => { const e = el('span'); e.style.cssText = `display:inline-block;width:16px;height:3px;margin-right:5px;vertical-align:middle;background:var(--scene-${part},${c});`; return e; };
     this.legendF = el('span'); this.legendU = el('span');
     const row = (...c) => { const r = el('div', {}, ...c); r.style.whiteSpace = 'nowrap'; return r; };
-    this.legendWall = row(sw(COLOR_WALL_HOT), el('span', { text: 'wall pad on spring k_w, red while pressed' }));
-    this.legendSpring = row(sw(COLOR_TORSION), el('span', { text: 'torsional spring k_t at the pivot' }));
+    this.legendWall = row(sw(COLOR_WALL_HOT, 'wall-hot'), el('span', { text: 'wall pad on spring k_w, red while pressed' }));
+    this.legendSpring = row(sw(COLOR_TORSION, 'torsion'), el('span', { text: 'torsional spring k_t at the pivot' }));
     this.legend = el('div', { class: 'cck-scene-legend', 'data-testid': 'scene-legend' },
-      row(sw(COLOR_F), this.legendF), row(sw(COLOR_U), this.legendU), this.legendWall, this.legendSpring);
-    this.legend.style.cssText = `${abs}top:8px;right:10px;background:rgba(10,14,22,0.6);padding:3px 8px;border-radius:4px;line-height:1.5;`;
+      row(sw(COLOR_F, 'arrow-f'), this.legendF), row(sw(COLOR_U, 'arrow-u'), this.legendU), this.legendWall, this.legendSpring);
+    this.legend.style.cssText = `${abs}top:8px;right:10px;background:var(--scene-panel,rgba(10,14,22,0.6));padding:3px 8px;border-radius:4px;line-height:1.5;`;
     this.contactEl = el('div', { 'data-testid': 'contact-force', hidden: true });
-    this.contactEl.style.cssText = `${abs}color:#ffd0c8;background:rgba(60,16,14,0.75);padding:1px 5px;border-radius:3px;transform:translate(-50%,-130%);white-space:nowrap;`;
+    this.contactEl.style.cssText = `${abs}color:var(--scene-contact,#ffd0c8);background:var(--scene-contact-bg,rgba(60,16,14,0.75));padding:1px 5px;border-radius:3px;transform:translate(-50%,-130%);white-space:nowrap;`;
     this.divergedEl = el('div', { 'data-testid': 'scene-diverged', hidden: true, text: 'diverged' });
-    this.divergedEl.style.cssText = `${abs}left:50%;top:38%;transform:translate(-50%,-50%);font-size:20px;color:#ff8f80;letter-spacing:0.1em;`;
+    this.divergedEl.style.cssText = `${abs}left:50%;top:38%;transform:translate(-50%,-50%);font-size:20px;color:var(--scene-bad,#ff8f80);letter-spacing:0.1em;`;
     o.append(this.rulerEl, this.legend, this.contactEl, this.divergedEl);
     this.overlay = o;
     this.canvas.after(o); // under the banners and the help, which follow in the stage
@@ -83,7 +84,7 @@ export const viewMethods = {
         const last = i === s.ruler.length - 1;
         const e = el('span', { text: `${(Math.abs(m) < 1e-6 ? 0 : m).toFixed(digits).replace('-', '−')}${last ? ' m' : ''}` });
         // The last label (with the unit) ends at its tick, so that it stays inside the picture.
-        e.style.cssText = `position:absolute;left:${(px / dpr).toFixed(1)}px;top:${top.toFixed(1)}px;transform:translateX(${last ? '-85%' : '-50%'});color:#8c9ab0;font-size:10px;white-space:nowrap;`;
+        e.style.cssText = `position:absolute;left:${(px / dpr).toFixed(1)}px;top:${top.toFixed(1)}px;transform:translateX(${last ? '-85%' : '-50%'});color:var(--scene-muted,#8c9ab0);font-size:10px;white-space:nowrap;`;
         return e;
       });
       this.rulerEl.replaceChildren(...spans);
@@ -325,6 +326,11 @@ export const viewMethods = {
           if (this.trailFor !== this.renderer || this.trailOn !== trail) {
             this.renderer.set_trail(trail);
             this.trailFor = this.renderer; this.trailOn = trail;
+          }
+          // The theme's palette (theme.js), on a new renderer too.
+          if (this.themeFor !== this.renderer || this.themeOn !== this.theme) {
+            this.renderer.set_theme(this.theme ?? 'dark');
+            this.themeFor = this.renderer; this.themeOn = this.theme;
           }
           // draw() skips a frame whose picture is the one shown (paused, or settled): false.
           try { if (this.renderer.draw(lab, this.canvas.width, this.canvas.height)) { this.framesDrawn++; drawn = true; } } catch (e) { console.warn('draw', e); }
