@@ -1,16 +1,21 @@
 // The page's shell in headless Chromium: layout at a phone's and a documentation column's width,
-// the lab's styles kept inside the element, themes, focus, tooltips, the embed page's keys, and
-// labs that pause out of view. `cargo xtask test` serves web/ and runs it (BACKEND=webgpu).
-// It leaves screenshots of the lab at 1360, 640 and 390 px in ARTIFACTS (docs/ holds copies).
-// Env: BASE_URL (http://127.0.0.1:PORT/), CHROMIUM, BACKEND, ARTIFACTS.
+// the lab's styles kept inside the element, themes (the scene's and the plots' pixels in both,
+// switched at runtime on the same graphics device; the HUD and the scene's labels readable),
+// focus, tooltips, the embed page's keys, and labs that pause out of view. `cargo xtask test`
+// serves web/ and runs it with BACKEND=webgpu and BACKEND=webgl2.
+// It leaves screenshots of the lab at 1360, 640 and 390 px, and of the light theme at 1360 and
+// 390 px, in ARTIFACTS (docs/ holds copies; DOCS_SHOTS=1 with BACKEND=webgpu writes the light
+// ones there: docs/screenshot-light.png, docs/screenshot-light-390.png).
+// Env: BASE_URL (http://127.0.0.1:PORT/), CHROMIUM, BACKEND, ARTIFACTS, DOCS_SHOTS.
 import { chromium } from 'playwright-core';
 import { mkdtempSync, rmSync, mkdirSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { chromiumArgs } from './common.mjs';
+import { chromiumArgs, decodePng } from './common.mjs';
 
 const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
 const BACKEND = process.env.BACKEND ?? 'webgpu';
+const EXPECT = BACKEND === 'webgpu' ? 'WebGPU' : 'WebGL2';
 const ART = process.env.ARTIFACTS ?? 'tests/artifacts';
 const LONG = 240_000;
 mkdirSync(ART, { recursive: true });
@@ -57,6 +62,77 @@ async function checkFits(page, what) {
     check(l.worst <= 1.5 && l.right <= r.innerWidth + 0.5, `${what}: lab ${i}'s stage, canvas and plots fit in it (overhang ${l.worst.toFixed(1)} px)`);
   }
   check(Math.abs(r.canvas[0] - (r.stage[0] - 2)) <= 1.5 && Math.abs(r.canvas[1] - (r.stage[1] - 2)) <= 1.5, `${what}: the canvas fills its stage (${r.canvas} in ${r.stage})`);
+}
+
+// The most common colour of a screenshot's rows [y0, y1) (fractions of its height), as [r, g, b]:
+// a picture's background.
+function modeColour(png, y0 = 0, y1 = 1) {
+  const counts = new Map();
+  for (let y = Math.floor(y0 * png.h); y < Math.floor(y1 * png.h); y += 2) {
+    for (let x = 0; x < png.w; x += 2) {
+      const o = (y * png.w + x) * png.bpp;
+      const k = (png.px[o] << 16) | (png.px[o + 1] << 8) | png.px[o + 2];
+      counts.set(k, (counts.get(k) ?? 0) + 1);
+    }
+  }
+  const [k] = [...counts].reduce((a, b) => (b[1] > a[1] ? b : a));
+  return [k >> 16, (k >> 8) & 255, k & 255];
+}
+const hexRgb = (h) => [1, 3, 5].map((i) => parseInt(h.slice(i, i + 2), 16));
+const near = (a, b, tol = 4) => a.every((v, i) => Math.abs(v - b[i]) <= tol);
+const luma = ([r, g, b]) => 0.2126 * r + 0.7152 * g + 0.0722 * b;
+// WCAG 2.1 contrast ratio of two colours (0–255 RGB).
+function contrast(a, b) {
+  const lum = (c) => c.map((v) => { v /= 255; return v <= 0.04045 ? v / 12.92 : ((v + 0.055) / 1.055) ** 2.4; })
+    .reduce((s, v, i) => s + v * [0.2126, 0.7152, 0.0722][i], 0);
+  const [la, lb] = [lum(a), lum(b)];
+  return (Math.max(la, lb) + 0.05) / (Math.min(la, lb) + 0.05);
+}
+// A CSS colour "rgb(…)"/"rgba(…)" composited over the opaque `under` ([r, g, b]).
+function over(css, under) {
+  const [r, g, b, a = 1] = css.match(/[\d.]+/g).map(Number);
+  return [r, g, b].map((v, i) => v * a + under[i] * (1 - a));
+}
+
+// The first lab of the page in the theme `want` ('light' or 'dark'): its data-scene-theme and
+// renderer palette, the scene's background above the ground and the first plot's background
+// (screenshots of the canvases: light bright, dark dark, each the theme's colour exactly), the
+// HUD, the legend and the ruler's numbers readable on the picture (contrast ≥ 4.5), the legend's
+// swatches in the picture's colours. Waits (up to 10 s) for the redraw after a switch.
+async function checkTheme(page, want, what) {
+  const palettes = await page.evaluate(async () => {
+    const { scene_palette } = await import('./pkg/cck_lab.js');
+    const { PLOT_THEMES } = await import('./js/plots.js');
+    return Object.fromEntries(['light', 'dark'].map((t) => [t, { scene: JSON.parse(scene_palette(t)), plot: PLOT_THEMES[t] }]));
+  });
+  const pal = palettes[want];
+  let got;
+  for (let i = 0; i < 50; i++) {
+    const attrs = await page.evaluate(() => { const l = document.querySelector('cck-lab'); return { theme: l.getAttribute('data-scene-theme'), renderer: l.app.renderer?.theme() }; });
+    const scene = modeColour(decodePng(await page.locator('.cck-canvas').first().screenshot()), 0, 0.6);
+    const plot = modeColour(decodePng(await page.locator('.cck-plot').first().screenshot()));
+    got = { ...attrs, scene, plot };
+    if (attrs.theme === want && attrs.renderer === want && near(scene, hexRgb(pal.scene.sky)) && near(plot, hexRgb(pal.plot.bg))) break;
+    await page.waitForTimeout(200);
+  }
+  log(what, JSON.stringify(got));
+  check(got.theme === want && got.renderer === want, `${what}: the lab is marked data-scene-theme=${want} and its renderer draws in the ${want} palette (${got.theme}, ${got.renderer})`);
+  check(near(got.scene, hexRgb(pal.scene.sky)) && (want === 'light' ? luma(got.scene) > 200 : luma(got.scene) < 50),
+    `${what}: the scene's background is the ${want} sky ${pal.scene.sky} (rgb ${got.scene})`);
+  check(near(got.plot, hexRgb(pal.plot.bg)) && (want === 'light' ? luma(got.plot) > 200 : luma(got.plot) < 50),
+    `${what}: the plot's background is the ${want} one ${pal.plot.bg} (rgb ${got.plot})`);
+  const css = await page.evaluate(() => {
+    const st = (q) => { const e = document.querySelector(q); const c = e && getComputedStyle(e); return c && { color: c.color, bg: c.backgroundColor }; };
+    const swatch = document.querySelector('[data-testid=scene-legend] span');
+    return { hud: st('.cck-hud'), legend: st('[data-testid=scene-legend]'), ruler: st('[data-testid=scene-ruler] span'), swatch: swatch && getComputedStyle(swatch).backgroundColor };
+  });
+  const sky = hexRgb(pal.scene.sky), ground = hexRgb(pal.scene.ground);
+  const hud = contrast(over(css.hud.color, sky), over(css.hud.bg, sky));
+  const legend = contrast(over(css.legend.color, sky), over(css.legend.bg, sky));
+  const ruler = contrast(over(css.ruler.color, ground), ground);
+  check(hud >= 4.5 && legend >= 4.5 && ruler >= 4.5,
+    `${what}: the HUD, the legend and the ruler's numbers are readable on the picture (contrast ${hud.toFixed(1)}, ${legend.toFixed(1)}, ${ruler.toFixed(1)})`);
+  check(near(over(css.swatch, sky), hexRgb(pal.scene.arrow_f), 1), `${what}: the legend's F swatch is the picture's F arrow colour ${pal.scene.arrow_f} (${css.swatch})`);
 }
 
 async function main() {
@@ -128,6 +204,37 @@ async function main() {
     log('themes', JSON.stringify({ light, dark }));
     check(light.body === 'rgb(246, 248, 251)' && light.panel === 'rgb(255, 255, 255)' && light.scheme === 'light', 'prefers-color-scheme: light gives the light theme');
     check(dark.body === 'rgb(11, 15, 23)' && dark.panel === 'rgb(18, 26, 40)' && dark.scheme === 'dark', 'prefers-color-scheme: dark gives the dark theme');
+    // The scene and the plots follow the theme, switched at runtime on the same renderer: by
+    // prefers-color-scheme, then by the element's theme attribute either way.
+    check(await page.textContent('[data-testid=backend]') === EXPECT, `the picture is drawn with ${EXPECT}`);
+    await page.evaluate(() => { window.firstRenderer = document.querySelector('cck-lab').app.renderer; });
+    await checkTheme(page, 'dark', 'prefers-color-scheme: dark');
+    await page.emulateMedia({ colorScheme: 'light' });
+    await checkTheme(page, 'light', 'switched to prefers-color-scheme: light');
+    await page.evaluate(() => document.querySelector('cck-lab').setAttribute('theme', 'dark'));
+    await checkTheme(page, 'dark', 'theme="dark" set on the element under a light preference');
+    await page.emulateMedia({ colorScheme: 'dark' });
+    await page.evaluate(() => document.querySelector('cck-lab').setAttribute('theme', 'light'));
+    await checkTheme(page, 'light', 'theme="light" set on the element under a dark preference');
+    await page.evaluate(() => document.querySelector('cck-lab').removeAttribute('theme'));
+    await checkTheme(page, 'dark', 'the attribute removed: the dark preference again');
+    const same = await page.evaluate(() => { const l = document.querySelector('cck-lab'); return { same: l.app.renderer === window.firstRenderer, recoveries: l.getAttribute('data-render-recoveries') }; });
+    check(same.same && same.recoveries === null, `the theme switches kept the renderer and its device (same object: ${same.same}, recoveries: ${same.recoveries})`);
+    // The light theme's screenshots, from the seeded start.
+    await page.emulateMedia({ colorScheme: 'light' });
+    await page.evaluate(() => { document.activeElement?.blur(); document.querySelector('cck-lab').app.reset(); }); // no focus ring in the pictures
+    await page.waitForTimeout(3000);
+    for (const width of [1360, 390]) {
+      await page.setViewportSize({ width, height: width < 700 ? 1400 : 1000 });
+      await page.waitForTimeout(1200);
+      const name = width === 1360 ? 'screenshot-light.png' : `screenshot-light-${width}.png`;
+      const path = process.env.DOCS_SHOTS === '1' && BACKEND === 'webgpu' ? join('docs', name) : join(ART, `lab-light-${width}-${BACKEND}.png`);
+      await page.screenshot({ path, fullPage: true });
+      log('screenshot', path);
+    }
+    await checkTheme(page, 'light', 'the light theme at 390 px');
+    await page.emulateMedia({ colorScheme: null });
+    await page.setViewportSize({ width: 1360, height: 900 });
     // Reduced motion: an attribute on the element, for the scene.
     const motion = (want) => page.waitForFunction((w) => document.querySelector('cck-lab').hasAttribute('data-reduced-motion') === w, want, { timeout: 5000 }).then(() => true, () => false);
     await page.emulateMedia({ reducedMotion: 'reduce' });

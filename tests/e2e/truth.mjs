@@ -6,7 +6,8 @@
 //   later retrain fails;
 // - bad URL values fall back to the defaults with a notice; T's slider starts above Δt; a
 //   rejected value does not block the other sliders.
-// `cargo xtask e2e` serves web/ and runs it. Env: BASE_URL, CHROMIUM, BACKEND (webgpu, webgl2).
+// `cargo xtask e2e` serves web/ and runs it on each backend. Env: BASE_URL, CHROMIUM, BACKEND
+// (webgpu, webgl2: Chromium's flags, common.mjs; the page then draws with WebGPU or WebGL2).
 import { chromium } from 'playwright-core';
 import { mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
@@ -15,6 +16,7 @@ import { chromiumArgs } from './common.mjs';
 
 const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
 const BACKEND = process.env.BACKEND ?? 'webgpu';
+const EXPECT = BACKEND === 'webgpu' ? 'WebGPU' : 'WebGL2';
 const LONG = 240_000; // SwiftShader and a busy 2-core machine are slow: be generous.
 
 function log(...a) { console.log(`[truth ${BACKEND}]`, ...a); }
@@ -52,6 +54,7 @@ async function main() {
     // The paper's settings: the DARE is solved and the controller holds most starts, in green.
     await page.goto(`${BASE}index.html`, { waitUntil: 'load' });
     await waitVersionAbove(page, 0, 'first retrain');
+    check(await page.textContent('[data-testid=backend]') === EXPECT, `the picture is drawn with ${EXPECT}`);
     check(/LQR ok/.test(await statusText(page)), `the paper's settings train: ${await statusText(page)}`);
     let h = await health(page);
     log('health', h);

@@ -183,16 +183,18 @@ fn serve_web() -> Result<(String, PathBuf), String> {
 }
 
 /// The end-to-end test: serves web/ on a free port and drives real headless Chromium with
-/// playwright-core, once with WebGPU and once with WebGL2; then the focused browser tests, once
-/// each (WebGPU): the page under stress, the search panel, the page's layout and themes
-/// (shell.mjs) and what the lab tells (truth.mjs).
+/// playwright-core, once with WebGPU and once with WebGL2: the lab (e2e.mjs), the scene
+/// (scene.mjs), the page's layout and themes (shell.mjs) and what the lab tells (truth.mjs);
+/// then the focused browser tests, once each (WebGPU): the page under stress and the search
+/// panel.
 pub fn e2e(b: &Browser) -> Result<(), String> {
     let (url, artifacts) = serve_web()?;
     for backend in ["webgpu", "webgl2"] {
-        node_script(b, "e2e.mjs", &url, &artifacts, backend)?;
-        node_script(b, "scene.mjs", &url, &artifacts, backend)?;
+        for script in ["e2e.mjs", "scene.mjs", "shell.mjs", "truth.mjs"] {
+            node_script(b, script, &url, &artifacts, backend)?;
+        }
     }
-    for script in ["reliability.mjs", "search.mjs", "shell.mjs", "truth.mjs"] {
+    for script in ["reliability.mjs", "search.mjs"] {
         node_script(b, script, &url, &artifacts, "webgpu")?;
     }
     Ok(())
