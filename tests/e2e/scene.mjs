@@ -151,6 +151,7 @@ async function main() {
     const shot = await ctx.newPage();
     shot.on('console', (m) => { if (m.type() === 'error') errors.push(`console: ${m.text()}`); });
     shot.on('pageerror', (e) => errors.push(`pageerror: ${e.message}`));
+    await shot.emulateMedia({ colorScheme: 'dark' }); // the dark theme's pictures (shell.mjs takes the light one's)
     await shot.goto(`${BASE}index.html`, { waitUntil: 'load' });
     await waitVersionAbove(shot, 0, 'the default controller');
     await shot.evaluate(() => document.querySelector('cck-lab').app.reset());
