@@ -1,6 +1,7 @@
 // The page's shell in headless Chromium: layout at a phone's and a documentation column's width,
 // the lab's styles kept inside the element, themes (the scene's and the plots' pixels in both,
-// switched at runtime on the same graphics device; the HUD and the scene's labels readable),
+// switched at runtime on the same graphics device, kept after a device loss; the HUD and the
+// scene's labels readable),
 // focus, tooltips, the embed page's keys, and labs that pause out of view. `cargo xtask test`
 // serves web/ and runs it with BACKEND=webgpu and BACKEND=webgl2.
 // It leaves screenshots of the lab at 1360, 640 and 390 px, and of the light theme at 1360 and
@@ -233,6 +234,11 @@ async function main() {
       log('screenshot', path);
     }
     await checkTheme(page, 'light', 'the light theme at 390 px');
+    // A renderer made after a lost device draws in the theme too (the test build's hook).
+    await page.evaluate(() => document.querySelector('cck-lab').app.debugLoseDevice());
+    await page.waitForFunction(() => Number(document.querySelector('cck-lab').getAttribute('data-render-recoveries')) >= 1, null, { timeout: LONG, polling: 100 });
+    await page.evaluate(() => { const a = document.querySelector('cck-lab').app; a.reset(); a.setPlaying(true); });
+    await checkTheme(page, 'light', 'the renderer made after a device loss');
     await page.emulateMedia({ colorScheme: null });
     await page.setViewportSize({ width: 1360, height: 900 });
     // Reduced motion: an attribute on the element, for the scene.
