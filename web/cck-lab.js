@@ -21,6 +21,7 @@ if (!document.querySelector('link[data-cck-lab-style]')) {
   link.rel = 'stylesheet';
   link.href = new URL('style.css', here).href;
   link.setAttribute('data-cck-lab-style', '');
+  link.addEventListener('load', () => retheme()); // a lab built before the styles came picks its theme again
   document.head.append(link);
 }
 
