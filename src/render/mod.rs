@@ -25,8 +25,11 @@ pub struct Gpu {
     pub format: wgpu::TextureFormat,
     pub backend: wgpu::Backend,
     /// MSAA samples per pixel (4 where the format allows it, else 1): an antialiased pole and
-    /// arrows on both backends.
+    /// arrows on both backends. [`Gpu::set_samples`] lowers it where the device draws in
+    /// software and the frames suffer (web/js/view.js).
     pub samples: u32,
+    /// The most samples the format allows (4 or 1).
+    pub max_samples: u32,
     vbuf: Option<(wgpu::Buffer, u64)>,
     /// The multisampled colour target, resolved into the frame: (view, width, height).
     msaa: Option<(wgpu::TextureView, u32, u32)>,
@@ -88,48 +91,7 @@ impl Gpu {
         } else {
             1
         };
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("scene.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
-        });
-        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("scene"),
-            bind_group_layouts: &[],
-            immediate_size: 0,
-        });
-        let attrs = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4];
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("scene"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<Vertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &attrs,
-                })],
-            },
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: None,
-            multisample: wgpu::MultisampleState {
-                count: samples,
-                ..Default::default()
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format,
-                    blend: Some(wgpu::BlendState::ALPHA_BLENDING),
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let pipeline = scene_pipeline(&device, format, samples);
         Ok(Gpu {
             device,
             queue,
@@ -137,9 +99,23 @@ impl Gpu {
             format,
             backend,
             samples,
+            max_samples: samples,
             vbuf: None,
             msaa: None,
         })
+    }
+
+    /// Draws with `samples` MSAA samples a pixel from the next frame on (1, or up to
+    /// [`Gpu::max_samples`]; more is lowered to it): a new pipeline, the multisampled target made
+    /// again at the next draw. Returns the samples now used.
+    pub fn set_samples(&mut self, samples: u32) -> u32 {
+        let samples = if samples > 1 { self.max_samples } else { 1 };
+        if samples != self.samples {
+            self.pipeline = scene_pipeline(&self.device, self.format, samples);
+            self.samples = samples;
+            self.msaa = None;
+        }
+        self.samples
     }
 
     /// Records the scene into `target` (`width` × `height`, cleared to `sky`, the palette's
@@ -227,6 +203,52 @@ impl Gpu {
         }
         self.queue.submit([enc.finish()]);
     }
+}
+
+/// The scene's one pipeline for a target `format` with `samples` MSAA samples a pixel.
+fn scene_pipeline(device: &wgpu::Device, format: wgpu::TextureFormat, samples: u32) -> wgpu::RenderPipeline {
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("scene.wgsl"),
+        source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+    });
+    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("scene"),
+        bind_group_layouts: &[],
+        immediate_size: 0,
+    });
+    let attrs = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4];
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("scene"),
+        layout: Some(&layout),
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("vs_main"),
+            compilation_options: Default::default(),
+            buffers: &[Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<Vertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &attrs,
+            })],
+        },
+        primitive: wgpu::PrimitiveState::default(),
+        depth_stencil: None,
+        multisample: wgpu::MultisampleState {
+            count: samples,
+            ..Default::default()
+        },
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fs_main"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format,
+                blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
 }
 
 /// Draws a scene in the colours of `pal` into an offscreen RGBA8 texture and reads the pixels

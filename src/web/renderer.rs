@@ -175,9 +175,22 @@ impl Renderer {
         if self.palette == Palette::LIGHT { "light" } else { "dark" }.into()
     }
 
-    /// MSAA samples per pixel of the picture (4, or 1 where the format does not allow it).
+    /// MSAA samples per pixel of the picture (4, or 1 where the format does not allow it or
+    /// [`Renderer::set_antialiasing`] turned it off).
     pub fn samples(&self) -> u32 {
         self.gpu.samples
+    }
+
+    /// Antialiasing (4× MSAA where the format allows it) on or off from the next frame, on the
+    /// same device. The page turns it off where the device draws in software and its frames
+    /// come late (web/js/view.js). Returns the samples a pixel now.
+    pub fn set_antialiasing(&mut self, on: bool) -> u32 {
+        let before = self.gpu.samples;
+        let now = self.gpu.set_samples(if on { 4 } else { 1 });
+        if now != before {
+            self.shown = None;
+        }
+        now
     }
 
     /// Pixel x (drawing-buffer pixels) → world x (m), for dragging.

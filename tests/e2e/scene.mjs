@@ -41,7 +41,9 @@ async function main() {
     const page = ctx.pages()[0] ?? await ctx.newPage();
     page.on('console', (m) => { if (m.type() === 'error') errors.push(`console: ${m.text()}`); });
     page.on('pageerror', (e) => errors.push(`pageerror: ${e.message}`));
-    await page.goto(`${BASE}index.html?scenario=walls-spring&N=10000`, { waitUntil: 'load' });
+    // Antialiasing on: its check below is of what the backend can do, not of how fast this
+    // machine draws (with antialias=auto it may go off when frames come late, checked after).
+    await page.goto(`${BASE}index.html?scenario=walls-spring&N=10000&antialias=on`, { waitUntil: 'load' });
     await page.waitForFunction(() => ['WebGPU', 'WebGL2', 'none'].includes(document.querySelector('[data-testid=backend]')?.textContent), null, { timeout: LONG });
     const backend = await page.textContent('[data-testid=backend]');
     check(backend === EXPECT, `backend is ${backend}, expected ${EXPECT}`);
@@ -57,6 +59,28 @@ async function main() {
     const samples = await page.evaluate(() => document.querySelector('cck-lab').app.renderer.samples());
     log('MSAA samples', samples);
     check(samples === 4, `the picture is not antialiased: ${samples} sample(s) a pixel`);
+
+    // antialias=auto: late frames turn it off (fed to the page's rule: intervals of 17 and
+    // 50 ms, p95 over both the 20 ms budget and 1.5× the median), the picture keeps drawing;
+    // frames on time leave it on; a forced setting is never changed.
+    const adapt = (aa, late) => page.evaluate(([aa, late]) => {
+      const a = document.querySelector('cck-lab').app;
+      a.cfg.antialias = aa; a.antialiasFor = null; a.aaWindow = null;
+      a.renderer.set_antialiasing(true);
+      for (let i = 0; i < 3 * a.antialiasWindow; i++) a.adaptAntialiasing(late && i % 5 === 0 ? 50 : 16.7, 1);
+      return { samples: a.renderer.samples(), attr: document.querySelector('cck-lab').getAttribute('data-antialias'), title: a.backendEl.title };
+    }, [aa, late]);
+    const onTime = await adapt('auto', false);
+    check(onTime.samples === 4, `frames on time keep the antialiasing (${onTime.samples} samples)`);
+    const forced = await adapt('on', true);
+    check(forced.samples === 4, `antialias=on keeps it whatever the frames (${forced.samples} samples)`);
+    const late = await adapt('auto', true);
+    check(late.samples === 1 && late.attr === 'off-late-frames' && /antialiasing off: with it, frames came 50 ms apart \(p95\)/.test(late.title),
+      `late frames turn antialiasing off, and the badge says why (${late.samples} samples, ${late.attr}, "${late.title}")`);
+    const drawn0 = await page.evaluate(() => document.querySelector('cck-lab').app.framesDrawn);
+    await page.waitForFunction((d) => document.querySelector('cck-lab').app.framesDrawn > d + 5, drawn0, { timeout: LONG });
+    check(true, 'the picture keeps drawing without antialiasing');
+    await page.evaluate(() => { const a = document.querySelector('cck-lab').app; a.cfg.antialias = 'on'; a.renderer.set_antialiasing(true); });
 
     // The legend names both arrows with their units.
     const legend = await page.locator('[data-testid=scene-legend]');

@@ -87,6 +87,8 @@ export class LabApp {
     this.webgpuRetries = 3; // device losses WebGPU is re-created after; then WebGL2 takes over
     this.framesDrawn = 0;
     this.turbo = 0; // steps per frame instead of real time (the soak test's hook sets it)
+    this.frameBudgetMs = 20; // a frame's interval budget (60 Hz with a little slack), for adaptAntialiasing
+    this.antialiasWindow = 60; // frames a window of adaptAntialiasing (1 s at 60 Hz)
     this.simSteps = 0;
     buildLab(this);
     this.bindInput();

@@ -20,6 +20,8 @@ export const DEFAULTS = Object.freeze({
   // Bounds |u| ≤ umax and |F| ≤ fmax (N); 0 = no bound.
   umax: 0,
   fmax: 0,
+  // The scene's antialiasing: auto (off when it makes frames late, view.js), on or off.
+  antialias: 'auto',
 });
 
 // Only trainable values are offered: T must be larger than Δt = 0.01 s (docs/method.md §2: at
@@ -99,6 +101,7 @@ const KEYS = {
   horizon: ['H', 'horizon'],
   umax: ['umax', 'u_max', 'u-max'],
   fmax: ['fmax', 'f_max', 'f-max'],
+  antialias: ['antialias', 'aa'],
 };
 
 // A numeric setting from its text, or undefined (the caller keeps the default, `fallback`) with
@@ -161,6 +164,12 @@ export function parseConfig(get, { presets = [], base = DEFAULTS } = {}) {
     if (cl === 'lqr' || cl === 'mpc') config.controller = cl;
     else warnings.push(`ctrl=${c} is unknown (allowed: lqr, mpc); using ${config.controller}`);
   }
+  const aa = raw('antialias');
+  if (aa !== null) {
+    const v = aa.toLowerCase();
+    if (['auto', 'on', 'off'].includes(v)) config.antialias = v;
+    else warnings.push(`antialias=${aa} is unknown (allowed: auto, on, off); using ${config.antialias}`);
+  }
   const p = raw('preset');
   if (p !== null && p !== '') {
     if (presets.includes(p)) config.preset = p;
@@ -182,7 +191,7 @@ export function toQuery(config) {
   const q = new URLSearchParams();
   const short = { scenario: 'scenario', tau: 'T', observables: 'M', dilation: 'eps', samples: 'N',
                   kmeans: 'kmeans', seed: 'seed', method: 'method', preset: 'preset', speed: 'speed',
-                  controller: 'ctrl', horizon: 'H', umax: 'umax', fmax: 'fmax' };
+                  controller: 'ctrl', horizon: 'H', umax: 'umax', fmax: 'fmax', antialias: 'antialias' };
   // Numbers as the controls show them (fmt): a preset's stored T = 1.9999999999999543 is T=2.
   const shown = (k, v) => (typeof v === 'number' && !Number.isInteger(v) ? fmt(v) : String(v));
   for (const [k, key] of Object.entries(short)) {

@@ -9,6 +9,8 @@ import { el } from './dom.js';
 
 // Samples of the model's forecast in the prediction plot (2 s).
 const PRED_STEPS = 200;
+// Late windows in a row before antialiasing goes off (adaptAntialiasing).
+const ANTIALIAS_WINDOWS = 3;
 
 // Sets an element's text only when it changes (a same-text assignment still repaints).
 // Returns whether it changed.
@@ -358,6 +360,34 @@ export const viewMethods = {
     }
     this.workTimes.push(performance.now() - work0);
     if (this.workTimes.length > 600) this.workTimes.shift();
+    if (this.playing && this.renderer) this.adaptAntialiasing(this.frameTimes[this.frameTimes.length - 1], performance.now() - work0);
+  },
+
+  // Antialiasing follows the frames (the setting antialias=auto; on and off force it): where
+  // the browser draws its GPU in software (no GPU: SwiftShader) 4× MSAA takes most of the
+  // picture's cost, and a search or a retrain on the other cores then makes frames late. When
+  // the frames come late with it for ANTIALIAS_WINDOWS windows in a row (the interval's p95
+  // over the budget and over 1.5× its median, so that a display slower than 60 Hz is not taken
+  // for a late one) while the page's own work stays small, it goes off for this renderer; the
+  // root says so (data-antialias, with why in the backend badge's title).
+  adaptAntialiasing(interval, work) {
+    const r = this.renderer;
+    if (this.cfg.antialias === 'off' && r.samples() > 1) { r.set_antialiasing(false); this.root.setAttribute('data-antialias', 'off'); }
+    if (this.cfg.antialias !== 'auto' || r.samples() <= 1 || this.antialiasFor === r) return;
+    const w = (this.aaWindow ??= { intervals: [], work: [], late: 0 });
+    w.intervals.push(interval); w.work.push(work);
+    if (w.intervals.length < this.antialiasWindow) return;
+    const q = (v, p) => { const s = [...v].sort((a, b) => a - b); return s[Math.min(s.length - 1, Math.floor(p * s.length))]; };
+    const p95 = q(w.intervals, 0.95), median = q(w.intervals, 0.5), workP95 = q(w.work, 0.95);
+    w.intervals.length = 0; w.work.length = 0;
+    const late = p95 > Math.max(this.frameBudgetMs, 1.5 * median) && workP95 < this.frameBudgetMs / 2;
+    w.late = late ? w.late + 1 : 0;
+    if (w.late < ANTIALIAS_WINDOWS) return;
+    r.set_antialiasing(false);
+    this.antialiasFor = r;
+    this.aaWindow = null;
+    this.root.setAttribute('data-antialias', 'off-late-frames');
+    this.backendEl.title = `antialiasing off: with it, frames came ${Math.round(p95)} ms apart (p95) against a budget of ${this.frameBudgetMs} ms`;
   },
 
   // The plots this lab draws: the compact lab has the states' only.
