@@ -61,8 +61,9 @@ async function main() {
     check(samples === 4, `the picture is not antialiased: ${samples} sample(s) a pixel`);
 
     // antialias=auto: late frames turn it off (fed to the page's rule: intervals of 17 and
-    // 50 ms, p95 over both the 20 ms budget and 1.5× the median), the picture keeps drawing;
-    // frames on time leave it on; a forced setting is never changed.
+    // 50 ms, p95 over both the 20 ms budget and 1.5× the quickest frames'), the picture keeps
+    // drawing; frames on time, or a display that is slow but steady (33 ms), leave it on; a
+    // forced setting is never changed.
     const adapt = (aa, late) => page.evaluate(([aa, late]) => {
       const a = document.querySelector('cck-lab').app;
       a.cfg.antialias = aa; a.antialiasFor = null; a.aaWindow = null;
@@ -72,6 +73,13 @@ async function main() {
     }, [aa, late]);
     const onTime = await adapt('auto', false);
     check(onTime.samples === 4, `frames on time keep the antialiasing (${onTime.samples} samples)`);
+    const steady = await page.evaluate(() => {
+      const a = document.querySelector('cck-lab').app;
+      a.antialiasFor = null; a.aaWindow = null;
+      for (let i = 0; i < 3 * a.antialiasWindow; i++) a.adaptAntialiasing(33.3, 1);
+      return a.renderer.samples();
+    });
+    check(steady === 4, `a steady 30 Hz display keeps the antialiasing (${steady} samples)`);
     const forced = await adapt('on', true);
     check(forced.samples === 4, `antialias=on keeps it whatever the frames (${forced.samples} samples)`);
     const late = await adapt('auto', true);

@@ -367,8 +367,8 @@ export const viewMethods = {
   // the browser draws its GPU in software (no GPU: SwiftShader) 4× MSAA takes most of the
   // picture's cost, and a search or a retrain on the other cores then makes frames late. When
   // the frames come late with it for ANTIALIAS_WINDOWS windows in a row (the interval's p95
-  // over the budget and over 1.5× its median, so that a display slower than 60 Hz is not taken
-  // for a late one) while the page's own work stays small, it goes off for this renderer; the
+  // over the budget and over 1.5× the quickest frames' interval, so that a display slower than
+  // 60 Hz is not taken for a late one) while the page's own work stays small, it goes off for this renderer; the
   // root says so (data-antialias, with why in the backend badge's title).
   adaptAntialiasing(interval, work) {
     const r = this.renderer;
@@ -378,9 +378,10 @@ export const viewMethods = {
     w.intervals.push(interval); w.work.push(work);
     if (w.intervals.length < this.antialiasWindow) return;
     const q = (v, p) => { const s = [...v].sort((a, b) => a - b); return s[Math.min(s.length - 1, Math.floor(p * s.length))]; };
-    const p95 = q(w.intervals, 0.95), median = q(w.intervals, 0.5), workP95 = q(w.work, 0.95);
+    // The display's own interval is that of the quickest frames (the 10th percentile).
+    const p95 = q(w.intervals, 0.95), display = q(w.intervals, 0.1), workP95 = q(w.work, 0.95);
     w.intervals.length = 0; w.work.length = 0;
-    const late = p95 > Math.max(this.frameBudgetMs, 1.5 * median) && workP95 < this.frameBudgetMs / 2;
+    const late = p95 > Math.max(this.frameBudgetMs, 1.5 * display) && workP95 < this.frameBudgetMs / 2;
     w.late = late ? w.late + 1 : 0;
     if (w.late < ANTIALIAS_WINDOWS) return;
     r.set_antialiasing(false);

@@ -78,3 +78,12 @@ test('the control law is read, checked and written back', () => {
   assert.match(bad.warnings.join(' '), /H=0 is outside 1…100/);
   assert.match(bad.warnings.join(' '), /umax=-1 is outside 0…50/);
 });
+
+test('the antialiasing setting is auto, on or off', () => {
+  assert.equal(parse('').config.antialias, 'auto');
+  assert.equal(parse('antialias=off').config.antialias, 'off');
+  assert.equal(toQuery(parse('antialias=on').config), 'antialias=on');
+  const bad = parse('antialias=2x');
+  assert.equal(bad.config.antialias, 'auto');
+  assert.match(bad.warnings[0], /antialias=2x is unknown \(allowed: auto, on, off\)/);
+});
