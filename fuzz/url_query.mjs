@@ -3,8 +3,8 @@
 // (no coverage feedback) that grows inputs from the corpus in fuzz/corpus/url_query by byte and
 // token mutations and splices, and checks on every input that
 //   - parseConfig never throws, for the URL (URLSearchParams) and for attributes (a Map);
-//   - every value it returns is allowed: a known scenario, method and preset, numbers finite,
-//     within LIMITS, whole where they must be;
+//   - every value it returns is allowed: a known scenario, method, preset, control law and
+//     antialiasing, numbers finite, within LIMITS, whole where they must be;
 //   - every warning is one line of text that names the offending key;
 //   - the configuration round-trips: parseConfig(toQuery(c)) gives c again, without warnings.
 // A failing input is written to fuzz/artifacts/url_query/ and the process exits 1.
@@ -25,10 +25,11 @@ const pick = (xs) => xs[Math.floor(rand() * xs.length)];
 
 const corpusDir = join(here, 'corpus', 'url_query');
 const corpus = readdirSync(corpusDir).map((f) => readFileSync(join(corpusDir, f), 'utf8'));
-const KEYS = ['scenario', 'T', 'tau', 'M', 'observables', 'eps', 'dilation', 'epsilon', 'N', 'samples', 'kmeans', 'kmeans_sample', 'seed', 'method', 'preset', 'speed', 'scale', 'backend', 'autoplay'];
+const KEYS = ['scenario', 'T', 'tau', 'M', 'observables', 'eps', 'dilation', 'epsilon', 'N', 'samples', 'kmeans', 'kmeans_sample', 'seed', 'method', 'preset', 'speed', 'scale', 'backend', 'autoplay',
+  'ctrl', 'controller', 'H', 'horizon', 'umax', 'u_max', 'u-max', 'fmax', 'f_max', 'f-max', 'antialias', 'aa'];
 const VALUES = ['', '0', '-0', '1', '2', '0.01', '0.009', '10', '10.0001', '40', '41', '1e308', '1e400', '-1e400', '5e-324', 'NaN', 'Infinity',
   '-Infinity', '0x10', '0b1', '1_000', ' 5', '5 ', '\u0663', '1,5', '2.5', '4294967295', '4294967296', '-1', 'walls', 'canonical', 'walls-spring',
-  'cck', 'DMDc', 'A', 'aware', 'true', 'off', 'YES', 'toString', '__proto__', 'constructor', 'hasOwnProperty', '<img src=x onerror=alert(1)>', '%', '%zz', '%00', '\u{1F600}', '\ud800'];
+  'cck', 'DMDc', 'A', 'aware', 'true', 'off', 'YES', 'lqr', 'MPC', 'auto', 'on', '0.5', '50', '50.5', '100', '101', 'toString', '__proto__', 'constructor', 'hasOwnProperty', '<img src=x onerror=alert(1)>', '%', '%zz', '%00', '\u{1F600}', '\ud800'];
 const CHARS = ['&', '=', '%', '+', '#', '?', ';', ' ', '.', '-', 'e', '0', '9', '\n', '\u0000', 'é', '\u202e'];
 
 function mutate(s) {
@@ -48,7 +49,7 @@ function mutate(s) {
   return s.length > 4000 ? s.slice(0, 4000) : s;
 }
 
-const INTEGER = { observables: true, samples: true, kmeans: true, seed: true };
+const INTEGER = { observables: true, samples: true, kmeans: true, seed: true, horizon: true };
 function check(config, warnings) {
   const problems = [];
   for (const k of Object.keys(DEFAULTS)) if (!(k in config)) problems.push(`missing ${k}`);
@@ -56,6 +57,8 @@ function check(config, warnings) {
   if (!METHODS.some(([id]) => id === config.method)) problems.push(`method ${config.method}`);
   if (config.preset !== '' && !PRESETS.includes(config.preset)) problems.push(`preset ${config.preset}`);
   if (typeof config.scale !== 'boolean') problems.push(`scale ${config.scale}`);
+  if (!['lqr', 'mpc'].includes(config.controller)) problems.push(`controller ${config.controller}`);
+  if (!['auto', 'on', 'off'].includes(config.antialias)) problems.push(`antialias ${config.antialias}`);
   for (const [k, lim] of Object.entries(LIMITS)) {
     const v = config[k];
     if (typeof v !== 'number' || !Number.isFinite(v) || v < lim.min || v > lim.max) problems.push(`${k} = ${v} outside ${lim.min}…${lim.max}`);

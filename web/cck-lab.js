@@ -4,7 +4,8 @@
 // Attributes: scenario, tau (or T), observables (or M), dilation (or eps), samples (or N), seed,
 // kmeans (cluster the first … samples only; 0 = all, the authors'), method (cck|dmdc), preset (A|B|C|D|aware|unaware), autoplay ("false" starts paused),
 // compact (a small control set), backend="webgl2" (forces WebGL2), url-state (sync with the URL),
-// controller (lqr|mpc), horizon (or H), u-max, f-max (the control law, docs/method.md §16).
+// controller (lqr|mpc), horizon (or H), u-max, f-max (the control law, docs/method.md §16),
+// antialias (auto|on|off: the scene's MSAA; auto turns it off when frames come late with it).
 // theme="light"|"dark" (the colours; by default the reader's prefers-color-scheme).
 // Several elements on one page run independently: each has its own simulation, renderer and
 // retrain worker; they share the wasm module, fetched and compiled once per page (js/wasm.js).

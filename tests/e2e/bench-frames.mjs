@@ -2,7 +2,7 @@
 // docs/performance.md "Frames": playing alone, then while a search grid runs in the pool (one
 // worker on two cores; 64 cells at N = 100 000, 1000 trials, so that it runs through the whole
 // measurement), with the scene's antialiasing as the page chooses it (auto: off once frames
-// come late with it), forced on and forced off. Each: 6 s after a 5 s start; the frame
+// come late with it), forced on and forced off. Each: 6 s after a start of 3 s (8 s with the search); the frame
 // intervals' median and p95, the page's own work a frame (p95), and the MSAA samples at the end.
 // Not part of the tests.
 //   cargo xtask serve --port 8793 &   then   BASE_URL=http://127.0.0.1:8793/ node tests/e2e/bench-frames.mjs
@@ -20,8 +20,9 @@ for (const aa of ['auto', 'on', 'off']) {
       const sleep = (ms) => new Promise((f) => setTimeout(f, ms));
       a.setPlaying(true);
       if (search) a.search.start();
-      // Long enough for antialias=auto to have decided (three late windows of 1 s).
-      await sleep(5000);
+      // Long enough for antialias=auto to have decided (three late windows of 1 s, after the
+      // pool's worker has started).
+      await sleep(search ? 8000 : 3000);
       a.frameTimes.length = 0; a.workTimes.length = 0;
       await sleep(6000);
       const s = a.stats();

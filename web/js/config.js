@@ -162,13 +162,13 @@ export function parseConfig(get, { presets = [], base = DEFAULTS } = {}) {
   if (c !== null) {
     const cl = c.toLowerCase();
     if (cl === 'lqr' || cl === 'mpc') config.controller = cl;
-    else warnings.push(`ctrl=${c} is unknown (allowed: lqr, mpc); using ${config.controller}`);
+    else warnings.push(`${usedKey}=${c} is unknown (allowed: lqr, mpc); using ${config.controller}`);
   }
   const aa = raw('antialias');
   if (aa !== null) {
     const v = aa.toLowerCase();
     if (['auto', 'on', 'off'].includes(v)) config.antialias = v;
-    else warnings.push(`antialias=${aa} is unknown (allowed: auto, on, off); using ${config.antialias}`);
+    else warnings.push(`${usedKey}=${aa} is unknown (allowed: auto, on, off); using ${config.antialias}`);
   }
   const p = raw('preset');
   if (p !== null && p !== '') {

@@ -42,7 +42,7 @@ fn test(args: &[String]) -> Result<(), String> {
     } else {
         // The browser layer: the app build, wasm-bindgen tests in headless Chromium, then the
         // end-to-end test (WebGPU and WebGL2).
-        web::test()?;
+        web::test(false)?;
         // dist/ as a plain static server serves it: the lab and every book page with a lab.
         dist::test()?;
     }
@@ -73,7 +73,7 @@ fn main() -> ExitCode {
     let r = match args.first().map(String::as_str) {
         Some("test") => test(&args[1..]),
         Some("serve") => serve::serve(&args[1..]),
-        Some("test-web") => web::test(),
+        Some("test-web") => web::test(true),
         Some("test-slurm") => slurm::test(true),
         Some("e2e") => setup::browser().and_then(|b| web::build_tests().and_then(|()| web::e2e(&b))),
         Some("build-web") => web::build(),

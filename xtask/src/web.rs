@@ -264,10 +264,16 @@ pub fn unit() -> Result<(), String> {
 }
 
 /// The page's control laws against the `cck` command on the same model and starts
-/// (tests/e2e/cli-wasm.mjs: the wasm core in Node, no browser).
-pub fn cli_wasm() -> Result<(), String> {
-    run("cargo", &["build", "--release", "--bin", "cck"])?;
+/// (tests/e2e/cli-wasm.mjs: the wasm core in Node, no browser). `build_cck`: build
+/// target/release/cck first (false where the native tests have just built it).
+pub fn cli_wasm(build_cck: bool) -> Result<(), String> {
+    if build_cck {
+        run("cargo", &["build", "--release", "--bin", "cck"])?;
+    }
     let cck = target_dir().join("release/cck");
+    if !cck.is_file() {
+        return Err(format!("'{}' is missing: build it with `cargo build --release`", cck.display()));
+    }
     eprintln!("xtask: $ node tests/e2e/cli-wasm.mjs");
     let status = Command::new("node")
         .arg(e2e_dir().join("cli-wasm.mjs"))
@@ -282,12 +288,12 @@ pub fn cli_wasm() -> Result<(), String> {
     }
 }
 
-/// Every browser-side step of `cargo xtask test`.
-pub fn test() -> Result<(), String> {
+/// Every browser-side step of `cargo xtask test` (`build_cck`: as [`cli_wasm`]).
+pub fn test(build_cck: bool) -> Result<(), String> {
     unit()?;
     let b = crate::setup::browser()?;
     build_tests()?;
-    cli_wasm()?;
+    cli_wasm(build_cck)?;
     wasm_tests(&b)?;
     e2e(&b)
 }
