@@ -60,35 +60,39 @@ async function main() {
     log('MSAA samples', samples);
     check(samples === 4, `the picture is not antialiased: ${samples} sample(s) a pixel`);
 
-    // antialias=auto: late frames turn it off (fed to the page's rule: intervals of 17 and
-    // 50 ms, p95 over both the 20 ms budget and 1.5× the quickest frames'), the picture keeps
-    // drawing; frames on time, or a display that is slow but steady (33 ms), leave it on; a
-    // forced setting is never changed.
-    const adapt = (aa, late) => page.evaluate(([aa, late]) => {
+    // Late frames (fed to the page's rule: intervals of 17 and 50 ms, p95 over both the 20 ms
+    // budget and 1.5× the quickest frames') turn the plots to half rate, then antialias=auto
+    // off; the picture keeps drawing. Frames on time, or a display that is slow but steady
+    // (33 ms), change nothing; a forced antialias=on is never changed.
+    // Runs the rule twice over three windows of `kind` frames from a fresh start.
+    const adaptWith = (aa, kind) => page.evaluate(([aa, kind]) => {
       const a = document.querySelector('cck-lab').app;
-      a.cfg.antialias = aa; a.antialiasFor = null; a.aaWindow = null;
+      const root = document.querySelector('cck-lab');
+      a.cfg.antialias = aa; a.antialiasFor = null; a.lateWindow = null; a.plotEvery = 1;
+      root.removeAttribute('data-antialias'); root.removeAttribute('data-plot-rate'); a.backendEl.title = '';
       a.renderer.set_antialiasing(true);
-      for (let i = 0; i < 3 * a.antialiasWindow; i++) a.adaptAntialiasing(late && i % 5 === 0 ? 50 : 16.7, 1);
-      return { samples: a.renderer.samples(), attr: document.querySelector('cck-lab').getAttribute('data-antialias'), title: a.backendEl.title };
-    }, [aa, late]);
-    const onTime = await adapt('auto', false);
-    check(onTime.samples === 4, `frames on time keep the antialiasing (${onTime.samples} samples)`);
-    const steady = await page.evaluate(() => {
-      const a = document.querySelector('cck-lab').app;
-      a.antialiasFor = null; a.aaWindow = null;
-      for (let i = 0; i < 3 * a.antialiasWindow; i++) a.adaptAntialiasing(33.3, 1);
-      return a.renderer.samples();
-    });
-    check(steady === 4, `a steady 30 Hz display keeps the antialiasing (${steady} samples)`);
-    const forced = await adapt('on', true);
-    check(forced.samples === 4, `antialias=on keeps it whatever the frames (${forced.samples} samples)`);
-    const late = await adapt('auto', true);
-    check(late.samples === 1 && late.attr === 'off-late-frames' && /antialiasing off: with it, frames came 50 ms apart \(p95\)/.test(late.title),
-      `late frames turn antialiasing off, and the badge says why (${late.samples} samples, ${late.attr}, "${late.title}")`);
+      const interval = (i) => (kind === 'late' ? (i % 5 === 0 ? 50 : 16.7) : kind === 'steady' ? 33.3 : 16.7);
+      const windows = () => { for (let i = 0; i < 3 * a.lateWindowFrames; i++) a.adaptToLateFrames(interval(i), 1); };
+      windows();
+      const first = { samples: a.renderer.samples(), plotEvery: a.plotEvery, attr: root.getAttribute('data-antialias'), title: a.backendEl.title };
+      windows();
+      return { first, second: { samples: a.renderer.samples(), plotEvery: a.plotEvery, rate: root.getAttribute('data-plot-rate'), title: a.backendEl.title } };
+    }, [aa, kind]);
+    const onTime = await adaptWith('auto', 'ontime');
+    check(onTime.second.samples === 4 && onTime.second.plotEvery === 1, `frames on time change nothing (${JSON.stringify(onTime.second)})`);
+    const steady = await adaptWith('auto', 'steady');
+    check(steady.second.samples === 4 && steady.second.plotEvery === 1, `a steady 30 Hz display changes nothing (${JSON.stringify(steady.second)})`);
+    const lateAuto = await adaptWith('auto', 'late');
+    check(lateAuto.first.samples === 4 && lateAuto.first.plotEvery === 2 && /plots at half rate: frames came 50 ms apart \(p95\)/.test(lateAuto.first.title),
+      `late frames turn the plots to half rate first, and the badge says why (${JSON.stringify(lateAuto.first)})`);
+    check(lateAuto.second.samples === 1 && lateAuto.second.rate === 'half' && /antialiasing off: with it/.test(lateAuto.second.title)
+      && await page.getAttribute('cck-lab', 'data-antialias') === 'off-late-frames', `then the antialiasing off (${JSON.stringify(lateAuto.second)})`);
+    const forced = await adaptWith('on', 'late');
+    check(forced.second.samples === 4 && forced.second.plotEvery === 2, `antialias=on keeps it whatever the frames (${JSON.stringify(forced.second)})`);
     const drawn0 = await page.evaluate(() => document.querySelector('cck-lab').app.framesDrawn);
     await page.waitForFunction((d) => document.querySelector('cck-lab').app.framesDrawn > d + 5, drawn0, { timeout: LONG });
-    check(true, 'the picture keeps drawing without antialiasing');
-    await page.evaluate(() => { const a = document.querySelector('cck-lab').app; a.cfg.antialias = 'on'; a.renderer.set_antialiasing(true); });
+    check(true, 'the picture keeps drawing');
+    await page.evaluate(() => { const a = document.querySelector('cck-lab').app; a.cfg.antialias = 'on'; a.renderer.set_antialiasing(true); a.plotEvery = 1; });
 
     // The legend names both arrows with their units.
     const legend = await page.locator('[data-testid=scene-legend]');

@@ -87,8 +87,9 @@ export class LabApp {
     this.webgpuRetries = 3; // device losses WebGPU is re-created after; then WebGL2 takes over
     this.framesDrawn = 0;
     this.turbo = 0; // steps per frame instead of real time (the soak test's hook sets it)
-    this.frameBudgetMs = 20; // a frame's interval budget (60 Hz with a little slack), for adaptAntialiasing
-    this.antialiasWindow = 60; // frames a window of adaptAntialiasing (1 s at 60 Hz)
+    this.frameBudgetMs = 20; // a frame's interval budget (60 Hz with a little slack), for adaptToLateFrames
+    this.lateWindowFrames = 60; // frames a window of adaptToLateFrames (1 s at 60 Hz)
+    this.plotEvery = 1; // a plot is drawn every plotEvery-th frame (2 once frames come late)
     this.simSteps = 0;
     buildLab(this);
     this.bindInput();

@@ -9,8 +9,8 @@ import { el } from './dom.js';
 
 // Samples of the model's forecast in the prediction plot (2 s).
 const PRED_STEPS = 200;
-// Late windows in a row before antialiasing goes off (adaptAntialiasing).
-const ANTIALIAS_WINDOWS = 3;
+// Late windows (net of those on time) before the picture takes a step down (adaptToLateFrames).
+const LATE_WINDOWS = 3;
 
 // Sets an element's text only when it changes (a same-text assignment still repaints).
 // Returns whether it changed.
@@ -348,47 +348,62 @@ export const viewMethods = {
       setText(this.hudRtf, this.divergedShown ? 'diverged' : !this.playing ? 'paused' : `${wall > 0 ? (sim / wall).toFixed(2) : '0.00'}× real time`);
       if (drawn || !this.overlay) this.updateOverlay(lab, st);
       this.renderControlStatus();
-      // One plot a frame, in turn, each redrawn when what it shows changed: a frame never
-      // carries every plot's redraw (docs/performance.md, "Frames"). A new model comes with a new
-      // status version; a resize or a new law clears the key.
+      // One plot a frame (every plotEvery-th frame: adaptToLateFrames), in turn, each redrawn
+      // when what it shows changed: a frame never carries every plot's redraw
+      // (docs/performance.md, "Frames"). A new model comes with a new status version; a resize or
+      // a new law clears the key.
       this.plotCounter = (this.plotCounter ?? 0) + 1;
       const plotKey = `${this.version}|${st.join(',')}`;
       if (plotKey !== this.plotKey) { this.plotKey = plotKey; this.plotsDue = new Set(this.plotParts()); }
       const parts = this.plotParts();
-      const part = parts[this.plotCounter % Math.max(3, parts.length)];
+      const slot = this.plotCounter % this.plotEvery === 0 ? Math.floor(this.plotCounter / this.plotEvery) : -1;
+      const part = slot >= 0 ? parts[slot % Math.max(3, parts.length)] : undefined;
       if (part && this.plotsDue?.delete(part)) this.drawPlots(lab, st, part);
     }
     this.workTimes.push(performance.now() - work0);
     if (this.workTimes.length > 600) this.workTimes.shift();
-    if (this.playing && this.renderer) this.adaptAntialiasing(this.frameTimes[this.frameTimes.length - 1], performance.now() - work0);
+    if (this.playing && this.renderer) this.adaptToLateFrames(this.frameTimes[this.frameTimes.length - 1], performance.now() - work0);
   },
 
-  // Antialiasing follows the frames (the setting antialias=auto; on and off force it): where
-  // the browser draws its GPU in software (no GPU: SwiftShader) 4× MSAA takes most of the
-  // picture's cost, and a search or a retrain on the other cores then makes frames late. When
-  // the frames come late with it for ANTIALIAS_WINDOWS windows in a row (the interval's p95
-  // over the budget and over 1.5× the quickest frames' interval, so that a display slower than
-  // 60 Hz is not taken for a late one) while the page's own work stays small, it goes off for this renderer; the
-  // root says so (data-antialias, with why in the backend badge's title).
-  adaptAntialiasing(interval, work) {
+  // The picture follows the frames. Where the browser draws its GPU in software (no GPU:
+  // SwiftShader) a search or a retrain on the other cores makes frames late, and two things
+  // cost most: the plots' uploads and the scene's 4× MSAA. When LATE_WINDOWS more windows have
+  // come late than on time (a window is late when the interval's p95 is over the budget and over 1.5× the quickest
+  // frames' interval, so that a display slower than 60 Hz is not taken for a late one) while
+  // the page's own work stays small, the first of these steps not yet taken is taken: the
+  // plots redraw at half the rate, then the antialiasing goes off for this renderer
+  // (antialias=auto only; on and off force it). The root says so (data-antialias, data-plot-rate; why in the
+  // backend badge's title). docs/performance.md "Frames" has the measurements.
+  adaptToLateFrames(interval, work) {
     const r = this.renderer;
     if (this.cfg.antialias === 'off' && r.samples() > 1) { r.set_antialiasing(false); this.root.setAttribute('data-antialias', 'off'); }
-    if (this.cfg.antialias !== 'auto' || r.samples() <= 1 || this.antialiasFor === r) return;
-    const w = (this.aaWindow ??= { intervals: [], work: [], late: 0 });
+    const canAntialias = this.cfg.antialias === 'auto' && r.samples() > 1 && this.antialiasFor !== r;
+    if (this.plotEvery > 1 && !canAntialias) return;
+    const w = (this.lateWindow ??= { intervals: [], work: [], late: 0 });
     w.intervals.push(interval); w.work.push(work);
-    if (w.intervals.length < this.antialiasWindow) return;
+    if (w.intervals.length < this.lateWindowFrames) return;
     const q = (v, p) => { const s = [...v].sort((a, b) => a - b); return s[Math.min(s.length - 1, Math.floor(p * s.length))]; };
     // The display's own interval is that of the quickest frames (the 10th percentile).
     const p95 = q(w.intervals, 0.95), display = q(w.intervals, 0.1), workP95 = q(w.work, 0.95);
     w.intervals.length = 0; w.work.length = 0;
     const late = p95 > Math.max(this.frameBudgetMs, 1.5 * display) && workP95 < this.frameBudgetMs / 2;
-    w.late = late ? w.late + 1 : 0;
-    if (w.late < ANTIALIAS_WINDOWS) return;
-    r.set_antialiasing(false);
-    this.antialiasFor = r;
-    this.aaWindow = null;
-    this.root.setAttribute('data-antialias', 'off-late-frames');
-    this.backendEl.title = `antialiasing off: with it, frames came ${Math.round(p95)} ms apart (p95) against a budget of ${this.frameBudgetMs} ms`;
+    // Lateness comes in bursts (a search cell ends, a worker starts): an on-time window takes
+    // one late window back rather than all of them.
+    w.late = late ? w.late + 1 : Math.max(0, w.late - 1);
+    if (w.late < LATE_WINDOWS) return;
+    w.late = 0;
+    const why = `frames came ${Math.round(p95)} ms apart (p95) against a budget of ${this.frameBudgetMs} ms`;
+    const said = this.backendEl.title ? `${this.backendEl.title}; ` : '';
+    if (this.plotEvery === 1) {
+      this.plotEvery = 2;
+      this.root.setAttribute('data-plot-rate', 'half');
+      this.backendEl.title = `${said}plots at half rate: ${why}`;
+    } else {
+      r.set_antialiasing(false);
+      this.antialiasFor = r;
+      this.root.setAttribute('data-antialias', 'off-late-frames');
+      this.backendEl.title = `${said}antialiasing off: with it, ${why}`;
+    }
   },
 
   // The plots this lab draws: the compact lab has the states' only.
