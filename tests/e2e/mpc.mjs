@@ -8,7 +8,8 @@
 // - the closed-loop health is checked under the MPC in the check worker, counting up to all
 //   starts, and named as the MPC's; the clipped LQR's at once;
 // - the law is in the URL and read back from it; bad values fall back with a notice.
-// `cargo xtask e2e` serves web/ and runs it. Env: BASE_URL, CHROMIUM, BACKEND, ARTIFACTS.
+// `cargo xtask e2e` serves web/ and runs it. Env: BASE_URL, CHROMIUM, BACKEND, ARTIFACTS; DOCS_SHOTS=1
+// writes docs/screenshot-mpc.png.
 import { chromium } from 'playwright-core';
 import { mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
@@ -108,7 +109,14 @@ async function main() {
     await page.waitForFunction(() => new URL(location.href).searchParams.get('H') === '50', null, { timeout: 5000 });
     const q = new URL(page.url()).searchParams;
     check(q.get('ctrl') === 'mpc' && q.get('umax') === '3' && q.get('fmax') === '2' && q.get('H') === '50', `the URL holds the law: ${new URL(page.url()).search}`);
-    await page.screenshot({ path: join(ARTIFACTS, `mpc-${BACKEND}.png`) });
+    // DOCS_SHOTS=1 (WebGPU) also writes the README's picture of the MPC, in the dark theme.
+    await page.emulateMedia({ colorScheme: 'dark' });
+    await page.evaluate(() => document.activeElement?.blur());
+    await page.waitForFunction(() => /^MPC holds \d+ of 20 starts \(MSE < 1\)$/.test(document.querySelector('[data-testid=closed-loop-health]').textContent), null, { timeout: LONG });
+    await page.waitForTimeout(800);
+    const shot = process.env.DOCS_SHOTS === '1' && BACKEND === 'webgpu' ? join('docs', 'screenshot-mpc.png') : join(ARTIFACTS, `mpc-${BACKEND}.png`);
+    await page.screenshot({ path: shot, fullPage: true });
+    await page.emulateMedia({ colorScheme: null });
     await page.reload({ waitUntil: 'load' });
     await firstModel(page);
     await page.waitForFunction(() => document.querySelector('[data-testid=controller-status]').getAttribute('data-steps') > 10, null, { timeout: LONG });
