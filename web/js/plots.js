@@ -95,6 +95,22 @@ function valueAxis(ctx, { left, right, y0, y1, ph, inner0, lo, hi, zeroLine = fa
   return Y;
 }
 
+// A panel set's time axis: grid lines at round times t0…t1 over the panels (top…bottom), their
+// labels under them (none within `room` px of the right end, where the title stands), and the
+// title. Returns the map from a time to its x.
+function timeAxis(ctx, { left, right, top, bottom, t0, t1, title, room }) {
+  const span = Math.max(1e-9, t1 - t0);
+  const X = (t) => left + (right - left) * (t - t0) / span;
+  ctx.fillStyle = AXIS; ctx.textAlign = 'center';
+  for (const t of niceTicks(t0, t1, Math.max(3, Math.floor((right - left) / 45)))) {
+    const x = X(t);
+    ctx.strokeStyle = GRID; ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, bottom); ctx.stroke();
+    if (x < right - room) ctx.fillText(fmtTick(t), x, bottom + 12);
+  }
+  ctx.textAlign = 'right'; ctx.fillText(title, right, bottom + 12);
+  return X;
+}
+
 // Says what a plot canvas shows, for screen readers and the tests: its aria-label and its
 // series with their units (data-series="x θ", data-units="m rad").
 function describe(canvas, label, series, axes = 'y t') {
@@ -124,17 +140,7 @@ export function drawPanels(canvas, hist, stride, panels, opts = {}) {
   const ph = (bottom - top - gap * (panels.length - 1)) / panels.length;
   const t1 = n ? hist[(n - 1) * stride] : 0;
   const t0 = n ? Math.max(hist[0], t1 - (opts.span ?? 10)) : 0;
-  const span = Math.max(1e-9, t1 - t0);
-  const X = (t) => left + (right - left) * (t - t0) / span;
-  // Time axis: ticks and the title with its unit.
-  ctx.fillStyle = AXIS; ctx.textAlign = 'center';
-  const tt = niceTicks(t0, t1, Math.max(3, Math.floor((right - left) / 45)));
-  for (const t of tt) {
-    const x = X(t);
-    ctx.strokeStyle = GRID; ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, bottom); ctx.stroke();
-    if (x < right - 34) ctx.fillText(fmtTick(t), x, bottom + 12); // the axis title holds the right end
-  }
-  ctx.textAlign = 'right'; ctx.fillText('t (s)', right, bottom + 12);
+  const X = timeAxis(ctx, { left, right, top, bottom, t0, t1, title: 't (s)', room: 34 });
   panels.forEach((p, k) => {
     const y0 = top + k * (ph + gap), y1 = y0 + ph;
     let lo = Infinity, hi = -Infinity;
@@ -275,15 +281,8 @@ export function drawPrediction(canvas, pred, steps, t0, dt) {
   ctx.fillText('— plant   - - Koopman model', 8, 27);
   const top = 34;
   const ph = (bottom - top - gap) / 2;
-  const span = Math.max(1e-9, (steps - 1) * dt);
-  const X = (k) => left + (right - left) * k * dt / span;
-  ctx.fillStyle = AXIS; ctx.textAlign = 'center';
-  for (const t of niceTicks(0, span, Math.max(3, Math.floor((right - left) / 45)))) {
-    const x = left + (right - left) * t / span;
-    ctx.strokeStyle = GRID; ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, bottom); ctx.stroke();
-    if (x < right - 70) ctx.fillText(fmtTick(t), x, bottom + 12);
-  }
-  ctx.textAlign = 'right'; ctx.fillText('t − now (s)', right, bottom + 12);
+  const T = timeAxis(ctx, { left, right, top, bottom, t0: 0, t1: (steps - 1) * dt, title: 't − now (s)', room: 70 });
+  const X = (k) => T(k * dt);
   series.forEach((p, j) => {
     const y0 = top + j * (ph + gap), y1 = y0 + ph;
     let lo = Infinity, hi = -Infinity;
@@ -337,15 +336,8 @@ export function drawPlan(canvas, plan, stride, t0, dt, { umax = 0, colors = {} }
   if (steps < 1) { ctx.fillText('no plan yet', 8, 44); return; }
   const top = 34;
   const ph = (bottom - top - gap * (panels.length - 1)) / panels.length;
-  const span = Math.max(1e-9, steps * dt);
-  const X = (k) => left + (right - left) * (k + 1) * dt / span;
-  ctx.fillStyle = AXIS; ctx.textAlign = 'center';
-  for (const t of niceTicks(0, span, Math.max(3, Math.floor((right - left) / 45)))) {
-    const x = left + (right - left) * t / span;
-    ctx.strokeStyle = GRID; ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, bottom); ctx.stroke();
-    if (x < right - 70) ctx.fillText(fmtTick(t), x, bottom + 12);
-  }
-  ctx.textAlign = 'right'; ctx.fillText('t − now (s)', right, bottom + 12);
+  const T = timeAxis(ctx, { left, right, top, bottom, t0: 0, t1: steps * dt, title: 't − now (s)', room: 70 });
+  const X = (k) => T((k + 1) * dt);
   const value = (k, col) => plan[k * stride + col];
   panels.forEach((p, j) => {
     const y0 = top + j * (ph + gap), y1 = y0 + ph;

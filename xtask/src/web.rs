@@ -274,18 +274,8 @@ pub fn cli_wasm(build_cck: bool) -> Result<(), String> {
     if !cck.is_file() {
         return Err(format!("'{}' is missing: build it with `cargo build --release`", cck.display()));
     }
-    eprintln!("xtask: $ node tests/e2e/cli-wasm.mjs");
-    let status = Command::new("node")
-        .arg(e2e_dir().join("cli-wasm.mjs"))
-        .env("CCK", &cck)
-        .current_dir(root())
-        .status()
-        .map_err(|e| format!("cannot start node: {e}"))?;
-    if status.success() {
-        Ok(())
-    } else {
-        Err(format!("tests/e2e/cli-wasm.mjs failed ({status})"))
-    }
+    let cck = cck.to_str().ok_or("the target folder's path is not UTF-8")?;
+    run_env("node", &["tests/e2e/cli-wasm.mjs"], &[("CCK", cck)])
 }
 
 /// Every browser-side step of `cargo xtask test` (`build_cck`: as [`cli_wasm`]).
