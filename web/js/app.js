@@ -32,6 +32,8 @@ const WATCHDOG_MS = 60_000;
 // Starts of an MPC health check a request to the check worker: the count on the page moves
 // every few hundred milliseconds at the paper's settings (docs/performance.md).
 const CHECK_BATCH = 2;
+// A law's control at rest this long has its health checked (a drag checks once, at its end).
+const RECHECK_AFTER_MS = 200;
 
 export class LabApp {
   // `core`: the loaded wasm core (loadCore in wasm.js): its exports and the constants it shares.
@@ -384,7 +386,11 @@ export class LabApp {
     this.cfg[key] = value;
     if (!this.applyControl()) { this.cfg[key] = prev; this.syncControls(); return; }
     this.syncUrl();
-    this.recheck();
+    // A dragged slider sends a value a frame: the health is checked once it rests, and says
+    // meanwhile that it is not yet known.
+    if (this.lab?.has_model()) this.showHealth({ law: this.lawKey(), trials: 0, held: 0, finite: 0, ms: 0, seconds: 0, checking: true, of: this.core.HEALTH_TRIALS });
+    clearTimeout(this.recheckTimer);
+    this.recheckTimer = setTimeout(() => this.recheck(), RECHECK_AFTER_MS);
   }
 
   // Sets the law on the lab; false (with a notice) when the core refuses it.

@@ -75,7 +75,7 @@ export function healthText(h) {
   if (h.error) return `${who || 'the controller'}: the health check failed (${h.error.replace(/^MPC: /, '')})`;
   // The MPC could not run with this model (h.instead says why): the health is the LQR's that runs.
   if (h.instead) return `no MPC for this model; ${who || 'the LQR'} runs and holds ${h.held} of ${h.trials} starts (MSE < 1)`;
-  if (h.checking && !h.trials) return `${who}: checking on ${h.of} starts…`;
+  if (h.checking && !h.trials) return `${who || 'LQR'}: checking on ${h.of} starts…`;
   const text = `${who ? `${who} ` : ''}holds ${h.held} of ${h.trials} starts`;
   return h.checking ? `${text} so far (MSE < 1), checking ${h.of}…` : `${text} (MSE < 1)`;
 }
