@@ -51,20 +51,30 @@ export const PLOT_THEMES = {
     bg: '#0f1522', frame: '#2a3446', grid: '#1f2838', zero: '#34405a', axis: '#6f7f97', text: '#9fb0c8', mark: '#c6a0ff',
     eigAxis: '#263043', circle: '#7d8ba3', zoomBg: '#0b111c', zoomStrip: 'rgba(11, 17, 28, 0.9)', zoomText: '#8c9ab0',
     legendBg: 'rgba(15, 21, 34, 0.85)', bound: '#ff6b6b', ink: {},
+    // The search's heatmaps (search.js).
+    label: '#8d9bb2', cellIdle: '#161e2c', cellRunning: '#1d2a40', cellMark: '#56637a', failBg: '#3a1a1d', failHatch: '#6b2a30',
+    failText: '#ff8f8f', selected: '#ffffff', focused: '#ffcf5c',
   },
   light: {
     bg: '#ffffff', frame: '#c9d3e1', grid: '#e7ecf3', zero: '#b4bfcf', axis: '#566479', text: '#334155', mark: '#7c3aed',
     eigAxis: '#d3dae5', circle: '#6a7789', zoomBg: '#f3f6fa', zoomStrip: 'rgba(243, 246, 250, 0.92)', zoomText: '#566479',
     legendBg: 'rgba(255, 255, 255, 0.88)', bound: '#c81e1e',
+    label: '#566479', cellIdle: '#eef2f7', cellRunning: '#dbe6f5', cellMark: '#7b879a', failBg: '#fbe4e4', failHatch: '#efb3b3',
+    failText: '#b3261e', selected: '#111827', focused: '#b45309',
     ink: { '#5fa8ff': '#1f6fd1', '#ffcf5c': '#a16207', '#7ee0a8': '#15803d', '#ff8fb1': '#be185d', '#ff9a3c': '#c2410c',
            '#ff6b8a': '#be123c', '#c6a0ff': '#7c3aed', '#fa8c33': '#db5c05', '#59d9cc': '#05756e' },
   },
 };
 let PAL = PLOT_THEMES.dark;
 let AXIS = PAL.axis, GRID = PAL.grid, TEXT = PAL.text, MARK = PAL.mark;
+// The palette of the canvas's lab (its data-scene-theme; theme.js).
+export function paletteFor(canvas) {
+  return PLOT_THEMES[canvas.closest?.('[data-scene-theme]')?.getAttribute('data-scene-theme')] ?? PLOT_THEMES.dark;
+}
+
 // Picks the palette of the canvas's lab (setup calls it before each plot is drawn).
 function usePalette(canvas) {
-  PAL = PLOT_THEMES[canvas.closest?.('[data-scene-theme]')?.getAttribute('data-scene-theme')] ?? PLOT_THEMES.dark;
+  PAL = paletteFor(canvas);
   ({ axis: AXIS, grid: GRID, text: TEXT, mark: MARK } = PAL);
 }
 const ink = (c) => PAL.ink[c] ?? c;

@@ -10,6 +10,7 @@
 import { LIMITS, SCENARIOS, METHODS, fmt } from './config.js';
 import { el } from './dom.js';
 import { startWorker } from './wasm.js';
+import { paletteFor } from './plots.js';
 import * as msg from './protocol.js';
 
 const SEARCH_LIMITS = Object.freeze({
@@ -487,20 +488,21 @@ export class SearchPanel {
     const ctx = canvas.getContext('2d', { willReadFrequently: true }); // as the plots (plots.js setup)
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     const l = this.layout(canvas);
-    ctx.fillStyle = '#0f1522';
+    const P = paletteFor(canvas); // the lab's theme, as the plots
+    ctx.fillStyle = P.bg;
     ctx.fillRect(0, 0, l.w, l.h);
-    ctx.strokeStyle = '#2a3446';
+    ctx.strokeStyle = P.frame;
     ctx.lineWidth = 1;
     ctx.strokeRect(0.5, 0.5, l.w - 1, l.h - 1);
     ctx.font = '11px system-ui, sans-serif';
-    ctx.fillStyle = '#9fb0c8';
+    ctx.fillStyle = P.text;
     ctx.textAlign = 'left';
     ctx.textBaseline = 'alphabetic';
     ctx.fillText(title, 8, 16);
     const g = this.grid;
     if (!g) return;
     // Axes: M down the rows, ε across the columns.
-    ctx.fillStyle = '#8d9bb2';
+    ctx.fillStyle = P.label;
     ctx.textAlign = 'right';
     ctx.textBaseline = 'middle';
     g.ms.forEach((m, i) => ctx.fillText(`M=${m}`, l.L - 5, l.T + (i + 0.5) * l.ch));
@@ -522,25 +524,25 @@ export class SearchPanel {
         ctx.fillText(text(c), cx, cy);
       } else if (c.state === 'failed') {
         // Failed: dark red, hatched, a cross; the reason is in the cell's tooltip.
-        ctx.fillStyle = '#3a1a1d';
+        ctx.fillStyle = P.failBg;
         ctx.fillRect(x + 1, y + 1, l.cw - 2, l.ch - 2);
         ctx.save();
         ctx.beginPath();
         ctx.rect(x + 1, y + 1, l.cw - 2, l.ch - 2);
         ctx.clip();
-        ctx.strokeStyle = '#6b2a30';
+        ctx.strokeStyle = P.failHatch;
         for (let d = -l.ch; d < l.cw; d += 7) { ctx.beginPath(); ctx.moveTo(x + d, y + l.ch); ctx.lineTo(x + d + l.ch, y); ctx.stroke(); }
         ctx.restore();
-        ctx.fillStyle = '#ff8f8f';
+        ctx.fillStyle = P.failText;
         ctx.fillText('✕ failed', cx, cy);
       } else {
-        ctx.fillStyle = c.state === 'running' ? '#1d2a40' : '#161e2c';
+        ctx.fillStyle = c.state === 'running' ? P.cellRunning : P.cellIdle;
         ctx.fillRect(x + 1, y + 1, l.cw - 2, l.ch - 2);
-        ctx.fillStyle = '#56637a';
+        ctx.fillStyle = P.cellMark;
         ctx.fillText(c.state === 'running' ? '…' : '·', cx, cy);
       }
       if (c === this.selected || c === this.focus) {
-        ctx.strokeStyle = c === this.selected ? '#ffffff' : '#ffcf5c';
+        ctx.strokeStyle = c === this.selected ? P.selected : P.focused;
         ctx.lineWidth = 2;
         ctx.strokeRect(x + 2, y + 2, l.cw - 4, l.ch - 4);
         ctx.lineWidth = 1;
@@ -549,10 +551,10 @@ export class SearchPanel {
     // Legend: the colour bar with its two ends.
     const bx = l.w - l.R + 12, by = l.T, bh = l.nr * l.ch, bw = 12;
     for (let k = 0; k < bh; k++) { ctx.fillStyle = colour(1 - k / bh).css; ctx.fillRect(bx, by + k, bw, 1.5); }
-    ctx.strokeStyle = '#2a3446';
+    ctx.strokeStyle = P.frame;
     ctx.strokeRect(bx + 0.5, by + 0.5, bw - 1, bh - 1);
     ctx.font = '10px system-ui, sans-serif';
-    ctx.fillStyle = '#9fb0c8';
+    ctx.fillStyle = P.text;
     ctx.textAlign = 'left';
     const lab = (v) => (legend.pct ? pct(v) : fmt(v, 3));
     ctx.textBaseline = 'top';
@@ -560,7 +562,7 @@ export class SearchPanel {
     ctx.textBaseline = 'bottom';
     ctx.fillText(`${legend.clipped ? '≥' : ''}${lab(legend.bottom)}`, bx + bw + 3, by + bh);
     ctx.textBaseline = 'middle';
-    ctx.fillStyle = '#6f7f97';
+    ctx.fillStyle = P.axis;
     ctx.fillText('better', bx + bw + 3, by + bh / 2 - 8);
     ctx.fillText('↑', bx + bw + 3, by + bh / 2 + 6);
   }

@@ -24,5 +24,6 @@ export const themeMethods = {
     for (const part of SWATCHES) this.root.style.setProperty(`--scene-${part.replace('_', '-')}`, palette[part]);
     // The plots redraw in the new colours at the next frame (as after a resize).
     this.drawnInfo = undefined; this.predT = -1; this.plotKey = undefined;
+    this.search?.draw(); // and the search's heatmaps at once
   },
 };
