@@ -368,12 +368,13 @@ export const viewMethods = {
   // The picture follows the frames. Where the browser draws its GPU in software (no GPU:
   // SwiftShader) a search or a retrain on the other cores makes frames late, and two things
   // cost most: the plots' uploads and the scene's 4× MSAA. When LATE_WINDOWS more windows have
-  // come late than on time (a window is late when the interval's p95 is over the budget and over 1.5× the quickest
-  // frames' interval, so that a display slower than 60 Hz is not taken for a late one) while
-  // the page's own work stays small, the first of these steps not yet taken is taken: the
+  // come late than on time (a window is late when its intervals' p95 is over the budget and
+  // over 1.5× the quickest frames' interval, so that a display slower than 60 Hz is not taken
+  // for a late one) while the page's own work stays small, the next step down is taken: the
   // plots redraw at half the rate, then the antialiasing goes off for this renderer
-  // (antialias=auto only; on and off force it). The root says so (data-antialias, data-plot-rate; why in the
-  // backend badge's title). docs/performance.md "Frames" has the measurements.
+  // (antialias=auto only; on and off force it). The root says so (data-plot-rate,
+  // data-antialias; why in the backend badge's title). docs/performance.md "Frames" has the
+  // measurements.
   adaptToLateFrames(interval, work) {
     const r = this.renderer;
     if (this.cfg.antialias === 'off' && r.samples() > 1) { r.set_antialiasing(false); this.root.setAttribute('data-antialias', 'off'); }
