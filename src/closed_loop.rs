@@ -98,6 +98,19 @@ impl Trajectory {
         self.diverged_at.is_none()
     }
 
+    /// The trajectory of `steps` samples that `run` visits (one of the `*_each` loops given a
+    /// visitor; it returns the first sample that is not finite), NaN from there on.
+    pub fn collect(steps: usize, run: impl FnOnce(&mut dyn FnMut(usize, &State, f64)) -> Option<usize>) -> Trajectory {
+        let mut t = Trajectory { z: Vec::with_capacity(steps), u: Vec::with_capacity(steps), diverged_at: None };
+        if let Some(k) = run(&mut |_, z, u| {
+            t.z.push(*z);
+            t.u.push(u);
+        }) {
+            t.diverge(k, steps);
+        }
+        t
+    }
+
     /// Pads a diverged run with NaN from sample `k` on.
     fn diverge(&mut self, k: usize, steps: usize) {
         self.diverged_at = Some(k);
@@ -115,15 +128,7 @@ fn is_finite(z: &State) -> bool {
 /// Closed loop per docs/method.md §10: for k = 0 … N−2, ψ_k = ψ(z_k), u_k = −K·ψ_k, one plant step;
 /// u_{N−1} = 0 (never computed). A non-finite state ends the run (counted as failed).
 pub fn closed_loop(cfg: &SimConfig, ctrl: &Controller, z0: State) -> Trajectory {
-    let n = cfg.steps;
-    let mut t = Trajectory { z: Vec::with_capacity(n), u: Vec::with_capacity(n), diverged_at: None };
-    if let Some(k) = closed_loop_each(cfg, ctrl, z0, |_, z, u| {
-        t.z.push(*z);
-        t.u.push(u);
-    }) {
-        t.diverge(k, n);
-    }
-    t
+    Trajectory::collect(cfg.steps, |visit| closed_loop_each(cfg, ctrl, z0, visit))
 }
 
 /// [`closed_loop`] without the trajectory: `visit(k, z_k, u_k)` for every sample until the state
@@ -134,15 +139,7 @@ pub fn closed_loop_each(cfg: &SimConfig, ctrl: &Controller, z0: State, visit: im
 
 /// [`closed_loop`] under any [`Policy`], keeping the trajectory.
 pub fn policy_loop(cfg: &SimConfig, policy: &mut impl Policy, z0: State) -> Trajectory {
-    let n = cfg.steps;
-    let mut t = Trajectory { z: Vec::with_capacity(n), u: Vec::with_capacity(n), diverged_at: None };
-    if let Some(k) = policy_loop_each(cfg, policy, z0, |_, z, u| {
-        t.z.push(*z);
-        t.u.push(u);
-    }) {
-        t.diverge(k, n);
-    }
-    t
+    Trajectory::collect(cfg.steps, |visit| policy_loop_each(cfg, policy, z0, visit))
 }
 
 /// [`closed_loop_each`] under any [`Policy`]: the same loop, u_k = policy(z_k).
@@ -186,15 +183,7 @@ fn closed_loop_impl<P: Policy>(cfg: &SimConfig, ctrl: &mut P, z0: State, visit: 
 
 /// Open loop with a given command sequence u_k = input(k, t_k), applied at every sample.
 pub fn open_loop(cfg: &SimConfig, z0: State, input: impl FnMut(usize, f64) -> f64) -> Trajectory {
-    let n = cfg.steps;
-    let mut t = Trajectory { z: Vec::with_capacity(n), u: Vec::with_capacity(n), diverged_at: None };
-    if let Some(k) = open_loop_each(cfg, z0, input, |_, z, u| {
-        t.z.push(*z);
-        t.u.push(u);
-    }) {
-        t.diverge(k, n);
-    }
-    t
+    Trajectory::collect(cfg.steps, |visit| open_loop_each(cfg, z0, input, visit))
 }
 
 /// [`open_loop`] without the trajectory, as [`closed_loop_each`].

@@ -7,7 +7,7 @@
 //! memory and can be stopped between blocks; [`run_batch`] keeps every trial (and, asked,
 //! every trajectory) for callers that need them (figures, tests).
 
-use crate::closed_loop::{closed_loop, closed_loop_each, policy_loop, policy_loop_each, ClippedLqr, Controller, SimConfig, Trajectory};
+use crate::closed_loop::{closed_loop, closed_loop_each, policy_loop_each, ClippedLqr, Controller, SimConfig, Trajectory};
 use crate::mpc::{ControlLaw, MpcPolicy};
 use crate::metrics::{sq_norm_q, trial_metrics, BatchSummary, Running, Tally, TrialMetrics};
 use crate::model::Model;
@@ -97,15 +97,13 @@ impl PreparedLaw {
 
     /// [`PreparedLaw::run_each`] keeping the trajectory.
     pub fn run(&self, cfg: &SimConfig, z0: State, clock: &dyn Fn() -> f64) -> (Trajectory, Option<MpcStats>) {
-        match (self.law, &self.mpc) {
-            (ControlLaw::ClippedLqr { u_max }, _) => (policy_loop(cfg, &mut ClippedLqr { lqr: &self.lqr, u_max }, z0), None),
-            (ControlLaw::Mpc(_), Some(condensed)) => {
-                let mut p = MpcPolicy::new(&self.lqr.observables, condensed.clone(), clock);
-                let t = policy_loop(cfg, &mut p, z0);
-                (t, Some(p.stats))
-            }
-            _ => (closed_loop(cfg, &self.lqr, z0), None),
-        }
+        let mut stats = None;
+        let t = Trajectory::collect(cfg.steps, |visit| {
+            let (end, s) = self.run_each(cfg, z0, clock, visit);
+            stats = s;
+            end
+        });
+        (t, stats)
     }
 
     /// The metrics of one trial from `z0` (as [`score`]), and the MPC's counts.
