@@ -1,6 +1,9 @@
 // What the browser tests share: Chromium's flags (as root, headless, no background network
 // extras; SwiftShader WebGPU for BACKEND=webgpu) and a PNG decoder for pixel checks.
 import { inflateSync } from 'node:zlib';
+import { mkdtempSync, mkdirSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
 
 export function chromiumArgs(backend) {
   const args = ['--no-sandbox', '--disable-background-networking', '--disable-component-update', '--disable-sync',
@@ -9,12 +12,40 @@ export function chromiumArgs(backend) {
   return args;
 }
 
+// What a browser test script reads from its environment (BASE_URL, BACKEND, ARTIFACTS, made if
+// missing), the backend badge it expects, a generous timeout for SwiftShader on a busy 2-core
+// machine, and `log`, `check` (throws `what` when not `ok`, logs it when it holds) under the
+// script's `name`.
+export function testEnv(name) {
+  const BACKEND = process.env.BACKEND ?? 'webgpu';
+  const ART = process.env.ARTIFACTS ?? 'tests/artifacts';
+  mkdirSync(ART, { recursive: true });
+  const log = (...a) => console.log(`[${name} ${BACKEND}]`, ...a);
+  const check = (ok, what) => { if (!ok) throw new Error(what); log('ok:', what); };
+  return { BASE: process.env.BASE_URL ?? 'http://127.0.0.1:8080/', BACKEND, EXPECT: BACKEND === 'webgpu' ? 'WebGPU' : 'WebGL2', ART, LONG: 240_000, log, check };
+}
+
+// Runs `body({ ctx, page, errors })` in a fresh headless Chromium profile (the flags above for
+// `backend`), removed afterwards; `errors` collects the first page's uncaught errors and, with
+// `consoleErrors`, its console errors.
+export async function inFreshBrowser(chromium, backend, body, { viewport = { width: 1360, height: 900 }, consoleErrors = true } = {}) {
+  const dir = mkdtempSync(join(tmpdir(), 'cck-e2e-'));
+  const ctx = await chromium.launchPersistentContext(dir, { executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium', headless: true, args: chromiumArgs(backend), viewport });
+  const errors = [];
+  try {
+    const page = ctx.pages()[0] ?? await ctx.newPage();
+    page.on('pageerror', (e) => errors.push(`pageerror: ${e.message}`));
+    if (consoleErrors) page.on('console', (m) => { if (m.type() === 'error') errors.push(`console: ${m.text()}`); });
+    return await body({ ctx, page, errors });
+  } finally {
+    await ctx.close();
+    rmSync(dir, { recursive: true, force: true });
+  }
+}
+
 // For the benchmarks: opens BASE's index.html (or `path`; `init` runs before the page's scripts) in a fresh headless Chromium (the flags above for
 // `backend`, then `extra`) and waits for the page's first model. Returns the page and close().
 export async function openLab(chromium, base, { backend = 'webgpu', extra = [], viewport = { width: 1200, height: 800 }, path = 'index.html', init = null } = {}) {
-  const { mkdtempSync, rmSync } = await import('node:fs');
-  const { tmpdir } = await import('node:os');
-  const { join } = await import('node:path');
   const dir = mkdtempSync(join(tmpdir(), 'cck-bench-'));
   const ctx = await chromium.launchPersistentContext(dir, { executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium', headless: true, args: [...extra, ...chromiumArgs(backend)], viewport });
   const close = async () => { await ctx.close(); rmSync(dir, { recursive: true, force: true }); };

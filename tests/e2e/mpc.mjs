@@ -11,18 +11,10 @@
 // `cargo xtask e2e` serves web/ and runs it. Env: BASE_URL, CHROMIUM, BACKEND, ARTIFACTS; DOCS_SHOTS=1
 // writes docs/screenshot-mpc.png.
 import { chromium } from 'playwright-core';
-import { mkdtempSync, rmSync } from 'node:fs';
-import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { chromiumArgs } from './common.mjs';
+import { inFreshBrowser, testEnv } from './common.mjs';
 
-const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
-const BACKEND = process.env.BACKEND ?? 'webgpu';
-const ARTIFACTS = process.env.ARTIFACTS ?? 'tests/artifacts';
-const LONG = 240_000;
-
-function log(...a) { console.log(`[mpc ${BACKEND}]`, ...a); }
-function check(ok, what) { if (!ok) throw new Error(what); log('ok:', what); }
+const { BASE, BACKEND, ART: ARTIFACTS, LONG, log, check } = testEnv('mpc');
 
 const firstModel = (page) => page.waitForFunction(() => Number(document.querySelector('[data-testid=model-status]')?.getAttribute('data-model-version')) >= 1, null, { timeout: LONG });
 const control = (page) => page.evaluate(() => {
@@ -45,13 +37,7 @@ const extremes = (page, t0) => page.evaluate((t0) => {
 }, t0);
 
 async function main() {
-  const dir = mkdtempSync(join(tmpdir(), 'cck-mpc-'));
-  const ctx = await chromium.launchPersistentContext(dir, { executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium', headless: true, args: chromiumArgs(BACKEND), viewport: { width: 1360, height: 900 } });
-  const errors = [];
-  try {
-    const page = ctx.pages()[0] ?? await ctx.newPage();
-    page.on('pageerror', (e) => errors.push(`pageerror: ${e.message}`));
-    page.on('console', (m) => { if (m.type() === 'error') errors.push(`console: ${m.text()}`); });
+  await inFreshBrowser(chromium, BACKEND, async ({ ctx, page, errors }) => {
     await page.goto(`${BASE}index.html${BACKEND === 'webgl2' ? '?backend=webgl2' : ''}`, { waitUntil: 'load' });
     await firstModel(page);
     const c0 = await control(page);
@@ -145,10 +131,7 @@ async function main() {
     check(/ctrl=pid is unknown \(allowed: lqr, mpc\)/.test(warn) && /H=0 is outside 1…100/.test(warn) && /umax=-2 is outside 0…50/.test(warn), `bad law values are refused with a notice: ${warn}`);
     check((await control(page)).controller === 'lqr', 'and the lab runs the default law');
     check(errors.length === 0, `no console errors (${errors.join(' | ')})`);
-  } finally {
-    await ctx.close();
-    rmSync(dir, { recursive: true, force: true });
-  }
+  });
 }
 
 main().then(() => log('all checks passed'), (e) => { console.error(`[mpc ${BACKEND}] FAILED:`, e.message); process.exit(1); });

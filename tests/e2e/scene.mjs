@@ -7,20 +7,10 @@
 // screenshots at 1360, 640 and 390 px to docs/screenshot.png, docs/screenshot-640.png and
 // docs/screenshot-390.png (the README's).
 import { chromium } from 'playwright-core';
-import { mkdtempSync, rmSync, mkdirSync } from 'node:fs';
-import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { chromiumArgs } from './common.mjs';
+import { inFreshBrowser, testEnv } from './common.mjs';
 
-const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
-const BACKEND = process.env.BACKEND ?? 'webgpu';
-const EXPECT = BACKEND === 'webgpu' ? 'WebGPU' : 'WebGL2';
-const ART = process.env.ARTIFACTS ?? 'tests/artifacts';
-const LONG = 240_000;
-mkdirSync(ART, { recursive: true });
-
-function log(...a) { console.log(`[scene ${BACKEND}]`, ...a); }
-function check(ok, what) { if (!ok) throw new Error(what); }
+const { BASE, BACKEND, EXPECT, ART, LONG, log, check } = testEnv('scene');
 
 const version = (page) => page.getAttribute('[data-testid=model-status]', 'data-model-version').then(Number);
 async function waitVersionAbove(page, v, what) {
@@ -34,13 +24,7 @@ async function summary(page) {
 }
 
 async function main() {
-  const dir = mkdtempSync(join(tmpdir(), 'cck-scene-'));
-  const ctx = await chromium.launchPersistentContext(dir, { executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium', headless: true, args: chromiumArgs(BACKEND), viewport: { width: 1360, height: 900 } });
-  const errors = [];
-  try {
-    const page = ctx.pages()[0] ?? await ctx.newPage();
-    page.on('console', (m) => { if (m.type() === 'error') errors.push(`console: ${m.text()}`); });
-    page.on('pageerror', (e) => errors.push(`pageerror: ${e.message}`));
+  await inFreshBrowser(chromium, BACKEND, async ({ ctx, page, errors }) => {
     // Antialiasing on: its check below is of what the backend can do, not of how fast this
     // machine draws (with antialias=auto it may go off when frames come late, checked after).
     await page.goto(`${BASE}index.html?scenario=walls-spring&N=10000&antialias=on`, { waitUntil: 'load' });
@@ -201,10 +185,7 @@ async function main() {
     }
     check(errors.length === 0, `console errors:\n${errors.join('\n')}`);
     log('ok');
-  } finally {
-    await ctx.close();
-    rmSync(dir, { recursive: true, force: true });
-  }
+  });
 }
 
 main().catch((e) => { console.error(`[scene ${BACKEND}] FAILED: ${e.stack ?? e}`); process.exit(1); });

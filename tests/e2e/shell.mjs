@@ -9,20 +9,10 @@
 // ones there: docs/screenshot-light.png, docs/screenshot-light-390.png).
 // Env: BASE_URL (http://127.0.0.1:PORT/), CHROMIUM, BACKEND, ARTIFACTS, DOCS_SHOTS.
 import { chromium } from 'playwright-core';
-import { mkdtempSync, rmSync, mkdirSync } from 'node:fs';
-import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { chromiumArgs, decodePng } from './common.mjs';
+import { decodePng, inFreshBrowser, testEnv } from './common.mjs';
 
-const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
-const BACKEND = process.env.BACKEND ?? 'webgpu';
-const EXPECT = BACKEND === 'webgpu' ? 'WebGPU' : 'WebGL2';
-const ART = process.env.ARTIFACTS ?? 'tests/artifacts';
-const LONG = 240_000;
-mkdirSync(ART, { recursive: true });
-
-function log(...a) { console.log(`[shell ${BACKEND}]`, ...a); }
-function check(ok, what) { if (!ok) throw new Error(what); log('ok:', what); }
+const { BASE, BACKEND, EXPECT, ART, LONG, log, check } = testEnv('shell');
 
 // Host pages served from the page's folder (relative URLs to cck-lab.js), with no lab styles.
 const HOST_STYLE = 'body { margin: 0; background: rgb(250, 240, 230); color: rgb(10, 20, 30); font: 17px/1.5 Georgia, serif; }'
@@ -137,14 +127,8 @@ async function checkTheme(page, want, what) {
 }
 
 async function main() {
-  const dir = mkdtempSync(join(tmpdir(), 'cck-shell-'));
-  const ctx = await chromium.launchPersistentContext(dir, { executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium', headless: true, args: chromiumArgs(BACKEND), viewport: { width: 390, height: 844 } });
-  const errors = [];
-  try {
+  await inFreshBrowser(chromium, BACKEND, async ({ ctx, page, errors }) => {
     for (const [name, body] of Object.entries(PAGES)) await ctx.route(`${BASE}${name}`, (r) => r.fulfill({ contentType: 'text/html', body }));
-    const page = ctx.pages()[0] ?? await ctx.newPage();
-    page.on('console', (m) => { if (m.type() === 'error') errors.push(`console: ${m.text()}`); });
-    page.on('pageerror', (e) => errors.push(`pageerror: ${e.message}`));
     let wasmFetches = 0;
     page.on('request', (q) => { if (q.url().endsWith('.wasm')) wasmFetches++; });
 
@@ -308,10 +292,7 @@ async function main() {
 
     if (errors.length) throw new Error(`console errors:\n${errors.join('\n')}`);
     log('PASS');
-  } finally {
-    await ctx.close();
-    rmSync(dir, { recursive: true, force: true });
-  }
+  }, { viewport: { width: 390, height: 844 } });
 }
 
 main().catch((e) => { console.error(`[shell ${BACKEND}] FAILED: ${e.stack ?? e}`); process.exit(1); });

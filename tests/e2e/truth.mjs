@@ -9,18 +9,9 @@
 // `cargo xtask e2e` serves web/ and runs it on each backend. Env: BASE_URL, CHROMIUM, BACKEND
 // (webgpu, webgl2: Chromium's flags, common.mjs; the page then draws with WebGPU or WebGL2).
 import { chromium } from 'playwright-core';
-import { mkdtempSync, rmSync } from 'node:fs';
-import { tmpdir } from 'node:os';
-import { join } from 'node:path';
-import { chromiumArgs } from './common.mjs';
+import { inFreshBrowser, testEnv } from './common.mjs';
 
-const BASE = process.env.BASE_URL ?? 'http://127.0.0.1:8080/';
-const BACKEND = process.env.BACKEND ?? 'webgpu';
-const EXPECT = BACKEND === 'webgpu' ? 'WebGPU' : 'WebGL2';
-const LONG = 240_000; // SwiftShader and a busy 2-core machine are slow: be generous.
-
-function log(...a) { console.log(`[truth ${BACKEND}]`, ...a); }
-function check(ok, what) { if (!ok) throw new Error(what); log('ok:', what); }
+const { BASE, BACKEND, EXPECT, LONG, log, check } = testEnv('truth');
 
 const version = (page) => page.getAttribute('[data-testid=model-status]', 'data-model-version').then(Number);
 async function waitVersionAbove(page, v, what) {
@@ -44,12 +35,7 @@ async function setSlider(page, id, value) {
 }
 
 async function main() {
-  const dir = mkdtempSync(join(tmpdir(), 'cck-truth-'));
-  const ctx = await chromium.launchPersistentContext(dir, { executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium', headless: true, args: chromiumArgs(BACKEND), viewport: { width: 1360, height: 900 } });
-  const errors = [];
-  try {
-    const page = ctx.pages()[0] ?? await ctx.newPage();
-    page.on('pageerror', (e) => errors.push(`pageerror: ${e.message}`));
+  await inFreshBrowser(chromium, BACKEND, async ({ ctx, page, errors }) => {
 
     // The paper's settings: the DARE is solved and the controller holds most starts, in green.
     await page.goto(`${BASE}index.html`, { waitUntil: 'load' });
@@ -189,10 +175,7 @@ async function main() {
 
     if (errors.length) throw new Error(`page errors:\n${errors.join('\n')}`);
     log('PASS');
-  } finally {
-    await ctx.close();
-    rmSync(dir, { recursive: true, force: true });
-  }
+  }, { consoleErrors: false });
 }
 
 main().catch((e) => { console.error(`[truth ${BACKEND}] FAIL:`, e.message); process.exit(1); });
